@@ -1,0 +1,1 @@
+"""The blimp: identified plant model, system identification, simulator, actuator mapping."""

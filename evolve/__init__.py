@@ -1,0 +1,1 @@
+"""Evolutionary training of the controllers with DEAP (the paper's protocol)."""

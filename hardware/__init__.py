@@ -1,0 +1,1 @@
+"""On-board runtime for the Raspberry Pi Zero W: radar and actuators close the loop."""

@@ -1,0 +1,9 @@
+"""Commands of the `hardware` package."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add this package's commands to the `neuroblimp` parser."""

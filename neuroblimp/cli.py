@@ -1,0 +1,86 @@
+"""The `neuroblimp` command.
+
+Each package contributes its subcommands through a `register(subparsers)` function in its
+own `cli.py`; heavy imports happen inside the command functions, so `neuroblimp --help` stays
+fast on a Pi Zero. A `UserError` becomes one line on stderr and its exit code; nothing a user
+does wrong shows a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+from collections.abc import Sequence
+
+from neuroblimp import __version__
+from neuroblimp.errors import UserError
+
+#: Modules whose `register(subparsers)` adds commands, in the order `--help` lists them.
+COMMAND_MODULES = (
+    "snnir.cli",          # ir ...
+    "backends.cli",       # infer, compile
+    "blimp.cli",          # identify, simulate
+    "radar.cli",          # radar ...
+    "evolve.cli",         # evolve
+    "hardware.cli",       # fly, teleop, log
+    "neuroblimp.demo",    # demo
+    "neuroblimp.bench",   # bench
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="neuroblimp",
+        description="Evolve, compile, simulate and fly spiking neural network altitude "
+        "controllers for a radar-guided indoor blimp.",
+    )
+    parser.add_argument("--version", action="version",
+                        version=f"neuroblimp {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name == name:
+                continue  # a command module not present in this install
+            raise
+        module.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    func = getattr(args, "func", None)
+    if func is None:
+        parser.print_help()
+        return 2
+    try:
+        rc = func(args)
+    except UserError as exc:
+        print(f"neuroblimp: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("neuroblimp: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+    except FileNotFoundError as exc:
+        print(f"neuroblimp: error: {exc.filename}: file not found", file=sys.stderr)
+        return 2
+    except (IsADirectoryError, PermissionError, NotADirectoryError) as exc:
+        print(f"neuroblimp: error: {exc.filename}: {exc.strerror}", file=sys.stderr)
+        return 2
+    return int(rc or 0)
+
+
+def print_json(obj: object) -> None:
+    """What `--json` prints: one JSON document on stdout."""
+    json.dump(obj, sys.stdout, indent=2, allow_nan=False)
+    sys.stdout.write("\n")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
