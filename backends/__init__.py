@@ -15,7 +15,7 @@ from typing import Any, Callable
 #: (reset/step/run/counters) or, for pipelined graphs, an object with the same protocol.
 BACKENDS: dict[str, str] = {
     "reference": "snnir.reference:compile",
-    "reference-fixed": "snnir.reference:compile_fixed",
+    "reference-fixed": "snnir.fixed:compile",
     "cpu": "backends.cpu:compile_f64",
     "cpu-f32": "backends.cpu:compile_f32",
     "cpu-fixed": "backends.cpu:compile_fixed",
