@@ -108,7 +108,8 @@ def read_csv(
     """Read a CSV written by `write_csv` (or any CSV with a header line).
 
     Lines starting with `#` are skipped. Returns {column: numpy array} (float64 where
-    `numeric`, empty cells as NaN), in file order. Errors name the file, line and column.
+    `numeric`, empty cells as NaN), in file order, plus `"__line__"`: the file line number of
+    each row, for error messages. Errors name the file, line and column.
     """
     import csv
 
@@ -134,6 +135,7 @@ def read_csv(
         raise UserError(f"missing column(s) {', '.join(missing)} (has {', '.join(header)})",
                         where=f"{path}:{header_no}")
     cols: dict[str, list[Any]] = {h: [] for h in header}
+    line_numbers = [lineno for lineno, _ in lines[1:]]
     for lineno, line in lines[1:]:
         cells = next(csv.reader([line]))
         if len(cells) != len(header):
@@ -160,4 +162,5 @@ def read_csv(
             out[name] = np.asarray(values, dtype=float) if numeric else np.asarray(values)
         except (TypeError, ValueError):
             out[name] = np.asarray(values, dtype=object)
+    out["__line__"] = np.asarray(line_numbers, dtype=np.int64)
     return out
