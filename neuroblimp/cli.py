@@ -25,6 +25,7 @@ COMMAND_MODULES = (
     "radar.cli",          # radar ...
     "evolve.cli",         # evolve
     "hardware.cli",       # fly, teleop, log
+    "backends.torch.cli",  # train
     "neuroblimp.demo",    # demo
     "neuroblimp.bench",   # bench
 )
@@ -43,7 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
         try:
             module = importlib.import_module(name)
         except ModuleNotFoundError as exc:
-            if exc.name == name:
+            if exc.name is not None and (name + ".").startswith(exc.name + "."):
                 continue  # a command module not present in this install
             raise
         module.register(sub)
