@@ -1,0 +1,83 @@
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+EXE = str(Path(sys.executable).with_name("neuroblimp"))
+
+
+def run(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([EXE, *args], capture_output=True, text=True, timeout=120)
+
+
+@pytest.fixture(scope="module")
+def sim(tmp_path_factory):
+    d = tmp_path_factory.mktemp("cli")
+    r = run("radar", "simulate", "--altitudes", "1.0", "2.0", "--dwell", "3", "--snr-db", "0",
+            "--calibration-out", str(d / "cal.npz"), "-o", str(d / "f.npz"))
+    assert r.returncode == 0, r.stderr
+    return d
+
+
+@pytest.mark.parametrize("cmd", ["simulate", "calibrate", "altitude", "plot", "record",
+                                 "replay"])
+def test_help(cmd):
+    r = run("radar", cmd, "--help")
+    assert r.returncode == 0 and "usage:" in r.stdout
+
+
+def test_altitude_csv_and_json(sim):
+    r = run("radar", "altitude", str(sim / "f.npz"), "--calibration", str(sim / "cal.npz"),
+            "-o", str(sim / "a.csv"), "--json")
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(r.stdout)
+    assert summary["valid"] == summary["frames"] and summary["range_rmse_m"] < 0.05
+    lines = [ln for ln in (sim / "a.csv").read_text().splitlines() if not ln.startswith("#")]
+    assert lines[0] == "frame,t,range,velocity,snr_db,valid,altitude"
+    assert lines[1].endswith(",")                 # no filtered altitude yet: empty cell
+    assert len(lines) == summary["frames"] + 1
+
+
+def test_plot_writes_png(sim):
+    r = run("radar", "plot", str(sim / "f.npz"), "--calibration", str(sim / "cal.npz"),
+            "-o", str(sim / "p.png"), "--frame", "3")
+    assert r.returncode == 0, r.stderr
+    assert (sim / "p.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_record_fake_then_replay(sim):
+    r = run("radar", "record", "--fake", "-n", "5", "--period", "0.02",
+            "-o", str(sim / "rec.npz"), "--json")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["frames"] == 5
+    r = run("radar", "replay", str(sim / "rec.npz"), "--fast", "--json")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["frames"] == 5
+
+
+def _one_line_error(r):
+    assert r.returncode == 2
+    assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
+    assert r.stderr.startswith("neuroblimp: error:")
+
+
+def test_malformed_recordings_get_one_line(sim, tmp_path):
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    np.savez(tmp_path / "noiq.npz", fs=1.0)
+    with np.load(sim / "f.npz") as z:
+        d = {k: z[k] for k in z.files}
+    d["iq"] = d["iq"][0]
+    np.savez(tmp_path / "dims.npz", **d)
+    for name in ("junk.npz", "noiq.npz", "dims.npz", "missing.npz"):
+        r = run("radar", "altitude", str(tmp_path / name), "-o", str(tmp_path / "o.csv"))
+        _one_line_error(r)
+    r = run("radar", "altitude", str(sim / "f.npz"), "--calibration", str(tmp_path / "dims.npz"),
+            "-o", str(tmp_path / "o.csv"))
+    _one_line_error(r)
+    r = run("radar", "simulate", "-o", str(tmp_path / "x.npz"))
+    _one_line_error(r)
