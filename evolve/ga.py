@@ -1,0 +1,272 @@
+"""The paper's generation loop, on numpy populations, one population at a time.
+
+    generation 0:  N random genomes (uniform in the search domains), evaluated
+    generation g:  N tournaments of M -> offspring; mutate (0.4 / 0.6, uniform, clamped);
+                   EVERY offspring evaluated on generation g's new training episode
+                   (survivors never keep a score from an older episode); hall of fame update
+    after G:       hall of fame + final population re-evaluated on `final_episodes` more
+                   episodes; the population's result is the lowest mean RMSAE
+
+Randomness, all derived from the run seed S with `numpy.random.SeedSequence(S, spawn_key=...)`:
+
+- (1, g): generation g's training episode (set-points and the noise seed), shared by all
+  populations (common random numbers: selection compares individuals on the same episode);
+- (2, p): population p's generator (initial genomes, tournaments, mutations): its state is
+  the only RNG state of a run, and checkpoints store it;
+- (3, g): generation g's randomized plant; (4, g): generation g's radar dropouts;
+- (5,): the final re-evaluation episodes; (6,): the robustness plants.
+
+Populations are independent given S, so they can run in any order, in lockstep, on other
+processes or machines (dask) and give the same numbers; the evaluator must give a genome the
+same fitness whatever the batch and thread count (the Rust and numpy engines do).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from evolve.config import EvolveConfig
+
+EPISODE, POPULATION, PLANT, DROPOUT, FINAL, ROBUST = 1, 2, 3, 4, 5, 6
+
+
+def derived_seed(seed: int, *key: int) -> int:
+    """A 63-bit integer seed for the stream `key` of a run with seed `seed`."""
+    ss = np.random.SeedSequence(seed, spawn_key=tuple(int(k) for k in key))
+    return int(ss.generate_state(1, np.uint64)[0] >> np.uint64(1))
+
+
+def population_rng(seed: int, p: int) -> np.random.Generator:
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed,
+                                                                      spawn_key=(POPULATION, p))))
+
+
+@dataclass
+class PopState:
+    """Everything about one population between two generations (plain arrays and dicts)."""
+
+    index: int
+    generation: int                 # last evaluated generation; -1 before generation 0
+    genomes: np.ndarray             # (N, P)
+    fitness: np.ndarray             # (N,) on generation `generation`'s episode (NaN before)
+    hof_genomes: np.ndarray         # (<= k, P), best first
+    hof_fitness: np.ndarray         # (<= k,)
+    rng_state: dict[str, Any]       # numpy bit generator state (JSON-able)
+    logbook: list[dict[str, Any]] = field(default_factory=list)
+
+
+@dataclass
+class FinalResult:
+    """A population's re-evaluation: candidates are its hall of fame then its population."""
+
+    index: int
+    genomes: np.ndarray             # (k + N, P)
+    train_fitness: np.ndarray       # (k + N,) fitness when last scored during evolution
+    final_fitness: np.ndarray       # (k + N,) mean RMSAE over the final episodes
+    n_hof: int
+
+    @property
+    def best(self) -> int:
+        return int(np.argmin(self.final_fitness))
+
+
+class Evolver:
+    """The per-process machinery of a run: layout, toolbox, engine, plant."""
+
+    def __init__(self, config: EvolveConfig, engine: str | None = None) -> None:
+        from evolve.engines import get_engine
+        from evolve.plants import resolve_plant
+        from evolve.toolbox import build_toolbox
+        from snnir.genome import layout
+
+        self.config = config
+        self.kind = config.controller
+        sizes: dict[str, Any] = {}
+        if config.hidden is not None:
+            sizes = ({"n_hidden": int(config.hidden)} if self.kind == "snn"
+                     else {"hidden": tuple(config.hidden)} if self.kind == "ann" else {})
+        self.layout = layout(self.kind, **sizes)
+        self.engine = get_engine(engine or config.engine)
+        self.plant = resolve_plant(config.plant)
+        self.toolbox = build_toolbox(config, self.layout)
+        self.net_opts: dict[str, Any] = ({} if config.hidden is None or self.kind == "pid"
+                                         else {"hidden": config.hidden})
+        self._check_engine()
+
+    def _check_engine(self) -> None:
+        from neuroblimp.errors import UserError
+
+        need = {"delay": self.config.sensor_delay > 0, "dropout": self.config.dropout > 0}
+        missing = [k for k, on in need.items() if on and k not in self.engine.features]
+        if missing:
+            flags = ", ".join("--sensor-delay" if m == "delay" else "--" + m for m in missing)
+            raise UserError(f"engine {self.engine.name} does not support {flags}; "
+                            "use --engine numpy")
+
+    # ------------------------------------------------------------------ episodes
+
+    def episode(self, gen: int) -> tuple[np.ndarray, int]:
+        """Generation `gen`'s training references (1, T) and noise seed."""
+        from snnir.episode import training_references
+
+        s = derived_seed(self.config.seed, EPISODE, gen)
+        refs = training_references(s, n_setpoints=self.config.n_setpoints,
+                                   hold_s=self.config.hold_s, dt=self.plant.dt)
+        return refs, derived_seed(s, 0)
+
+    def plant_at(self, gen: int) -> Any:
+        if not self.config.randomize_plant:
+            return self.plant
+        from evolve.plants import randomized
+
+        return randomized(self.plant, self.config.randomize_plant,
+                          derived_seed(self.config.seed, PLANT, gen))[0]
+
+    def dropout_at(self, gen: int, shape: tuple[int, int]) -> np.ndarray | None:
+        if not self.config.dropout:
+            return None
+        rng = np.random.Generator(np.random.PCG64(derived_seed(self.config.seed, DROPOUT, gen)))
+        return rng.random(shape) < self.config.dropout
+
+    def evaluate(self, genomes: np.ndarray, gen: int) -> np.ndarray:
+        """Fitness of every genome on generation `gen`'s episode (NaN -> inf)."""
+        refs, noise_seed = self.episode(gen)
+        f = self.engine(self.kind, genomes, self.plant_at(gen), refs, self.config.noise,
+                        noise_seed, delay=self.config.sensor_delay,
+                        dropout=self.dropout_at(gen, refs.shape), **self.net_opts)
+        return np.where(np.isnan(f), np.inf, f)
+
+    def evaluate_many(self, populations: list[np.ndarray], gen: int) -> list[np.ndarray]:
+        """Every individual of every population scored on generation `gen`'s episode, in one
+        evaluator call over the distinct genomes (an unmutated copy gets its twin's score on
+        this episode: the evaluator is deterministic, so this is its re-evaluation)."""
+        if not populations:
+            return []
+        stacked = np.ascontiguousarray(np.concatenate(populations))
+        keys = stacked.view(np.dtype((np.void, stacked.dtype.itemsize * stacked.shape[1])))
+        _, first, inverse = np.unique(keys.ravel(), return_index=True, return_inverse=True)
+        order = np.argsort(first)                    # distinct genomes in population order
+        rank = np.empty_like(order)
+        rank[order] = np.arange(order.size)
+        f = self.evaluate(stacked[first[order]], gen)[rank[inverse.ravel()]]
+        out, i = [], 0
+        for pop in populations:
+            out.append(f[i:i + pop.shape[0]])
+            i += pop.shape[0]
+        return out
+
+    # ------------------------------------------------------------------ populations
+
+    def init_state(self, p: int) -> PopState:
+        rng = population_rng(self.config.seed, p)
+        genomes = self.toolbox.init(rng, self.config.population)
+        return PopState(p, -1, genomes, np.full(self.config.population, np.nan),
+                        np.zeros((0, self.layout.size)), np.zeros(0),
+                        rng.bit_generator.state)
+
+    def advance(self, states: list[PopState], until: int,
+                on_generation: Callable[[int, list[dict[str, Any]]], None] | None = None
+                ) -> list[PopState]:
+        """Run `states` in lockstep up to generation `until` (inclusive); new states.
+
+        `on_generation(gen, records)` gets the logbook records of each generation."""
+        from evolve.toolbox import hof_from_arrays, hof_update
+
+        tb = self.toolbox
+        work = []
+        for st in states:
+            rng = np.random.Generator(np.random.PCG64())
+            rng.bit_generator.state = st.rng_state
+            hof = hof_from_arrays(tb, st.hof_genomes, st.hof_fitness)
+            log = tb.logbook()
+            for rec in st.logbook:
+                log.record(**rec)
+            work.append([st, rng, hof, log, st.genomes, st.fitness])
+        gen = min(st.generation for st in states) + 1
+        while gen <= until:
+            active = [w for w in work if w[0].generation < gen]
+            offspring = []
+            for w in active:
+                genomes, fitness, rng = w[4], w[5], w[1]
+                if gen > 0:
+                    genomes, _ = tb.mutate(genomes[tb.select(fitness, rng)], rng)
+                offspring.append(genomes)
+            scores = self.evaluate_many(offspring, gen)
+            records = []
+            for w, genomes, fitness in zip(active, offspring, scores):
+                st, hof, log = w[0], w[2], w[3]
+                hof_update(hof, genomes, fitness)
+                rec = tb.statistics.compile(fitness)
+                log.record(gen=gen, pop=st.index, nevals=int(fitness.shape[0]),
+                           **{k: float(v) for k, v in rec.items()},
+                           hof=float(hof[0].fitness.values[0]))
+                w[4], w[5] = genomes, fitness
+                records.append(log[-1])
+            if on_generation is not None:
+                on_generation(gen, records)
+            gen += 1
+        return [self._snapshot(w, until) for w in work]
+
+    def _snapshot(self, w: list[Any], gen: int) -> PopState:
+        from evolve.toolbox import hof_to_arrays
+
+        st, rng, hof, log, genomes, fitness = w
+        hg, hf = hof_to_arrays(hof, self.layout.size)
+        return PopState(st.index, max(gen, st.generation), genomes, fitness, hg, hf,
+                        rng.bit_generator.state, [dict(r) for r in log])
+
+    # ------------------------------------------------------------------ final
+
+    def final_references(self) -> tuple[np.ndarray, int]:
+        from snnir.episode import training_references
+
+        s = derived_seed(self.config.seed, FINAL)
+        refs = training_references(s, n_setpoints=self.config.n_setpoints,
+                                   hold_s=self.config.hold_s, dt=self.plant.dt,
+                                   n_episodes=self.config.final_episodes)
+        return refs, derived_seed(s, 0)
+
+    def finalize(self, st: PopState) -> FinalResult:
+        """Re-evaluate the hall of fame and the final population on the final episodes
+        (nominal plant, radar noise, no delay or dropouts)."""
+        refs, noise_seed = self.final_references()
+        genomes = np.concatenate([st.hof_genomes, st.genomes])
+        train = np.concatenate([st.hof_fitness, st.fitness])
+        f = self.engine(self.kind, genomes, self.plant, refs, self.config.noise, noise_seed,
+                        **self.net_opts)
+        f = np.where(np.isnan(f), np.inf, f)
+        return FinalResult(st.index, genomes, train, f, st.hof_genomes.shape[0])
+
+
+# ---------------------------------------------------------------- process-level entry points
+# (top-level functions so that dask can ship them to workers; each worker builds its own
+#  Evolver once per config and engine)
+
+_CACHE: dict[Any, Evolver] = {}
+
+
+def clear_cache() -> None:
+    """Forget the evolvers built in this process (after an engine is re-registered)."""
+    _CACHE.clear()
+
+
+def evolver_for(config: EvolveConfig, engine: str) -> Evolver:
+    key = (repr(config.settings(engine=engine)), engine)
+    ev = _CACHE.get(key)
+    if ev is None:
+        if len(_CACHE) > 8:
+            _CACHE.clear()
+        ev = _CACHE[key] = Evolver(config, engine)
+    return ev
+
+
+def advance_task(config: EvolveConfig, engine: str, states: list[PopState],
+                 until: int) -> list[PopState]:
+    return evolver_for(config, engine).advance(states, until)
+
+
+def finalize_task(config: EvolveConfig, engine: str, state: PopState) -> FinalResult:
+    return evolver_for(config, engine).finalize(state)

@@ -1,0 +1,412 @@
+"""Runs of the protocol: `run(config, out_dir)` and `sweep(config, seeds, out_dir)`.
+
+A run advances all its populations segment by segment (a segment ends at the next multiple
+of `checkpoint_every`, or at the last generation), checkpoints after each segment, then
+re-evaluates every population's hall of fame and final population and writes the run folder
+(FORMATS.md, "Evolution run folder"). Locally the populations advance in lockstep in this
+process; with dask each (run, population) segment is a task on a worker.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from evolve import checkpoint
+from evolve.config import EvolveConfig, diff_settings
+from evolve.ga import (
+    ROBUST,
+    FinalResult,
+    PopState,
+    advance_task,
+    derived_seed,
+    evolver_for,
+    finalize_task,
+)
+from neuroblimp.errors import UserError
+
+LOG_COLUMNS = ("gen", "pop", "nevals", "min", "mean", "std", "max", "hof")
+
+
+@dataclass
+class Result:
+    """What a run gives: the best network and how it was found."""
+
+    best_net: Any                    # snnir.Network, fitness in meta
+    fitness: float                   # mean RMSAE over the final episodes [m]
+    genome: np.ndarray
+    population: int                  # which population it came from
+    source: str                      # "hall_of_fame" or "population"
+    logbook: list[dict[str, Any]]    # all populations' records (LOG_COLUMNS)
+    finals: list[FinalResult]
+    settings: dict[str, Any]
+    engine: str
+    waypoint_rmsae: float            # RMSAE on the paper's evaluation waypoints (nominal plant)
+    robustness: dict[str, Any] | None = None
+    out_dir: Path | None = None
+    resumed_from: int | None = None
+    wall_s: float = 0.0
+    hall_of_fame: list[tuple[Any, float]] = field(default_factory=list)
+
+
+@dataclass
+class _Job:
+    config: EvolveConfig
+    engine: str
+    settings: dict[str, Any]
+    out_dir: Path | None
+    states: list[PopState]
+    resumed_from: int | None = None
+
+    @property
+    def generation(self) -> int:
+        return min(s.generation for s in self.states)
+
+
+# ------------------------------------------------------------------------------- public
+
+
+def run(config: EvolveConfig, out_dir: str | Path | None = None, *, resume: bool = False,
+        dask: Any = None, progress: str = "auto") -> Result:
+    """One run of the protocol. `out_dir`: the run folder (None: nothing written, no
+    checkpoints); `resume`: continue its checkpoint; `dask`: None, "local", a scheduler
+    address or a `distributed.Client`; `progress`: auto | bar | plain | none."""
+    return sweep(config, [config.seed], out_dir, resume=resume, dask=dask, progress=progress,
+                 _single=True)[0]
+
+
+def sweep(config: EvolveConfig, seeds: list[int], out_dir: str | Path | None = None, *,
+          resume: bool = False, dask: Any = None, progress: str = "auto",
+          _single: bool = False) -> list[Result]:
+    """The same protocol for several seeds (one run folder `out_dir/seed-S` each); with dask
+    every population of every seed is a task."""
+    from evolve.distributed import make_executor
+
+    t0 = time.perf_counter()
+    jobs = []
+    for s in seeds:
+        cfg = config.replace(seed=int(s))
+        d = None if out_dir is None else (Path(out_dir) if _single else
+                                          Path(out_dir) / f"seed-{int(s)}")
+        # in a sweep, a seed that had not started when the sweep stopped starts afresh
+        fresh = not _single and d is not None and not checkpoint.exists(d) and (
+            not d.exists() or not any(d.iterdir()))
+        jobs.append(_prepare(cfg, d, resume and not fresh))
+    executor = make_executor(dask)
+    try:
+        for job in jobs:
+            _evolve(job, executor, progress)
+        finals = _finalize(jobs, executor)
+    finally:
+        if executor is not dask:
+            executor.close()
+    results = []
+    for job, fin in zip(jobs, finals):
+        res = _result(job, fin, executor)
+        res.wall_s = time.perf_counter() - t0
+        if job.out_dir is not None:
+            _write_run(job, res)
+        results.append(res)
+    if out_dir is not None and not _single:
+        _write_sweep(Path(out_dir), config, results)
+    return results
+
+
+# ------------------------------------------------------------------------------- stages
+
+
+def _prepare(config: EvolveConfig, out_dir: Path | None, resume: bool) -> _Job:
+    from evolve.engines import resolve_name
+
+    if out_dir is not None and out_dir.exists() and not out_dir.is_dir():
+        raise UserError("exists and is not a folder", where=str(out_dir))
+    if resume:
+        if out_dir is None:
+            raise UserError("--resume needs the run folder (-o RUN_DIR)")
+        generation, saved, states = checkpoint.load(out_dir)
+        engine = saved.get("engine") if config.engine == "auto" else resolve_name(config.engine)
+        settings = config.settings(engine=engine)
+        diff = diff_settings(saved, settings)
+        if diff:
+            shown = ", ".join(f"{k} ({saved.get(k)!r} in the checkpoint, now {settings.get(k)!r})"
+                              for k in diff[:3])
+            raise UserError(f"--resume with settings that differ from the checkpoint's: {shown}"
+                            + (f" and {len(diff) - 3} more" if len(diff) > 3 else ""),
+                            where=str(out_dir))
+        if len(states) != config.populations or any(s.generation != generation for s in states):
+            raise UserError("corrupt checkpoint: population records do not match its settings",
+                            where=str(checkpoint.path_of(out_dir)))
+        return _Job(config, str(engine), settings, out_dir, states, resumed_from=generation)
+    if out_dir is not None and out_dir.exists() and any(out_dir.iterdir()):
+        raise UserError("the run folder exists; pass --resume to continue it, or choose a new "
+                        "folder", where=str(out_dir))
+    engine = resolve_name(config.engine)
+    ev = evolver_for(config, engine)
+    states = [ev.init_state(p) for p in range(config.populations)]
+    return _Job(config, engine, config.settings(engine=engine, plant=ev.plant), out_dir, states)
+
+
+def _targets(job: _Job) -> list[int]:
+    g, last, k = job.generation, job.config.generations, job.config.checkpoint_every
+    if job.out_dir is None or k <= 0:
+        return [last] if g < last else []
+    out = []
+    while g < last:
+        g = min(last, (g // k + 1) * k if g >= 0 else min(k, last))
+        out.append(g)
+    return out
+
+
+def _evolve(job: _Job, executor: Any, progress: str) -> None:
+    bar = _Progress(job, progress)
+    try:
+        for target in _targets(job):
+            if executor.name == "local":
+                ev = evolver_for(job.config, job.engine)
+                job.states = ev.advance(job.states, target, on_generation=bar.update)
+            else:
+                n = len(job.states)
+                res = executor.map(advance_task, [job.config] * n, [job.engine] * n,
+                                   [[s] for s in job.states], [target] * n)
+                job.states = [r[0] for r in res]
+                bar.update(target, [s.logbook[-1] for s in job.states])
+            if job.out_dir is not None and job.config.checkpoint_every > 0:
+                checkpoint.save(job.out_dir, target, job.settings, job.states)
+                bar.checkpoint(target)
+    finally:
+        bar.close()
+
+
+def _finalize(jobs: list[_Job], executor: Any) -> list[list[FinalResult]]:
+    tasks = [(job, st) for job in jobs for st in job.states]
+    res = executor.map(finalize_task, [j.config for j, _ in tasks], [j.engine for j, _ in tasks],
+                       [s for _, s in tasks])
+    out, i = [], 0
+    for job in jobs:
+        out.append(res[i:i + len(job.states)])
+        i += len(job.states)
+    return out
+
+
+def _result(job: _Job, finals: list[FinalResult], executor: Any) -> Result:
+    from snnir.episode import waypoint_references
+    from snnir.genome import from_genome
+
+    cfg = job.config
+    best_pop = min(finals, key=lambda f: (f.final_fitness[f.best], f.index))
+    i = best_pop.best
+    genome = best_pop.genomes[i]
+    fitness = float(best_pop.final_fitness[i])
+    source = "hall_of_fame" if i < best_pop.n_hof else "population"
+    ev = evolver_for(cfg, job.engine)
+    wp = waypoint_references(dt=ev.plant.dt)
+    wp_rmsae = float(ev.engine(cfg.controller, genome[None, :], ev.plant, wp, cfg.noise,
+                               derived_seed(cfg.seed, ROBUST, 0), **ev.net_opts)[0])
+    meta = {"name": f"evolved-{cfg.controller}", "fitness": fitness,
+            "fitness_kind": f"mean RMSAE [m] over {cfg.final_episodes} final episodes",
+            "train_fitness": float(best_pop.train_fitness[i]), "population": best_pop.index,
+            "source": source, "seed": cfg.seed, "generations": cfg.generations,
+            "waypoint_rmsae": wp_rmsae}
+    net = from_genome(cfg.controller, genome, dt=ev.plant.dt, hidden=cfg.hidden, meta=meta)
+    hof = []
+    for f in finals:
+        for r in range(f.n_hof):
+            m = {"name": f"hof-pop{f.index}-{r}", "fitness": float(f.final_fitness[r]),
+                 "train_fitness": float(f.train_fitness[r]), "population": f.index, "rank": r}
+            hof.append((from_genome(cfg.controller, f.genomes[r], dt=ev.plant.dt,
+                                    hidden=cfg.hidden, meta=m), float(f.final_fitness[r])))
+    logbook = sorted((rec for st in job.states for rec in st.logbook),
+                     key=lambda r: (r["gen"], r["pop"]))
+    res = Result(net, fitness, genome.copy(), best_pop.index, source, logbook, finals,
+                 job.settings, job.engine, wp_rmsae, out_dir=job.out_dir,
+                 resumed_from=job.resumed_from, hall_of_fame=hof)
+    if cfg.robustness:
+        res.robustness = robustness(cfg, genome, job.engine, cfg.robustness)
+    return res
+
+
+def robustness(config: EvolveConfig, genome: np.ndarray, engine: str | None = None,
+               n: int = 20, pct: float | None = None) -> dict[str, Any]:
+    """RMSAE of one genome on the evaluation waypoints for `n` randomized plants (+-pct %,
+    default the run's --randomize-plant or 10 %), and on the nominal plant."""
+    from evolve.plants import randomized
+    from snnir.episode import waypoint_references
+
+    ev = evolver_for(config, engine or config.engine)
+    pct = float(pct if pct is not None else (config.randomize_plant or 10.0))
+    wp = waypoint_references(dt=ev.plant.dt)
+    noise_seed = derived_seed(config.seed, ROBUST, 0)
+    g = np.asarray(genome, dtype=np.float64)[None, :]
+    plants = randomized(ev.plant, pct, derived_seed(config.seed, ROBUST, 1), n)
+    vals = [float(ev.engine(config.controller, g, p, wp, config.noise, noise_seed,
+                            **ev.net_opts)[0]) for p in plants]
+    nominal = float(ev.engine(config.controller, g, ev.plant, wp, config.noise, noise_seed,
+                              **ev.net_opts)[0])
+    arr = np.array(vals)
+    return {"plants": n, "pct": pct, "nominal_rmsae": nominal, "rmsae": vals,
+            "mean": float(arr.mean()), "sd": float(arr.std(ddof=1)) if n > 1 else 0.0,
+            "max": float(arr.max()), "min": float(arr.min()),
+            "plant_coefficients": [{"d1": p.d1, "d2": p.d2, "n1": p.n1, "n2": p.n2}
+                                   for p in plants]}
+
+
+# ------------------------------------------------------------------------------- outputs
+
+
+def _versions(engine: str) -> dict[str, Any]:
+    import importlib.metadata as md
+
+    out: dict[str, Any] = {"engine": engine}
+    for pkg in ("numpy", "deap", "distributed", "matplotlib"):
+        try:
+            out[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:
+            out[pkg] = None
+    if engine == "rust":
+        try:
+            from backends.cpu import _native
+
+            out["backends.cpu"] = getattr(_native, "__version__", None)
+        except ImportError:
+            pass
+    return out
+
+
+def _write_run(job: _Job, res: Result) -> None:
+    import snnir
+    from neuroblimp.fileio import write_csv, write_json
+    from neuroblimp.provenance import provenance
+
+    d = job.out_dir
+    if d is None:
+        return
+    cfg = job.config
+    snnir.save(res.best_net, d / "best.json", seed=cfg.seed)
+    for net, _ in res.hall_of_fame:
+        snnir.save(net, d / "hall_of_fame" / f"{net.meta['name'].removeprefix('hof-')}.json",
+                   seed=cfg.seed)
+    write_csv(d / "logbook.csv", LOG_COLUMNS, ([r[c] for c in LOG_COLUMNS] for r in res.logbook),
+              seed=cfg.seed)
+    rows = []
+    for f in res.finals:
+        for i in range(f.genomes.shape[0]):
+            rows.append((f.index, i, "hall_of_fame" if i < f.n_hof else "population",
+                         float(f.train_fitness[i]), float(f.final_fitness[i])))
+    write_csv(d / "final.csv", ("pop", "candidate", "source", "train_fitness", "final_fitness"),
+              rows, seed=cfg.seed)
+    _plot(d / "fitness.png", res, cfg)
+    if res.robustness is not None:
+        write_json(d / "robustness.json", {"provenance": provenance(seed=cfg.seed),
+                                           **res.robustness})
+    write_json(d / "run.json", {
+        "format": "neuroblimp-evolve-run", "version": 1,
+        "provenance": provenance(seed=cfg.seed),
+        "settings": job.settings,
+        "execution": {"checkpoint_every": cfg.checkpoint_every, "robustness": cfg.robustness,
+                      "resumed_from": job.resumed_from, "wall_s": res.wall_s,
+                      "extra": cfg.extra},
+        "versions": _versions(job.engine),
+        "result": {"fitness": res.fitness, "population": res.population, "source": res.source,
+                   "waypoint_rmsae": res.waypoint_rmsae,
+                   "final_best_per_population": [float(f.final_fitness[f.best])
+                                                 for f in res.finals]},
+    })
+
+
+def _plot(path: Path, res: Result, cfg: EvolveConfig) -> None:
+    from neuroblimp.errors import require
+
+    require("matplotlib", "sim")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from neuroblimp.fileio import savefig
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for p in range(cfg.populations):
+        recs = [r for r in res.logbook if r["pop"] == p]
+        gens = [r["gen"] for r in recs]
+        line, = ax.plot(gens, [r["min"] for r in recs], lw=1, label=f"pop {p} best")
+        ax.plot(gens, [r["mean"] for r in recs], lw=0.6, ls=":", color=line.get_color())
+    ax.set_yscale("log")
+    ax.set_xlabel("generation")
+    ax.set_ylabel("RMSAE on the generation's episode [m]")
+    ax.set_title(f"{cfg.controller.upper()}: {cfg.populations} x {cfg.population}, seed "
+                 f"{cfg.seed}; final best {res.fitness:.3f} m (dotted: mean)", fontsize=9)
+    ax.legend(fontsize=7, ncol=2)
+    fig.subplots_adjust(left=0.1, right=0.97, top=0.91, bottom=0.12)
+    savefig(fig, path, dpi=110)
+    plt.close(fig)
+
+
+def _write_sweep(out_dir: Path, config: EvolveConfig, results: list[Result]) -> None:
+    from neuroblimp.fileio import write_json
+    from neuroblimp.provenance import provenance
+
+    fit = np.array([r.fitness for r in results])
+    wp = np.array([r.waypoint_rmsae for r in results])
+    write_json(out_dir / "sweep.json", {
+        "provenance": provenance(),
+        "seeds": [r.settings["seed"] for r in results],
+        "fitness": fit.tolist(), "waypoint_rmsae": wp.tolist(),
+        "fitness_mean": float(fit.mean()), "fitness_sd": float(fit.std(ddof=1)) if
+        len(fit) > 1 else 0.0,
+        "waypoint_mean": float(wp.mean()), "waypoint_sd": float(wp.std(ddof=1)) if
+        len(wp) > 1 else 0.0,
+    })
+
+
+# ------------------------------------------------------------------------------- progress
+
+
+class _Progress:
+    """tqdm on a terminal; plain lines otherwise (`plain`: one per generation)."""
+
+    def __init__(self, job: _Job, mode: str) -> None:
+        self.total = job.config.generations + 1
+        self.mode = mode
+        if mode == "auto":
+            self.mode = "bar" if sys.stderr.isatty() else "quiet-plain"
+        self.bar = None
+        self.last = 0.0
+        self.seed = job.config.seed
+        done = job.generation + 1
+        if self.mode == "bar":
+            from neuroblimp.errors import require
+
+            tqdm = require("tqdm", "sim").tqdm
+            self.bar = tqdm(total=self.total, initial=done, desc=f"evolve seed {self.seed}",
+                            unit="gen", leave=False)
+        self.done = done
+
+    def update(self, gen: int, records: list[dict[str, Any]]) -> None:
+        if not records:
+            return
+        best = min(r["min"] for r in records)
+        mean = float(np.mean([r["mean"] for r in records]))
+        hof = min(r["hof"] for r in records)
+        if self.bar is not None:
+            self.bar.update(gen + 1 - self.done)
+            self.bar.set_postfix(best=f"{best:.3f}", mean=f"{mean:.3f}", hof=f"{hof:.3f}",
+                                 refresh=False)
+        elif self.mode == "plain" or (self.mode == "quiet-plain" and
+                                      time.monotonic() - self.last > 2.0):
+            self.last = time.monotonic()
+            print(f"gen {gen}/{self.total - 1} best {best:.4f} mean {mean:.4f} hof {hof:.4f}",
+                  file=sys.stderr, flush=True)
+        self.done = gen + 1
+
+    def checkpoint(self, gen: int) -> None:
+        if self.mode in ("plain", "quiet-plain"):
+            print(f"checkpoint gen {gen}", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()

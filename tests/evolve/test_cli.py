@@ -1,0 +1,94 @@
+"""`neuroblimp evolve` through the real console script: outputs and one-line errors."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+
+import pytest
+
+SMALL = ["--controller", "pid", "--populations", "2", "--population", "10", "--generations",
+         "4", "--checkpoint-every", "2", "--engine", "numpy", "--progress", "none"]
+
+
+def _run(h, *args, threads: str | None = None):
+    env = h.env(**({"RAYON_NUM_THREADS": threads, "OMP_NUM_THREADS": threads,
+                    "NEUROBLIMP_THREADS": threads} if threads else {}))
+    return subprocess.run([h.neuroblimp, "evolve", *args], capture_output=True, text=True,
+                          env=env, timeout=120)
+
+
+def _one_line_error(r, *words):
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("neuroblimp: error:"), r.stderr
+    for w in words:
+        assert w in lines[0], lines[0]
+
+
+def test_run_folder_and_one_line_errors(tmp_path, h):
+    d = tmp_path / "run"
+    r = _run(h, *SMALL, "--seed", "1", "--robustness", "3", "--json", "-o", str(d))
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(r.stdout)
+    assert summary["runs"][0]["seed"] == 1 and summary["runs"][0]["robustness_mean"] > 0
+    for name in ("best.json", "logbook.csv", "final.csv", "fitness.png", "run.json",
+                 "robustness.json", "checkpoint/checkpoint.json"):
+        assert (d / name).exists(), name
+    assert len(list((d / "hall_of_fame").glob("pop*-*.json"))) == 10
+    best = json.loads((d / "best.json").read_text())
+    assert best["format"] == "snnir" and best["kind"] == "pid"
+    assert best["meta"]["fitness"] == summary["runs"][0]["fitness"]
+    info = json.loads((d / "run.json").read_text())
+    assert info["settings"]["seed"] == 1 and info["settings"]["engine"] == "numpy"
+    assert "evolve" in info["provenance"]["command"] and info["versions"]["deap"]
+    assert (d / "fitness.png").read_bytes()[:4] == b"\x89PNG"
+
+    _one_line_error(_run(h, *SMALL, "-o", str(d)), "exists", "--resume")
+    _one_line_error(_run(h, *SMALL, "--seed", "2", "--resume", "-o", str(d)), "differ", "seed")
+    _one_line_error(_run(h, "--population", "11", "--resume", "-o", str(d)), "population")
+    _one_line_error(_run(h, *SMALL, "--resume", "-o", str(tmp_path / "nothing")),
+                    "no checkpoint")
+    (d / "checkpoint" / "checkpoint.json").write_text('{"format": "neuroblimp-evolve-ch')
+    _one_line_error(_run(h, "--resume", "-o", str(d)), "corrupt")
+    _one_line_error(_run(h, *SMALL[:-4], "--engine", "nope", "-o", str(tmp_path / "x")),
+                    "unknown engine")
+    _one_line_error(_run(h, "--tournament", "0", "-o", str(tmp_path / "y")), "tournament")
+
+
+def test_resume_takes_the_checkpoint_settings(tmp_path, h):
+    d = tmp_path / "run"
+    assert _run(h, *SMALL, "-o", str(d)).returncode == 0
+    first = json.loads((d / "best.json").read_text())
+    r = _run(h, "--resume", "--progress", "none", "-o", str(d))   # no settings repeated
+    assert r.returncode == 0, r.stderr
+    again = json.loads((d / "best.json").read_text())
+    first.pop("provenance"), again.pop("provenance")
+    assert first == again
+
+
+@pytest.mark.parametrize("controller", ["snn"])
+def test_same_seed_same_best_whatever_the_threads(tmp_path, h, controller):
+    args = ["--controller", controller, "--populations", "2", "--population", "10",
+            "--generations", "3", "--progress", "none", "--seed", "5"]   # engine: auto
+    docs = []
+    for threads in ("1", "2"):
+        d = tmp_path / f"t{threads}"
+        r = _run(h, *args, "-o", str(d), threads=threads)
+        assert r.returncode == 0, r.stderr
+        docs.append(h.network_doc(d / "best.json"))
+        assert h.csv_rows(d / "logbook.csv") == h.csv_rows(tmp_path / "t1" / "logbook.csv")
+    assert docs[0] == docs[1]
+    r = _run(h, *args[:-1], "6", "-o", str(tmp_path / "other"))
+    assert h.network_doc(tmp_path / "other" / "best.json") != docs[0]
+
+
+def test_seed_sweep(tmp_path, h):
+    d = tmp_path / "sweep"
+    r = _run(h, *SMALL, "--seeds", "1,2", "-o", str(d))
+    assert r.returncode == 0, r.stderr
+    sweep = json.loads((d / "sweep.json").read_text())
+    assert sweep["seeds"] == [1, 2] and len(sweep["fitness"]) == 2
+    single = tmp_path / "one"
+    assert _run(h, *SMALL, "--seed", "2", "-o", str(single)).returncode == 0
+    assert h.network_doc(d / "seed-2" / "best.json") == h.network_doc(single / "best.json")

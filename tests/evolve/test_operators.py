@@ -1,0 +1,121 @@
+"""Selection and mutation: DEAP's semantics, vectorized."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from evolve.toolbox import (
+    build_toolbox,
+    hof_from_arrays,
+    hof_to_arrays,
+    hof_update,
+    make_individual,
+    mutate_uniform,
+    select_tournament,
+)
+from snnir.genome import layout
+
+
+def _mid(lay, n):
+    return np.tile((lay.low + lay.high) / 2, (n, 1))
+
+
+@pytest.mark.parametrize("kind", ["snn", "ann", "pid"])
+def test_mutation_rates(kind):
+    lay = layout(kind)
+    n = 20000
+    g = _mid(lay, n)
+    out, mutated = mutate_uniform(g, np.random.default_rng(1), lay.low, lay.high, lay.mutation,
+                                  0.4, 0.6)
+    changed = out != g
+    ind = changed.any(axis=1)
+    # individuals: P(mutated and >= 1 gene) = 0.4 (1 - 0.4^P); 5 sigma bounds
+    p_ind = 0.4 * (1 - 0.4 ** lay.size)
+    assert abs(ind.mean() - p_ind) < 5 * np.sqrt(p_ind * (1 - p_ind) / n)
+    assert np.array_equal(ind, mutated)
+    # genes of mutated individuals: 0.6 (conditioned on at least one, negligible for P >= 17)
+    genes = changed[ind]
+    p_gene = 0.6 / (1 - 0.4 ** lay.size)
+    assert abs(genes.mean() - p_gene) < 5 * np.sqrt(p_gene * (1 - p_gene) / genes.size)
+
+
+def test_mutation_is_uniform_with_the_layout_half_widths():
+    lay = layout("snn")
+    g = _mid(lay, 20000)
+    out, _ = mutate_uniform(g, np.random.default_rng(2), lay.low - 100, lay.high + 100,
+                            lay.mutation, 1.0, 1.0)
+    delta = out - g
+    m = lay.mutation
+    assert np.all(np.abs(delta) <= m)
+    assert np.all(delta.max(axis=0) > 0.99 * m) and np.all(delta.min(axis=0) < -0.99 * m)
+    # uniform: the variance of U(-m, m) is m^2 / 3
+    assert np.allclose(delta.var(axis=0), m ** 2 / 3, rtol=0.06)
+
+
+@settings(max_examples=40, deadline=None)
+@given(kind=st.sampled_from(["snn", "ann", "pid"]), seed=st.integers(0, 2**32),
+       at=st.sampled_from(["low", "high", "random"]))
+def test_mutation_clamps_and_leaves_the_rest(kind, seed, at):
+    lay = layout(kind)
+    rng = np.random.default_rng(seed)
+    n = 50
+    g = {"low": np.tile(lay.low, (n, 1)), "high": np.tile(lay.high, (n, 1)),
+         "random": rng.uniform(lay.low, lay.high, (n, lay.size))}[at]
+    out, mutated = mutate_uniform(g, rng, lay.low, lay.high, lay.mutation, 0.4, 0.6)
+    assert np.all(out >= lay.low) and np.all(out <= lay.high)
+    assert np.array_equal(out[~mutated], g[~mutated])
+    assert np.all(np.abs(out - g) <= lay.mutation + 1e-12)
+
+
+def test_tournament_matches_deap_selTournament(monkeypatch):
+    from deap import tools
+    from deap.tools import selection
+
+    rng = np.random.default_rng(3)
+    n, m = 40, 4
+    fit = rng.integers(0, 6, n).astype(float)     # many ties
+    probe = np.random.default_rng(11)
+    aspirants = np.random.default_rng(11).integers(0, n, size=(n, m))
+    ours = select_tournament(fit, probe, n, m)
+    pop = [make_individual(np.array([float(i)]), fit[i]) for i in range(n)]
+    rows = iter(aspirants)
+    monkeypatch.setattr(selection, "selRandom", lambda inds, k: [inds[j] for j in next(rows)])
+    theirs = tools.selTournament(pop, n, tournsize=m)
+    assert [int(ind[0]) for ind in theirs] == ours.tolist()
+
+
+def test_tournament_selection_pressure():
+    n, m, k = 100, 4, 200000
+    fit = np.arange(n, dtype=float)
+    win = select_tournament(fit, np.random.default_rng(4), k, m)
+    p_best = 1 - (1 - 1 / n) ** m
+    assert abs((win == 0).mean() - p_best) < 5 * np.sqrt(p_best / k)
+    # the worst can only win a tournament of itself only
+    assert abs((win == n - 1).mean() - (1 / n) ** m) < 1e-4
+
+
+def test_hof_update_equals_deap_on_the_whole_population():
+    from deap import tools
+
+    from evolve.config import EvolveConfig
+
+    lay = layout("pid")
+    tb = build_toolbox(EvolveConfig(controller="pid", hof_size=5), lay)
+    rng = np.random.default_rng(5)
+    ours, ref = tb.hall_of_fame(), tools.HallOfFame(5, similar=np.array_equal)
+    pool = rng.uniform(lay.low, lay.high, (8, 3))
+    for _ in range(30):
+        g = pool[rng.integers(0, 8, 20)]                 # duplicates
+        f = np.round(rng.uniform(0, 1, 20), 1)           # ties
+        hof_update(ours, g, f)
+        ref.update([make_individual(a, b) for a, b in zip(g, f)])
+        ga, fa = hof_to_arrays(ours, 3)
+        gb, fb = hof_to_arrays(ref, 3)
+        assert np.array_equal(ga, gb) and np.array_equal(fa, fb)
+        back = hof_from_arrays(tb, ga, fa)
+        gc, fc = hof_to_arrays(back, 3)
+        assert np.array_equal(ga, gc) and np.array_equal(fa, fc)
+        assert [k.values for k in back.keys] == [k.values for k in ours.keys]
