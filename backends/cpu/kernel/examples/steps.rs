@@ -1,0 +1,74 @@
+//! A fixed amount of work for `valgrind --tool=callgrind` (instruction counts per step):
+//! `steps kernel N` runs N single-kernel steps of a paper-sized SNN; `steps eval N` evaluates
+//! 8 genomes (one lane group) for N closed-loop steps. bench/kernel.py takes the difference of
+//! two N to remove the fixed cost.
+
+use neuroblimp_kernel::episode::{evaluate_population, Episodes, Plant, Population};
+use neuroblimp_kernel::{Kernel, SnnParams};
+
+const EDGES: [f64; 9] = [-0.4, -0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3, 0.4];
+
+fn genome(seed: u64) -> Vec<f64> {
+    let mut s = seed;
+    (0..80)
+        .map(|k| {
+            s = neuroblimp_kernel::noise::mix64(s);
+            let u = (s >> 11) as f64 / 9_007_199_254_740_992.0;
+            match k {
+                50..=54 => 0.001 + u,
+                55..=59 | 65..=69 => u,
+                60..=64 | 70..=74 => 2.0 * u,
+                _ => 10.0 * u - 5.0,
+            }
+        })
+        .collect()
+}
+
+fn main() {
+    let what = std::env::args().nth(1).unwrap_or_else(|| "kernel".into());
+    let n: usize = std::env::args()
+        .nth(2)
+        .and_then(|a| a.parse().ok())
+        .unwrap_or(10_000);
+    if what == "kernel" {
+        let g = genome(1);
+        let p = SnnParams {
+            edges: &EDGES,
+            w_in: &g[..50],
+            theta: &g[50..55],
+            tau_v: &g[55..60],
+            alpha_v: &g[60..65],
+            tau_t: &g[65..70],
+            alpha_t: &g[70..75],
+            w_out: &g[75..80],
+            u_max: 3.3,
+        };
+        let mut k = Kernel::snn_f64(&p).unwrap();
+        let errors: Vec<f64> = (0..n).map(|t| ((t as f64) * 0.37).sin() * 0.5).collect();
+        let mut out = vec![0.0; n];
+        k.run(&errors, &mut out).unwrap();
+        println!("{}", out.iter().sum::<f64>());
+    } else {
+        let g: Vec<f64> = (0..8).flat_map(genome).collect();
+        let refs: Vec<f64> = (0..n).map(|k| ((k / 75) % 3) as f64).collect();
+        let ep = Episodes {
+            refs: &refs,
+            n_episodes: 1,
+            n_steps: n,
+            noise_std: 0.05,
+            seed: 1,
+        };
+        let plant = Plant {
+            d1: -2.0,
+            d2: 1.0,
+            n1: 0.01,
+            n2: 0.01,
+        };
+        let pop = Population::Snn {
+            edges: &EDGES,
+            h: 5,
+        };
+        let r = evaluate_population(&pop, &g, 3.3, plant, &ep, false).unwrap();
+        println!("{}", r.iter().sum::<f64>());
+    }
+}

@@ -1,0 +1,631 @@
+//! SPEC's closed-loop episode (section 5) for a whole population: the evaluator of evolution.
+//!
+//! ```text
+//! h_0 = h_{-1} = 0, u_{-1} = 0, controller reset;  for k in 0..T:
+//!     e_k = h_ref[k] - (h_k + n_k);  u_k = controller(e_k)
+//!     h_{k+1} = ((-d1) * h_k - d2 * h_{k-1}) + n1 * u_k + n2 * u_{k-1}
+//! RMSAE = sqrt(sum_k (h_ref[k] - h_k)^2 / T)
+//! ```
+//!
+//! The noise of an episode is computed once and shared by every individual (common random
+//! numbers). SNN individuals run in lane groups of `LANES`: structure-of-arrays state
+//! `[f64; LANES]` per neuron, so the compiler vectorizes the neuron, trace, readout, tanh and
+//! plant updates across individuals; every lane does exactly the reference's float64
+//! operations in the reference's order, so a lane's result does not depend on its neighbours,
+//! on the grouping or on the thread count. Groups are spread over cores with rayon (unless the
+//! process is a fork of the one that started the pool: then it runs on the calling thread).
+
+use crate::error::{invalid, KernelError, Result};
+use crate::kernel::pid::{Pid, PidState};
+use crate::kernel::{Ann, Snn, SnnParams};
+use crate::noise::episode_noise;
+use crate::tanh;
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicU32, Ordering};
+
+/// Individuals per lane group (8 float64 = one AVX-512 register, two AVX2 registers).
+pub const LANES: usize = 8;
+
+/// `h_{k+1} = -d1 h_k - d2 h_{k-1} + n1 u_k + n2 u_{k-1}` (`snnir.episode.LinearPlant`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Plant {
+    pub d1: f64,
+    pub d2: f64,
+    pub n1: f64,
+    pub n2: f64,
+}
+
+impl Plant {
+    #[inline(always)]
+    fn step(&self, h: f64, h_prev: f64, u: f64, u_prev: f64) -> f64 {
+        -self.d1 * h - self.d2 * h_prev + self.n1 * u + self.n2 * u_prev
+    }
+}
+
+/// What the genomes encode (layouts of `snnir/genome.py`).
+#[derive(Debug, Clone)]
+pub enum Population<'a> {
+    /// `edges` of the encoder, `h` hidden neurons.
+    Snn { edges: &'a [f64], h: usize },
+    /// Hidden widths (the paper: [3, 2]).
+    Ann { hidden: &'a [usize] },
+    /// The PID's step `dt`.
+    Pid { dt: f64 },
+}
+
+impl Population<'_> {
+    /// Number of genes per genome.
+    pub fn genome_size(&self) -> usize {
+        match self {
+            Population::Snn { edges, h } => h * (edges.len() + 1) + 6 * h,
+            Population::Ann { hidden } => {
+                let mut widths = vec![1];
+                widths.extend_from_slice(hidden);
+                widths.push(1);
+                widths.windows(2).map(|w| w[1] * w[0] + w[1]).sum()
+            }
+            Population::Pid { .. } => 3,
+        }
+    }
+}
+
+/// The episodes: `refs` is (R, T) row-major; noise `std * gaussian(seed, r, k)`.
+#[derive(Debug, Clone)]
+pub struct Episodes<'a> {
+    pub refs: &'a [f64],
+    pub n_episodes: usize,
+    pub n_steps: usize,
+    pub noise_std: f64,
+    pub seed: u64,
+}
+
+static POOL_OWNER: AtomicU32 = AtomicU32::new(0);
+
+/// Whether this process may use the rayon pool: false in a fork of the process that started
+/// it (the pool's threads do not survive `fork`, and waiting for them would deadlock).
+pub fn parallel_allowed() -> bool {
+    let me = std::process::id();
+    match POOL_OWNER.compare_exchange(0, me, Ordering::SeqCst, Ordering::SeqCst) {
+        Ok(_) => true,
+        Err(owner) => owner == me,
+    }
+}
+
+/// RMSAE of each genome on each episode: (N, R) row-major. `genomes` is (N, P) row-major.
+pub fn evaluate_population(
+    pop: &Population,
+    genomes: &[f64],
+    u_max: f64,
+    plant: Plant,
+    ep: &Episodes,
+    parallel: bool,
+) -> Result<Vec<f64>> {
+    let p = pop.genome_size();
+    if genomes.is_empty() || genomes.len() % p != 0 {
+        return invalid(format!(
+            "genomes: expected (N, {p}) for this layout, got {} numbers",
+            genomes.len()
+        ));
+    }
+    let n = genomes.len() / p;
+    let (r, t) = (ep.n_episodes, ep.n_steps);
+    if r == 0 || t == 0 || ep.refs.len() != r * t {
+        return invalid(format!(
+            "references must be (episodes, steps), got {} values for {r}x{t}",
+            ep.refs.len()
+        ));
+    }
+    if let Some(k) = ep.refs.iter().position(|v| !v.is_finite()) {
+        return invalid(format!("references must be finite (index {k})"));
+    }
+    if !(ep.noise_std.is_finite() && ep.noise_std >= 0.0) {
+        return invalid(format!(
+            "noise_std must be finite and >= 0, got {}",
+            ep.noise_std
+        ));
+    }
+    for (name, v) in [
+        ("d1", plant.d1),
+        ("d2", plant.d2),
+        ("n1", plant.n1),
+        ("n2", plant.n2),
+    ] {
+        if !v.is_finite() {
+            return invalid(format!("plant coefficient {name} must be finite, got {v}"));
+        }
+    }
+    let mut noise = vec![0.0; r * t];
+    for (e, row) in noise.chunks_mut(t).enumerate() {
+        episode_noise(ep.seed, e as u64, ep.noise_std, row);
+    }
+    let ctx = Ctx {
+        refs: ep.refs,
+        noise: &noise,
+        t,
+        r,
+        plant,
+    };
+    let mut out = vec![0.0; n * r];
+    let parallel = parallel && parallel_allowed();
+    match pop {
+        Population::Snn { edges, h } => {
+            let groups: Vec<&[f64]> = genomes.chunks(p * LANES).collect();
+            let lanes: Vec<LaneSnn> = groups
+                .iter()
+                .enumerate()
+                .map(|(g, chunk)| LaneSnn::new(edges, *h, chunk, u_max, g * LANES))
+                .collect::<Result<_>>()?;
+            let work = |(lane, out): (&LaneSnn, &mut [f64])| lane.run(&ctx, out);
+            if parallel {
+                lanes
+                    .par_iter()
+                    .zip(out.par_chunks_mut(r * LANES))
+                    .for_each(work);
+            } else {
+                lanes.iter().zip(out.chunks_mut(r * LANES)).for_each(work);
+            }
+        }
+        Population::Ann { hidden } => {
+            let nets: Vec<Ann<f64>> = genomes
+                .chunks(p)
+                .enumerate()
+                .map(|(i, g)| ann_from_genome(hidden, g, u_max).map_err(|e| at_genome(i, e)))
+                .collect::<Result<_>>()?;
+            let work = |(net, out): (&Ann<f64>, &mut [f64])| {
+                let mut net = net.clone();
+                scalar_episodes(&ctx, out, |e| net.step(e), || {});
+            };
+            if parallel {
+                nets.par_iter().zip(out.par_chunks_mut(r)).for_each(work);
+            } else {
+                nets.iter().zip(out.chunks_mut(r)).for_each(work);
+            }
+        }
+        Population::Pid { dt } => {
+            let pids: Vec<Pid<f64>> = genomes
+                .chunks(p)
+                .enumerate()
+                .map(|(i, g)| Pid::new(g[0], g[1], g[2], *dt, u_max).map_err(|e| at_genome(i, e)))
+                .collect::<Result<_>>()?;
+            let work = |(pid, out): (&Pid<f64>, &mut [f64])| {
+                let st = std::cell::Cell::new(PidState::default());
+                scalar_episodes(
+                    &ctx,
+                    out,
+                    |e| {
+                        let mut s = st.get();
+                        let u = pid.step(&mut s, e);
+                        st.set(s);
+                        u
+                    },
+                    || st.set(PidState::default()),
+                );
+            };
+            if parallel {
+                pids.par_iter().zip(out.par_chunks_mut(r)).for_each(work);
+            } else {
+                pids.iter().zip(out.chunks_mut(r)).for_each(work);
+            }
+        }
+    }
+    if let Some(k) = out.iter().position(|v| !v.is_finite()) {
+        return invalid(format!(
+            "the closed loop diverged (altitude not finite) for genome {}, episode {}",
+            k / r,
+            k % r
+        ));
+    }
+    Ok(out)
+}
+
+fn at_genome(i: usize, e: KernelError) -> KernelError {
+    KernelError::Invalid(format!("genome {i}: {e}"))
+}
+
+struct Ctx<'a> {
+    refs: &'a [f64],
+    noise: &'a [f64],
+    t: usize,
+    r: usize,
+    plant: Plant,
+}
+
+fn scalar_episodes(ctx: &Ctx, out: &mut [f64], mut step: impl FnMut(f64) -> f64, reset: impl Fn()) {
+    for e in 0..ctx.r {
+        reset();
+        let refs = &ctx.refs[e * ctx.t..(e + 1) * ctx.t];
+        let noise = &ctx.noise[e * ctx.t..(e + 1) * ctx.t];
+        let (mut h, mut h_prev, mut u_prev, mut sq) = (0.0, 0.0, 0.0, 0.0);
+        for k in 0..ctx.t {
+            let err = refs[k] - (h + noise[k]);
+            let u = step(err);
+            let d = refs[k] - h;
+            sq += d * d;
+            let hn = ctx.plant.step(h, h_prev, u, u_prev);
+            h_prev = h;
+            h = hn;
+            u_prev = u;
+        }
+        out[e] = (sq / ctx.t as f64).sqrt();
+    }
+}
+
+fn ann_from_genome(hidden: &[usize], g: &[f64], u_max: f64) -> Result<Ann<f64>> {
+    let mut widths = vec![1];
+    widths.extend_from_slice(hidden);
+    widths.push(1);
+    let mut layers = Vec::new();
+    let mut off = 0;
+    for w in widths.windows(2) {
+        let (n_in, m) = (w[0], w[1]);
+        let wm = &g[off..off + m * n_in];
+        let b = &g[off + m * n_in..off + m * n_in + m];
+        off += m * n_in + m;
+        layers.push((wm, m, n_in, b));
+    }
+    Ann::new(&layers, u_max)
+}
+
+/// One lane group of SNN individuals, parameters in structure-of-arrays form.
+struct LaneSnn {
+    edges: Vec<f64>,
+    h: usize,
+    /// Folded weights `alpha_v * W`, index `j * h + i`, one value per lane.
+    aw: Vec<[f64; LANES]>,
+    theta: Vec<[f64; LANES]>,
+    tau_v: Vec<[f64; LANES]>,
+    tau_t: Vec<[f64; LANES]>,
+    alpha_t: Vec<[f64; LANES]>,
+    w_out: Vec<[f64; LANES]>,
+    used: usize,
+    u_max: f64,
+}
+
+impl LaneSnn {
+    /// `chunk`: up to LANES genomes; missing lanes repeat the last genome (results dropped).
+    fn new(edges: &[f64], h: usize, chunk: &[f64], u_max: f64, first: usize) -> Result<Self> {
+        let n = edges.len() + 1;
+        let p = h * n + 6 * h;
+        let used = chunk.len() / p;
+        let z = [0.0; LANES];
+        let mut s = LaneSnn {
+            edges: edges.to_vec(),
+            h,
+            aw: vec![z; n * h],
+            theta: vec![z; h],
+            tau_v: vec![z; h],
+            tau_t: vec![z; h],
+            alpha_t: vec![z; h],
+            w_out: vec![z; h],
+            used,
+            u_max,
+        };
+        for l in 0..LANES {
+            let g = &chunk[l.min(used - 1) * p..(l.min(used - 1) + 1) * p];
+            let (w, rest) = g.split_at(h * n);
+            let f = |k: usize| &rest[k * h..(k + 1) * h];
+            let params = SnnParams {
+                edges,
+                w_in: w,
+                theta: f(0),
+                tau_v: f(1),
+                alpha_v: f(2),
+                tau_t: f(3),
+                alpha_t: f(4),
+                w_out: f(5),
+                u_max,
+            };
+            // Validate exactly as a single kernel would, with the genome's index.
+            Snn::<f64>::new(&params).map_err(|e| at_genome(first + l.min(used - 1), e))?;
+            for i in 0..h {
+                for j in 0..n {
+                    s.aw[j * h + i][l] = params.alpha_v[i] * w[i * n + j];
+                }
+                s.theta[i][l] = params.theta[i];
+                s.tau_v[i][l] = params.tau_v[i];
+                s.tau_t[i][l] = params.tau_t[i];
+                s.alpha_t[i][l] = params.alpha_t[i];
+                s.w_out[i][l] = params.w_out[i];
+            }
+        }
+        Ok(s)
+    }
+
+    fn run(&self, ctx: &Ctx, out: &mut [f64]) {
+        let mut v = vec![[0.0; LANES]; self.h];
+        let mut x = vec![[0.0; LANES]; self.h];
+        let mut rms = [0.0; LANES];
+        for e in 0..ctx.r {
+            let refs = &ctx.refs[e * ctx.t..(e + 1) * ctx.t];
+            let noise = &ctx.noise[e * ctx.t..(e + 1) * ctx.t];
+            let sq = run_lanes(self, ctx.plant, refs, noise, &mut v, &mut x);
+            for l in 0..LANES {
+                rms[l] = (sq[l] / ctx.t as f64).sqrt();
+            }
+            for l in 0..self.used {
+                out[l * ctx.r + e] = rms[l];
+            }
+        }
+    }
+}
+
+/// One episode of a lane group; returns the sums of squared errors. Dispatches to a build
+/// with AVX-512 or AVX2 where the CPU has it (the same operations, wider registers).
+fn run_lanes(
+    s: &LaneSnn,
+    plant: Plant,
+    refs: &[f64],
+    noise: &[f64],
+    v: &mut [[f64; LANES]],
+    x: &mut [[f64; LANES]],
+) -> [f64; LANES] {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512F (checked above), the only requirement of this build.
+            return unsafe { lanes_avx512(s, plant, refs, noise, v, x) };
+        }
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked above).
+            return unsafe { lanes_avx2(s, plant, refs, noise, v, x) };
+        }
+    }
+    lanes_generic(s, plant, refs, noise, v, x)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn lanes_avx512(
+    s: &LaneSnn,
+    plant: Plant,
+    refs: &[f64],
+    noise: &[f64],
+    v: &mut [[f64; LANES]],
+    x: &mut [[f64; LANES]],
+) -> [f64; LANES] {
+    lanes_generic(s, plant, refs, noise, v, x)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn lanes_avx2(
+    s: &LaneSnn,
+    plant: Plant,
+    refs: &[f64],
+    noise: &[f64],
+    v: &mut [[f64; LANES]],
+    x: &mut [[f64; LANES]],
+) -> [f64; LANES] {
+    lanes_generic(s, plant, refs, noise, v, x)
+}
+
+/// All ones where `c`, else zero: a lane mask the compiler keeps in vector registers.
+#[inline(always)]
+fn mask(c: bool) -> u64 {
+    (c as u64).wrapping_neg()
+}
+
+/// `a` where the mask is set, else `b`, as bit operations (vectorizes, unlike a branch).
+#[inline(always)]
+fn select(m: u64, a: f64, b: f64) -> f64 {
+    f64::from_bits((a.to_bits() & m) | (b.to_bits() & !m))
+}
+
+#[inline(always)]
+fn lanes_generic(
+    s: &LaneSnn,
+    plant: Plant,
+    refs: &[f64],
+    noise: &[f64],
+    v: &mut [[f64; LANES]],
+    x: &mut [[f64; LANES]],
+) -> [f64; LANES] {
+    let h = s.h;
+    v.fill([0.0; LANES]);
+    x.fill([0.0; LANES]);
+    let mut hh = [0.0; LANES];
+    let mut hp = [0.0; LANES];
+    let mut up = [0.0; LANES];
+    let mut sq = [0.0; LANES];
+    let mut inp = vec![[0.0; LANES]; h];
+    let nd1 = -plant.d1;
+    let (col0, cols) = s.aw.split_at(h);
+    for (&r, &nk) in refs.iter().zip(noise) {
+        let mut e = [0.0; LANES];
+        for l in 0..LANES {
+            e[l] = r - (hh[l] + nk);
+        }
+        // Encoder and column gather in one pass: edges ascend, so the last edge b_m <= e
+        // selects column m + 1, which is column #{m : b_m <= e} (SPEC section 1).
+        inp.copy_from_slice(col0);
+        for (&b, col) in s.edges.iter().zip(cols.chunks_exact(h)) {
+            let mut m = [0u64; LANES];
+            for l in 0..LANES {
+                m[l] = mask(b <= e[l]);
+            }
+            for (dst, c) in inp.iter_mut().zip(col) {
+                for l in 0..LANES {
+                    dst[l] = select(m[l], c[l], dst[l]);
+                }
+            }
+        }
+        let mut acc = [0.0; LANES];
+        let params = s
+            .tau_v
+            .iter()
+            .zip(&s.theta)
+            .zip(&s.tau_t)
+            .zip(&s.alpha_t)
+            .zip(&s.w_out);
+        for (i, (((((tv, th), tt), at), wo), (vi, (xi, ii)))) in params
+            .zip(v.iter_mut().zip(x.iter_mut().zip(&inp)))
+            .enumerate()
+        {
+            for l in 0..LANES {
+                let vv = tv[l] * vi[l] + ii[l];
+                let z = mask(vv >= th[l]);
+                vi[l] = select(z, 0.0, vv);
+                // tau_t * X + alpha_t * z, with alpha_t * 0 = +0.0 as in the reference.
+                xi[l] = tt[l] * xi[l] + select(z, at[l], 0.0);
+                let p = wo[l] * xi[l];
+                acc[l] = if i == 0 { p } else { acc[l] + p };
+            }
+        }
+        let mut u = [0.0; LANES];
+        for l in 0..LANES {
+            u[l] = s.u_max * tanh::tanh(acc[l]);
+        }
+        for l in 0..LANES {
+            let d = r - hh[l];
+            sq[l] += d * d;
+            let hn = nd1 * hh[l] - plant.d2 * hp[l] + plant.n1 * u[l] + plant.n2 * up[l];
+            hp[l] = hh[l];
+            hh[l] = hn;
+            up[l] = u[l];
+        }
+    }
+    sq
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kernel::Kernel;
+
+    const EDGES: [f64; 9] = [-0.4, -0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3, 0.4];
+
+    fn genomes(n: usize) -> Vec<f64> {
+        let mut s = 12345u64;
+        let mut out = Vec::new();
+        for _ in 0..n {
+            for k in 0..80 {
+                s = crate::noise::mix64(s);
+                let u = (s >> 11) as f64 / 9_007_199_254_740_992.0;
+                out.push(match k {
+                    0..=49 => u * 10.0 - 5.0,
+                    50..=54 => 0.001 + u,
+                    55..=59 | 65..=69 => u,
+                    60..=64 | 70..=74 => 2.0 * u,
+                    _ => u * 10.0 - 5.0,
+                });
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn lanes_equal_single_kernels() {
+        let g = genomes(11);
+        let refs: Vec<f64> = (0..300).map(|k| 1.0 + ((k / 50) as f64) * 0.3).collect();
+        let plant = Plant {
+            d1: -2.0,
+            d2: 1.0,
+            n1: 0.01,
+            n2: 0.01,
+        };
+        let ep = Episodes {
+            refs: &refs,
+            n_episodes: 2,
+            n_steps: 150,
+            noise_std: 0.02,
+            seed: 3,
+        };
+        let pop = Population::Snn {
+            edges: &EDGES,
+            h: 5,
+        };
+        let got = evaluate_population(&pop, &g, 3.3, plant, &ep, false).unwrap();
+        let par = evaluate_population(&pop, &g, 3.3, plant, &ep, true).unwrap();
+        assert_eq!(got, par);
+        for (i, gi) in g.chunks(80).enumerate() {
+            let p = SnnParams {
+                edges: &EDGES,
+                w_in: &gi[..50],
+                theta: &gi[50..55],
+                tau_v: &gi[55..60],
+                alpha_v: &gi[60..65],
+                tau_t: &gi[65..70],
+                alpha_t: &gi[70..75],
+                w_out: &gi[75..80],
+                u_max: 3.3,
+            };
+            let mut k = Kernel::snn_f64(&p).unwrap();
+            let ctx_noise: Vec<f64> = (0..2)
+                .flat_map(|e| {
+                    let mut o = vec![0.0; 150];
+                    episode_noise(3, e, 0.02, &mut o);
+                    o
+                })
+                .collect();
+            let ctx = Ctx {
+                refs: &refs,
+                noise: &ctx_noise,
+                t: 150,
+                r: 2,
+                plant,
+            };
+            let mut out = [0.0; 2];
+            let kc = std::cell::RefCell::new(&mut k);
+            scalar_episodes(
+                &ctx,
+                &mut out,
+                |e| kc.borrow_mut().step_unchecked(e),
+                || kc.borrow_mut().reset(),
+            );
+            for e in 0..2 {
+                assert!(
+                    (out[e] - got[i * 2 + e]).abs() < 1e-12,
+                    "{i} {e}: {} {}",
+                    out[e],
+                    got[i * 2 + e]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn bad_genome_names_its_index() {
+        let mut g = genomes(3);
+        g[80 + 50] = -1.0; // theta of genome 1
+        let refs = [1.0; 10];
+        let ep = Episodes {
+            refs: &refs,
+            n_episodes: 1,
+            n_steps: 10,
+            noise_std: 0.0,
+            seed: 0,
+        };
+        let plant = Plant {
+            d1: -2.0,
+            d2: 1.0,
+            n1: 0.01,
+            n2: 0.01,
+        };
+        let err = evaluate_population(
+            &Population::Snn {
+                edges: &EDGES,
+                h: 5,
+            },
+            &g,
+            3.3,
+            plant,
+            &ep,
+            false,
+        )
+        .unwrap_err();
+        assert!(err.to_string().starts_with("genome 1: theta[0]"), "{err}");
+        let err = evaluate_population(
+            &Population::Snn {
+                edges: &EDGES,
+                h: 5,
+            },
+            &g[..79],
+            3.3,
+            plant,
+            &ep,
+            false,
+        )
+        .unwrap_err();
+        assert!(err.to_string().contains("expected (N, 80)"), "{err}");
+    }
+}

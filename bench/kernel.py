@@ -1,0 +1,132 @@
+"""CPU kernel benchmarks (figures in BENCHMARKS.md, "CPU kernel"), measured side by side:
+
+1. closed-loop evaluation throughput, network steps per second, of the paper's SNN
+   (100 genomes x one 750-step episode, plant and noise included): Rust evaluator
+   (`backends.cpu.evaluate_population`), numpy reference (`snnir.episode`), and the authors'
+   per-individual PyTorch loop (`bench/torch_baseline.py`, when torch is installed);
+2. one `Kernel.step` call from Python; 3. the native step inside `Kernel.run`;
+4. instructions per step from `valgrind --tool=callgrind` (repeatable), when valgrind exists.
+
+    .venv/bin/python bench/kernel.py [--json OUT.json] [--repeats 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+
+def best_of(fn, repeats: int) -> float:
+    best = float("inf")
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def evaluator(repeats: int) -> dict:
+    import backends.cpu as cpu
+    from snnir import episode
+    from snnir.genome import random_genomes, snn_layout
+
+    plant = episode.LinearPlant(-1.942617, 0.943260, -0.014989, 0.020243, 0.2)
+    refs = episode.training_references(0)
+    g = random_genomes(snn_layout(), 100, np.random.default_rng(0))
+    n = g.shape[0] * refs.shape[1]
+    out: dict = {"genomes": 100, "steps": refs.shape[1], "noise_std": 0.1}
+    for name, par in (("rust_all_cores", True), ("rust_one_thread", False)):
+        dt = best_of(lambda par=par: cpu.evaluate_population("snn", g, plant, refs, 0.1, 0,
+                                                             parallel=par), repeats)
+        out[name] = {"seconds": dt, "steps_per_s": n / dt}
+    dt = best_of(lambda: episode.evaluate_population("snn", g, plant, refs, 0.1, 0), 3)
+    out["numpy_reference"] = {"seconds": dt, "steps_per_s": n / dt}
+    try:
+        sys.path.insert(0, str(ROOT / "bench"))
+        import torch_baseline
+
+        t = torch_baseline.steps_per_second(individuals=3, steps=750)
+        out["torch_per_individual"] = {"steps_per_s": t["steps_per_s"],
+                                       "us_per_step": t["us_per_step"]}
+    except ImportError as exc:
+        out["torch_per_individual"] = {"skipped": f"torch not installed ({exc.name})"}
+    out["speedup_vs_numpy"] = out["rust_all_cores"]["steps_per_s"] / \
+        out["numpy_reference"]["steps_per_s"]
+    return out
+
+
+def kernel_steps() -> dict:
+    import backends.cpu as cpu
+    import snnir
+
+    net = snnir.load(ROOT / "examples" / "snn.json")
+    out = {}
+    for mode in ("f64", "f32", "fixed"):
+        k = cpu.compile(net, mode)
+        step = k.step
+        n = 200_000
+        es = np.random.default_rng(0).normal(0, 0.4, n).tolist()
+        t = time.perf_counter()
+        for e in es:
+            step(e)
+        py = (time.perf_counter() - t) / n
+        big = np.random.default_rng(1).normal(0, 0.4, 2_000_000)
+        k.reset()
+        native = best_of(lambda k=k, big=big: k.run(big), 5) / big.size
+        out[mode] = {"python_step_us": py * 1e6, "native_step_ns": native * 1e9}
+    return out
+
+
+def callgrind() -> dict:
+    if shutil.which("valgrind") is None:
+        return {"skipped": "valgrind not installed (apt-get install valgrind)"}
+    subprocess.run(["cargo", "build", "--release", "--example", "steps", "-p",
+                    "neuroblimp-kernel"], cwd=ROOT, check=True, capture_output=True)
+    exe = ROOT / "target" / "release" / "examples" / "steps"
+    out = {}
+    for what, (n1, n2), per in (("kernel", (10_000, 20_000), 1), ("eval", (2_000, 4_000), 8)):
+        counts = []
+        for n in (n1, n2):
+            with tempfile.TemporaryDirectory() as d:
+                r = subprocess.run(["valgrind", "--tool=callgrind",
+                                    f"--callgrind-out-file={d}/cg.out", str(exe), what, str(n)],
+                                   capture_output=True, text=True, check=True)
+                m = re.search(r"Collected : (\d+)", r.stderr)
+                counts.append(int(m.group(1)))
+        key = "single_kernel_step" if what == "kernel" else "evaluator_network_step"
+        out[key] = (counts[1] - counts[0]) / (n2 - n1) / per
+    out["note"] = "instructions per step, difference of two run lengths (fixed cost removed)"
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--json", help="write the figures to this file")
+    ap.add_argument("--repeats", type=int, default=20)
+    ap.add_argument("--no-callgrind", action="store_true")
+    args = ap.parse_args()
+    res = {"cpus": os.cpu_count(), "evaluator": evaluator(args.repeats),
+           "kernel": kernel_steps()}
+    if not args.no_callgrind:
+        res["callgrind"] = callgrind()
+    text = json.dumps(res, indent=2)
+    print(text)
+    if args.json:
+        Path(args.json).write_text(text + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,119 @@
+"""`backends.cpu.evaluate_population` against `snnir.episode.evaluate_population` (1e-9),
+SPEC's noise ported to Rust, thread-count determinism and the fork guard."""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from snnir import episode, noise
+from snnir.genome import layout, random_genomes
+
+cpu = pytest.importorskip("backends.cpu")
+if not cpu.AVAILABLE:  # pragma: no cover
+    pytest.skip("the CPU extension is not built (make native)", allow_module_level=True)
+from backends.cpu import _native  # noqa: E402
+
+PLANT = episode.LinearPlant(-1.942617, 0.943260, -0.014989, 0.020243, 0.2)
+
+
+def close(a: np.ndarray, b: np.ndarray) -> None:
+    """Equal to 1e-9 (relative for diverged, very large RMSAEs)."""
+    assert np.all(np.abs(a - b) <= 1e-9 * np.maximum(1.0, np.abs(b))), np.max(np.abs(a - b))
+
+
+@pytest.mark.parametrize("kind,n", [("snn", 37), ("ann", 20), ("pid", 20)])
+def test_equals_reference_evaluator(kind: str, n: int) -> None:
+    rng = np.random.default_rng(len(kind) + n)
+    g = random_genomes(layout(kind), n, rng)
+    g[0] = layout(kind).high   # domain corners
+    g[1] = layout(kind).low + (layout(kind).low == 0.001) * 0
+    refs = episode.training_references(3, n_episodes=2)
+    want = episode.evaluate_population(kind, g, PLANT, refs, 0.05, 11, per_episode=True)
+    got = cpu.evaluate_population(kind, g, PLANT, refs, 0.05, 11, per_episode=True)
+    assert got.shape == (n, 2)
+    close(got, want)
+    close(cpu.evaluate_population(kind, g, PLANT, refs, 0.05, 11), want.mean(axis=1))
+
+
+def test_no_noise_and_one_episode() -> None:
+    g = random_genomes(layout("snn"), 9, np.random.default_rng(5))
+    refs = episode.waypoint_references(hold_s=20.0)
+    close(cpu.evaluate_population("snn", g, PLANT, refs[0], 0.0, 0),
+          episode.evaluate_population("snn", g, PLANT, refs[0], 0.0, 0))
+
+
+def test_noise_port_equals_numpy() -> None:
+    for seed, ep in [(0, 0), (7, 3), (2**64 - 1, 12)]:
+        a = _native.gaussian(seed, ep, 5000)
+        b = noise.gaussian(seed, ep, np.arange(5000))
+        np.testing.assert_allclose(a, b, rtol=1e-14, atol=1e-14)
+
+
+def test_fast_tanh_within_1e15() -> None:
+    x = np.concatenate([np.linspace(-30, 30, 200_001), 2.0 ** np.arange(-60, 5)])
+    np.testing.assert_allclose(_native.fast_tanh(x), np.tanh(x), rtol=1e-15, atol=1e-15)
+
+
+def test_bad_input() -> None:
+    g = random_genomes(layout("snn"), 3, np.random.default_rng(0))
+    refs = episode.training_references(0)
+    with pytest.raises(ValueError, match="80 numbers, got 79"):
+        cpu.evaluate_population("snn", g[:, :79], PLANT, refs, 0.0, 0)
+    bad = g.copy()
+    bad[2, 50] = 0.0
+    with pytest.raises(ValueError, match="genome 2: theta"):
+        cpu.evaluate_population("snn", bad, PLANT, refs, 0.0, 0)
+    with pytest.raises(ValueError, match="finite"):
+        cpu.evaluate_population("snn", g, PLANT, refs * np.nan, 0.0, 0)
+    with pytest.raises(ValueError, match="unknown kind"):
+        cpu.evaluate_population("cnn", g, PLANT, refs, 0.0, 0)
+    with pytest.raises(ValueError, match="dt"):
+        cpu.evaluate_population("snn", g, PLANT, refs, 0.0, 0, dt=0.1)
+    with pytest.raises(ValueError, match="noise_std"):
+        cpu.evaluate_population("snn", g, PLANT, refs, -1.0, 0)
+
+
+SCRIPT = """
+import numpy as np, sys
+import backends.cpu as cpu
+from snnir import episode
+from snnir.genome import layout, random_genomes
+g = random_genomes(layout("snn"), 45, np.random.default_rng(1))
+r = cpu.evaluate_population("snn", g, episode.LinearPlant(-2.0, 1.0, 0.01, 0.01),
+                            episode.training_references(2, n_episodes=2), 0.1, 5, per_episode=True)
+sys.stdout.write(r.tobytes().hex())
+"""
+
+
+def test_deterministic_whatever_the_thread_count() -> None:
+    outs = set()
+    for threads in ("1", "2", "3"):
+        env = {**os.environ, "RAYON_NUM_THREADS": threads}
+        out = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True,
+                             text=True, check=True, timeout=60)
+        outs.add(out.stdout)
+    assert len(outs) == 1
+
+
+def _child(q: multiprocessing.Queue) -> None:
+    g = random_genomes(layout("snn"), 20, np.random.default_rng(0))
+    q.put(cpu.evaluate_population("snn", g, PLANT, episode.training_references(0), 0.0, 0))
+
+
+def test_forked_child_does_not_deadlock() -> None:
+    g = random_genomes(layout("snn"), 20, np.random.default_rng(0))
+    want = cpu.evaluate_population("snn", g, PLANT, episode.training_references(0), 0.0, 0)
+    ctx = multiprocessing.get_context("fork")
+    q = ctx.Queue()
+    p = ctx.Process(target=_child, args=(q,))
+    p.start()
+    got = q.get(timeout=30)
+    p.join(timeout=30)
+    assert p.exitcode == 0
+    np.testing.assert_array_equal(got, want)
