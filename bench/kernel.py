@@ -15,11 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
-import shutil
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -91,25 +87,13 @@ def kernel_steps() -> dict:
 
 
 def callgrind() -> dict:
-    if shutil.which("valgrind") is None:
-        return {"skipped": "valgrind not installed (apt-get install valgrind)"}
-    subprocess.run(["cargo", "build", "--release", "--example", "steps", "-p",
-                    "neuroblimp-kernel"], cwd=ROOT, check=True, capture_output=True)
-    exe = ROOT / "target" / "release" / "examples" / "steps"
-    out = {}
-    for what, (n1, n2), per in (("kernel", (10_000, 20_000), 1), ("eval", (2_000, 4_000), 8)):
-        counts = []
-        for n in (n1, n2):
-            with tempfile.TemporaryDirectory() as d:
-                r = subprocess.run(["valgrind", "--tool=callgrind",
-                                    f"--callgrind-out-file={d}/cg.out", str(exe), what, str(n)],
-                                   capture_output=True, text=True, check=True)
-                m = re.search(r"Collected : (\d+)", r.stderr)
-                counts.append(int(m.group(1)))
-        key = "single_kernel_step" if what == "kernel" else "evaluator_network_step"
-        out[key] = (counts[1] - counts[0]) / (n2 - n1) / per
-    out["note"] = "instructions per step, difference of two run lengths (fixed cost removed)"
-    return out
+    from neuroblimp.callgrind import kernel_instructions_per_step
+
+    res = kernel_instructions_per_step()
+    if res is None:
+        return {"skipped": "valgrind or cargo not installed (apt-get install valgrind)"}
+    return {"single_kernel_step": res["instructions_per_step"],
+            "evaluator_network_step": res["evaluator_network_step"], "note": res["note"]}
 
 
 def main() -> None:

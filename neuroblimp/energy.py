@@ -109,12 +109,15 @@ def cmos(counters: dict[str, float], name: str, *, fixed: bool = False) -> Energ
     )
 
 
-def pi_share(loop_seconds_per_step: float, period_s: float = 0.2) -> EnergyEstimate:
-    """The control loop's share of the Pi Zero's power: its busy time at (load - idle) watts."""
+def pi_share(loop_seconds_per_step: float, period_s: float = 0.2,
+             measured_on: str = "this machine") -> EnergyEstimate:
+    """The control loop's share of the Pi Zero's power: its busy time at (load - idle) watts.
+
+    The busy time should be measured on the Pi; measured elsewhere, the estimate says so."""
     extra_w = PI_ZERO["load_w"] - PI_ZERO["idle_w"]
     j = loop_seconds_per_step * extra_w
     return EnergyEstimate(
         "control loop on the Pi Zero W", j, {"busy_time": j}, {},
-        (f"busy {loop_seconds_per_step * 1e6:.1f} us per {period_s:.1f} s step at "
-         f"{extra_w:.1f} W above idle (0.6 W idle, 1 W loaded)",),
+        (f"busy {loop_seconds_per_step * 1e6:.1f} us per {period_s:.1f} s step (measured on "
+         f"{measured_on}) at {extra_w:.1f} W above idle (0.6 W idle, 1 W loaded)",),
     )

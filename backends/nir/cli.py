@@ -1,0 +1,35 @@
+"""`neuroblimp ir from-nir`: a NIR graph (HDF5) back to an snnir network."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register_ir(irs: argparse._SubParsersAction) -> None:
+    p = irs.add_parser("from-nir", help="convert a NIR graph (HDF5) into an snnir network",
+                       description="Read a NIR graph written by `neuroblimp compile --target "
+                       "nir` (or one of the same shape) and write it as snnir JSON. The mapping "
+                       "is in snnir/SPEC.md, section NIR mapping.")
+    p.add_argument("nir_file", metavar="NET.nir", help="NIR file (nir.write HDF5)")
+    p.add_argument("-o", "--output", required=True, help="network file to write (snnir JSON)")
+    p.add_argument("--dt", type=float, default=None,
+                   help="control period [s], for a graph without dt in its metadata")
+    p.add_argument("--u-max", type=float, default=None,
+                   help="output limit [V], for a graph without u_max in its metadata")
+    p.add_argument("--json", action="store_true", help="print a summary as JSON")
+    p.set_defaults(func=cmd_from_nir)
+
+
+def cmd_from_nir(args: argparse.Namespace) -> int:
+    import snnir
+    from backends.nir import read
+    from neuroblimp.cli import print_json
+
+    net = read(args.nir_file, dt=args.dt, u_max=args.u_max)
+    snnir.save(net, args.output, converted_from=args.nir_file)
+    if args.json:
+        print_json({"input": args.nir_file, "output": args.output, "kind": net.kind,
+                    "sizes": net.sizes})
+    else:
+        print(f"wrote {args.output} ({net.kind}, from {args.nir_file})")
+    return 0

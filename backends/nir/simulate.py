@@ -1,0 +1,147 @@
+r"""A discrete-time simulator of NIR graphs, written from NIR's own node definitions.
+
+Each node is read as the forward-Euler step of its ODE over one step `dt` (snnir/SPEC.md, NIR
+mapping), every edge is an identity with no delay, and a node with several incoming edges sums
+them. Nodes run in topological order, so an input of step t reaches the output of step t:
+
+    Input      y = e
+    Linear     y = W x                 Affine  y = W x + b          Scale  y = s * x
+    Threshold  y = [x > threshold]     (Heaviside, strict, as NIR defines it)
+    LI         v += dt/tau * ((v_leak - v) + r x);  y = v
+    LIF        v += dt/tau * ((v_leak - v) + r x);  z = [v > v_threshold];  v = v_reset where z;
+               y = z
+    Output     y = x
+
+Two things NIR 1.0.8 cannot state travel as metadata and are applied here too: an Affine node
+with `metadata["neuroblimp_activation"] == "tanh"` is followed by tanh, and the graph's
+`output_nonlinearity` (`u_max * tanh(y)` for an SNN, `clip(y, +-u_max)` for an ANN) gives u.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from neuroblimp.errors import UserError
+
+#: NIR node types this simulator steps.
+SUPPORTED: frozenset[str] = frozenset(
+    {"Input", "Output", "Linear", "Affine", "Scale", "Threshold", "LI", "LIF"})
+
+
+def _order(graph: Any) -> list[str]:
+    """Kahn's topological order of the graph's nodes (a cycle is an error)."""
+    indeg = dict.fromkeys(graph.nodes, 0)
+    succ: dict[str, list[str]] = {k: [] for k in graph.nodes}
+    for a, b in graph.edges:
+        succ[a].append(b)
+        indeg[b] += 1
+    ready = [k for k, d in indeg.items() if d == 0]
+    out: list[str] = []
+    while ready:
+        k = ready.pop(0)
+        out.append(k)
+        for b in succ[k]:
+            indeg[b] -= 1
+            if indeg[b] == 0:
+                ready.append(b)
+    if len(out) != len(indeg):
+        raise UserError("the NIR graph has a cycle; this simulator steps feed-forward graphs")
+    return out
+
+
+class NIRSimulator:
+    """Steps one NIR graph over errors e, one step of `dt` seconds each (controller protocol)."""
+
+    backend = "nir"
+    latency = 0
+
+    def __init__(self, graph: Any, *, dt: float | None = None) -> None:
+        meta = dict(getattr(graph, "metadata", None) or {})
+        self.graph = graph
+        self.dt = float(np.asarray(meta["dt"])) if dt is None else float(dt)
+        bad = sorted({type(n).__name__ for n in graph.nodes.values()} - SUPPORTED)
+        if bad:
+            raise UserError(f"this NIR simulator does not step {', '.join(bad)} nodes")
+        self.order = _order(graph)
+        self.preds: dict[str, list[str]] = {k: [] for k in graph.nodes}
+        for a, b in graph.edges:
+            self.preds[b].append(a)
+        self.inputs = [k for k in self.order if type(graph.nodes[k]).__name__ == "Input"]
+        self.outputs = [k for k in self.order if type(graph.nodes[k]).__name__ == "Output"]
+        if len(self.inputs) != 1 or len(self.outputs) != 1:
+            raise UserError("expected a NIR graph with one Input and one Output")
+        nl = str(np.asarray(meta.get("output_nonlinearity", "")).astype(str))
+        self.u_max = float(np.asarray(meta.get("u_max", np.inf)))
+        self.readout = "tanh" if "tanh" in nl else "clip" if "clip" in nl else "identity"
+        self.reset()
+
+    def reset(self) -> None:
+        self.v: dict[str, np.ndarray] = {}
+        for k, n in self.graph.nodes.items():
+            if type(n).__name__ in ("LI", "LIF"):
+                self.v[k] = np.zeros(np.asarray(n.tau).shape)
+        self.last_spikes: np.ndarray | None = None
+
+    def _node(self, name: str, n: Any, x: np.ndarray) -> np.ndarray:
+        t = type(n).__name__
+        if t in ("Output", "Input"):
+            return x
+        if t == "Linear":
+            return np.asarray(n.weight, dtype=np.float64) @ x
+        if t == "Affine":
+            y = np.asarray(n.weight, dtype=np.float64) @ x + np.asarray(n.bias, dtype=np.float64)
+            act = (getattr(n, "metadata", None) or {}).get("neuroblimp_activation")
+            return np.tanh(y) if act is not None and str(np.asarray(act).astype(str)) == "tanh" \
+                else y
+        if t == "Scale":
+            return np.asarray(n.scale, dtype=np.float64) * x
+        if t == "Threshold":
+            return (x > np.asarray(n.threshold, dtype=np.float64)).astype(np.float64)
+        tau = np.asarray(n.tau, dtype=np.float64)
+        r = np.asarray(n.r, dtype=np.float64)
+        v = self.v[name]
+        v = v + self.dt / tau * ((np.asarray(n.v_leak, dtype=np.float64) - v) + r * x)
+        if t == "LI":
+            self.v[name] = v
+            return v
+        z = v > np.asarray(n.v_threshold, dtype=np.float64)
+        self.v[name] = np.where(z, np.asarray(n.v_reset, dtype=np.float64), v)
+        self.last_spikes = z.copy()
+        return z.astype(np.float64)
+
+    def step(self, error: float) -> float:
+        e = float(error)
+        if not np.isfinite(e):
+            raise ValueError(f"error must be finite, got {e!r}")
+        vals: dict[str, np.ndarray] = {}
+        for k in self.order:
+            n = self.graph.nodes[k]
+            if k == self.inputs[0]:
+                x = np.array([e])
+            else:
+                x = vals[self.preds[k][0]]
+                for p in self.preds[k][1:]:
+                    x = x + vals[p]
+            vals[k] = self._node(k, n, x)
+        y = float(vals[self.outputs[0]][0])
+        if self.readout == "tanh":
+            return self.u_max * float(np.tanh(y))
+        if self.readout == "clip":
+            return float(np.clip(y, -self.u_max, self.u_max))
+        return y
+
+    def run(self, errors: Any) -> np.ndarray:
+        return np.array([self.step(e) for e in np.asarray(errors, dtype=np.float64).ravel()])
+
+    def run_record(self, errors: Any) -> dict[str, np.ndarray]:
+        us, spikes = [], []
+        for e in np.asarray(errors, dtype=np.float64).ravel():
+            us.append(self.step(e))
+            if self.last_spikes is not None:
+                spikes.append(self.last_spikes)
+        out = {"u": np.array(us)}
+        if spikes:
+            out["spikes"] = np.array(spikes, dtype=bool)
+        return out
