@@ -1,4 +1,4 @@
-"""Commands of the `hardware` package."""
+"""Commands of the `hardware` package: fly, teleop, log plot, log compare, motors-off."""
 
 from __future__ import annotations
 
@@ -7,3 +7,96 @@ import argparse
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add this package's commands to the `neuroblimp` parser."""
+    from hardware import fly
+
+    p = sub.add_parser(
+        "fly", help="fly a controller on board (or --sim: hardware in the loop)",
+        description="The on-board loop at the network's rate (5 Hz): radar -> filter -> "
+        "controller -> actuator mapping -> motors and servo, with the safety supervisor, the "
+        "watchdog process, the command port on 127.0.0.1 and an append-only flight log. "
+        "Exit codes: 0 done/landed, 2 bad input, 4 stopped by command, 5 radar lost, "
+        "6 watchdog lost, 70 internal error, 128+N signal N (130 SIGINT, 143 SIGTERM).")
+    fly.add_arguments(p)
+    p.set_defaults(func=fly.run)
+
+    p = sub.add_parser(
+        "teleop", help="keyboard control of the motors over SSH (curses), logging for identify",
+        description="Drive u with the keyboard (Up/Down or k/j: +-0.1 V, PgUp/PgDn: +-0.5 V, "
+        "space or 0: zero, q: quit) at the loop rate, showing the radar altitude; logs "
+        "t,u,altitude,valid (the format `neuroblimp identify` reads).")
+    _teleop_args(p)
+    p.set_defaults(func=_cmd_teleop)
+
+    p = sub.add_parser("log", help="flight logs: plot, compare with motion capture",
+                       description="Work with flight logs written by `neuroblimp fly`.")
+    ls = p.add_subparsers(dest="log_command", metavar="SUBCOMMAND", required=True)
+    q = ls.add_parser("plot", help="the paper's Fig. 6 from a flight log",
+                      description="Altitude (radar, and true in simulation) against the "
+                      "set-point over time, with the motor command below.")
+    q.add_argument("log", metavar="FLIGHT.csv")
+    q.add_argument("-o", "--output", required=True, metavar="PNG")
+    q.add_argument("--mocap", metavar="OPTITRACK.csv", help="add motion-capture height")
+    q.add_argument("--axis", default="y", choices=("x", "y", "z"),
+                   help="up axis of the OptiTrack export (Motive default: y)")
+    q.add_argument("--offset", type=float, default=0.0,
+                   help="seconds added to the mocap time to align it with the flight log")
+    q.add_argument("--json", action="store_true")
+    q.set_defaults(func=_cmd_log_plot)
+    q = ls.add_parser("compare", help="radar altitude vs motion-capture height (RMSE)",
+                      description="Import an OptiTrack CSV export (time and height: a Motive "
+                      "export, or a plain CSV with columns time,height) beside a flight log "
+                      "and report the RMSE of the radar altitude against it.")
+    q.add_argument("log", metavar="FLIGHT.csv")
+    q.add_argument("mocap", metavar="OPTITRACK.csv")
+    q.add_argument("--axis", default="y", choices=("x", "y", "z"),
+                   help="up axis of a Motive export (default y)")
+    q.add_argument("--body", help="rigid body name in a Motive export (default: the first)")
+    q.add_argument("--offset", type=float, default=None,
+                   help="seconds added to the mocap time (default: --align)")
+    q.add_argument("--max-offset", type=float, default=30.0,
+                   help="search range of the automatic time alignment, s (30)")
+    q.add_argument("--height-offset", type=float, default=0.0,
+                   help="metres added to the mocap height (marker above the radar)")
+    q.add_argument("-o", "--output", metavar="CSV", help="write the aligned samples")
+    q.add_argument("--json", action="store_true")
+    q.set_defaults(func=_cmd_log_compare)
+
+    p = sub.add_parser("motors-off", help="zero the motors and centre the servo (ExecStopPost)",
+                       description="Set both motor PWMs to zero and the servo to neutral; "
+                       "through pigpiod with the pigpio factory (works after the loop died).")
+    p.add_argument("--config", metavar="blimp.toml")
+    p.add_argument("--factory", choices=("pigpio", "lgpio", "rpigpio", "native", "mock"))
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=fly.motors_off)
+
+
+def _teleop_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", metavar="blimp.toml")
+    p.add_argument("--log", required=True, metavar="FILE", help="CSV to create: t,u,altitude,valid")
+    p.add_argument("--force", action="store_true", help="overwrite an existing log")
+    p.add_argument("--dt", type=float, default=0.2, help="loop period, s (0.2)")
+    p.add_argument("--step", type=float, default=0.1, help="u change per key, V (0.1)")
+    p.add_argument("--radar", metavar="PORT")
+    p.add_argument("--outputs", default="gpio", metavar="gpio|record:PATH|none")
+    p.add_argument("--no-watchdog", action="store_true")
+    p.add_argument("--sim", action="store_true", help="simulated blimp and radar, mock pins")
+    p.add_argument("--sim-h0", type=float, default=1.0)
+    p.add_argument("--seed", type=int, default=0)
+
+
+def _cmd_teleop(args: argparse.Namespace) -> int:
+    from hardware.teleop import run
+
+    return run(args)
+
+
+def _cmd_log_plot(args: argparse.Namespace) -> int:
+    from hardware.analysis import cmd_plot
+
+    return cmd_plot(args)
+
+
+def _cmd_log_compare(args: argparse.Namespace) -> int:
+    from hardware.analysis import cmd_compare
+
+    return cmd_compare(args)

@@ -269,6 +269,18 @@ def _hidden_scale(w: np.ndarray, dv: int) -> tuple[int, int, np.ndarray]:
     if wmax == 0.0:
         return 0, VTH_MAX, np.zeros(w.shape, dtype=np.int64)
     mixed = bool(np.any(w > 0) and np.any(w < 0))
+    wexp, vth, m = _mantissas(w, wmax, dv, mixed)
+    if mixed and not (np.any(m > 0) and np.any(m < 0)):
+        # The weights of one sign are below the resolution and rounded to zero: the row is
+        # single-signed, and Lava's rules (sign mode from the integer weights) need the
+        # single-sign grid. Those weights stay zero on it.
+        wexp, vth, m = _mantissas(w, wmax, dv, False)
+        m = np.maximum(m, 0) if w.flat[np.argmax(np.abs(w))] > 0 else np.minimum(m, 0)
+    return wexp, vth, m
+
+
+def _mantissas(w: np.ndarray, wmax: float, dv: int, mixed: bool
+               ) -> tuple[int, int, np.ndarray]:
     m_top = 254 if mixed else 255
     # Headroom: the float bound max|w'| / (1 - tau_v) of v, in integer units
     # 64 * m_top * 2^e / (dv / 4096), must stay below 2^23 - 1.

@@ -68,9 +68,9 @@ def compile(net: Any, mode: str = "float", *, hardware: bool = False,  # noqa: A
 
     `hardware=True` builds for `Loihi2HwCfg`: it needs lava-loihi and raises a one-line
     `UserError` without it."""
-    from neuroblimp.errors import require
+    from backends.loihi_stub.lava_import import require_lava
 
-    require("lava", "lava")
+    require_lava()
     plan = lower(net, mode)
     if hardware:
         from backends.loihi_stub.graph import LOIHI_NOT_INSTALLED, lava_loihi_available

@@ -18,8 +18,9 @@ from typing import Any
 
 import numpy as np
 
+from backends.loihi_stub.lava_import import require_lava
 from backends.loihi_stub.plan import GraphPlan
-from neuroblimp.errors import UserError, require
+from neuroblimp.errors import UserError
 
 LOIHI_NOT_INSTALLED = (
     "Loihi 2 hardware needs Intel's lava-loihi extension (lava.magma.compiler.subcompilers.nc), "
@@ -38,7 +39,7 @@ def lava_loihi_available() -> bool:
 def run_config(mode: str, *, hardware: bool = False,
                exceptions: dict[Any, Any] | None = None) -> Any:
     """`Loihi2SimCfg` for the mode, or `Loihi2HwCfg` when `hardware` (needs lava-loihi)."""
-    require("lava", "lava")
+    require_lava()
     from lava.magma.core.run_configs import Loihi2HwCfg, Loihi2SimCfg
 
     tag = "floating_pt" if mode == "float" else "fixed_pt"
@@ -124,7 +125,7 @@ def build(plan: GraphPlan, n_hist: int, *, source: str = "ring",
     """Lava processes for `plan`. `source`: "ring" (a RingBuffer of `errors` (B, T)), "host"
     (the encoder's `e_host` Var, set between runs) or "plant" (a `BlimpPlant` closing the
     loop with `plant` (a LinearPlant), `references` (T,) and `noise` (T,))."""
-    require("lava", "lava")
+    require_lava()
     from lava.proc.dense.process import Dense
     from lava.proc.io.source import PySendModelFloat, RingBuffer
     from lava.proc.lif.process import LIF

@@ -26,7 +26,11 @@ def test_lava_rules() -> None:
 
 def test_lava_bit_accurate_lif_agrees_with_the_port() -> None:
     """Our compartment against the source of Lava's PyLifModelBitAcc.subthr_dynamics."""
-    models = pytest.importorskip("lava.proc.lif.models")
+    pytest.importorskip("lava")
+    from backends.loihi_stub.lava_import import require_lava
+
+    require_lava()  # Lava must be imported this way once another library fixed the mp method
+    import lava.proc.lif.models as models
 
     class Probe:  # the attributes subthr_dynamics reads, as AbstractPyLifModelFixed sets them
         ds_offset, dm_offset, decay_shift, decay_unity = 1, 0, 12, 4096

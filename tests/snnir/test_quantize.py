@@ -130,3 +130,22 @@ def test_quantization_error_of_u_is_small_for_the_example() -> None:
     e = np.random.default_rng(0).normal(0, 0.4, 5000)
     d = fixed.compile(net).run(e) - reference.compile(net).run(e)
     assert np.sqrt(np.mean(d**2)) < 0.01 and np.max(np.abs(d)) < 0.05
+
+
+def test_a_sign_below_the_resolution_makes_the_row_single_signed() -> None:
+    """Regression (found by hypothesis): one tiny positive weight in a row of large negative
+    ones rounds to zero; the row must then use the inhibitory grid, a fixpoint of Lava's rules."""
+    import numpy as np
+
+    import snnir
+    from snnir.quantize import determine_sign_mode, lava_dense_weights, quantize
+
+    g = np.full(80, -5.0)
+    g[9] = 0.015625  # one small positive weight in hidden row 0
+    g[50:55], g[55:60], g[60:65], g[65:70], g[70:75] = 0.001, 1.0, 1.0, 0.5, 1.0
+    g[75:80] = 1.0
+    q = quantize(snnir.from_genome("snn", g))
+    for grp in q.hidden:
+        m = np.asarray(grp.weights)
+        assert np.array_equal(lava_dense_weights(m), m)
+        assert determine_sign_mode(m) in ("inhibitory", "mixed")

@@ -1,0 +1,249 @@
+"""`neuroblimp fly`: assemble the loop from its parts (real or simulated) and run it.
+
+On board: Position2Go adapter + pipeline + filter, the controller, gpiozero outputs (pigpio),
+the watchdog process, the command port, the flight log, the monotonic clock. With `--sim`:
+the same loop, with the simulated blimp and radar (`hardware.sim`), mock pins and by default a
+virtual clock. Imports stay within numpy, pyserial and gpiozero (no scipy, no matplotlib).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from typing import Any
+
+from neuroblimp.errors import UserError
+
+PAPER_WAYPOINTS = "3,2,1,2.5,1.5"
+
+
+def parse_waypoints(text: str) -> tuple[float, ...]:
+    try:
+        vals = tuple(float(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise UserError(f"--waypoints must be comma-separated numbers, got {text!r}") from None
+    if not vals or not all(math.isfinite(v) for v in vals):
+        raise UserError(f"--waypoints must be comma-separated finite numbers, got {text!r}")
+    return vals
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--controller", required=True, metavar="NET.json",
+                   help="the network to fly (snnir JSON); its dt is the loop period")
+    p.add_argument("--config", metavar="blimp.toml",
+                   help="pins, limits, calibration, safety (default: the authors' wiring)")
+    p.add_argument("--log", required=True, metavar="FILE",
+                   help="flight log CSV to create (a folder: flight-<UTC time>.csv inside)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing log")
+    p.add_argument("--duration", type=float, help="seconds (default: the whole schedule)")
+    p.add_argument("--waypoints", default=PAPER_WAYPOINTS,
+                   help=f"set-points in metres (default: the paper's {PAPER_WAYPOINTS})")
+    p.add_argument("--hold", type=float, default=60.0, help="seconds per waypoint (60)")
+    p.add_argument("--backend", default="cpu", choices=("cpu", "reference"),
+                   help="cpu: the Rust kernel (falls back to reference when not built)")
+    p.add_argument("--radar", metavar="PORT", help="radar serial port (default: radar.port)")
+    p.add_argument("--outputs", default="gpio", metavar="gpio|record:PATH|none",
+                   help="actuator backend: gpio (default), record:PATH (gpio on mock pins plus "
+                   "a command record other processes can read), none")
+    p.add_argument("--port", type=int, metavar="N",
+                   help="command port on 127.0.0.1 (default loop.command_port; 0: any free; "
+                   "-1: off; --sim default: any free)")
+    p.add_argument("--no-watchdog", action="store_true",
+                   help="no watchdog process (bench tests only: never in flight)")
+    p.add_argument("--json", action="store_true", help="print the flight summary as JSON")
+    g = p.add_argument_group("simulation (--sim)")
+    g.add_argument("--sim", action="store_true",
+                   help="hardware in the loop: simulated blimp and radar frames, mock pins")
+    g.add_argument("--clock", choices=("virtual", "charged", "real"), default="virtual",
+                   help="--sim clock: virtual (deterministic, fast), charged (virtual plus the "
+                   "real compute time: deadline misses mean something), real (wall clock)")
+    g.add_argument("--plant", metavar="plant.json",
+                   help="the simulated blimp (default: the authors' 30 Hz model)")
+    g.add_argument("--sim-h0", type=float, default=1.0, help="initial altitude, m (1.0)")
+    g.add_argument("--sim-snr", type=float, default=10.0, help="floor SNR per sample, dB (10)")
+    g.add_argument("--sim-faults", default="", metavar="KIND:T0-T1,...",
+                   help="radar faults in time windows: drop (silence), noise (no floor), "
+                   "spike (wrong range), e.g. drop:20-24")
+    g.add_argument("--sim-fault-rate", type=float, default=0.0,
+                   help="random fault bursts per radar frame (0)")
+    g.add_argument("--seed", type=int, default=0, help="simulation seed (0)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from hardware.clock import MonotonicClock, VirtualClock
+    from hardware.command import CommandPort
+    from hardware.config import load_config
+    from hardware.controller import load_network, make_controller
+    from hardware.flightlog import FlightLog, default_log_path
+    from hardware.loop import FlightLoop, Schedule
+    from hardware.radar_input import RadarInput, build_pipeline, open_device
+    from hardware.watchdog import Watchdog, sd_notify
+
+    cfg = load_config(args.config)
+    if args.sim:
+        cfg = cfg.with_("pins", factory="mock")
+    net = load_network(args.controller)
+    if not 0.01 <= net.dt <= 5.0:
+        raise UserError(f"the network's dt ({net.dt:g} s) is not a loop period this runtime "
+                        "supports (0.01..5 s)")
+    waypoints = parse_waypoints(args.waypoints)
+    if not args.hold > 0:
+        raise UserError(f"--hold must be > 0, got {args.hold}")
+    lo, hi = cfg.safety.envelope
+    for w in waypoints:
+        if not lo <= w <= hi:
+            raise UserError(f"waypoint {w:g} m outside the safety envelope {lo:g}..{hi:g} m")
+    schedule = Schedule(waypoints, args.hold)
+    duration = schedule.duration if args.duration is None else args.duration
+    if not duration > 0 or not math.isfinite(duration):
+        raise UserError(f"--duration must be > 0, got {args.duration}")
+    if args.sim_fault_rate < 0 or args.sim_fault_rate >= 1:
+        raise UserError(f"--sim-fault-rate must be in [0, 1), got {args.sim_fault_rate}")
+    controller, backend, note = make_controller(net, args.backend)
+    if note:
+        print(f"neuroblimp: warning: {note}", file=sys.stderr)
+
+    log_path = default_log_path(args.log)
+    if log_path.exists() and not args.force:
+        raise UserError("flight log exists; logs are append-only, choose a new name or --force",
+                        where=str(log_path))
+    outputs_spec = args.outputs
+    if not (outputs_spec in ("gpio", "none") or outputs_spec.startswith("record:")):
+        raise UserError(f"--outputs must be gpio, record:PATH or none, got {outputs_spec!r}")
+
+    opened: list[Any] = []          # closed in reverse order whatever happens
+    try:
+        clock: Any
+        world = None
+        if args.sim:
+            clock = MonotonicClock() if args.clock == "real" else \
+                VirtualClock(charge_compute=args.clock == "charged")
+        else:
+            clock = MonotonicClock()
+        outputs = _outputs(cfg, outputs_spec)
+        opened.append(outputs)
+        if args.sim:
+            from blimp.model import load_plant
+            from hardware.sim import FaultPlan, SimOutputs, SimRadar, SimWorld, parse_faults
+            from radar.simulate import Scene
+
+            plant = load_plant(args.plant) if args.plant else None
+            world = SimWorld(clock, h0=args.sim_h0, plant=plant,
+                             actuator=cfg.actuator_config())
+            faults = FaultPlan(parse_faults(args.sim_faults), args.sim_fault_rate, args.seed)
+            source = SimRadar(world, clock, scene=Scene(snr_db=args.sim_snr), seed=args.seed,
+                              faults=faults)
+            pipeline, flt = build_pipeline(cfg, source.params, source.background())
+            outputs = SimOutputs(outputs, world)
+        else:
+            source = open_device(cfg, args.radar)
+            pipeline, flt = build_pipeline(cfg, source.params)
+        radar = RadarInput(source, pipeline, flt, clock, stale_timeout=cfg.safety.stale_timeout)
+        opened.append(radar)
+
+        port_no = args.port if args.port is not None else (0 if args.sim else
+                                                            cfg.loop.command_port)
+        port = CommandPort(port_no) if port_no >= 0 else None
+        if port is not None:
+            opened.append(port)
+
+        meta = {"controller": str(args.controller), "kind": net.kind, "backend": backend,
+                "sim": bool(args.sim), "clock": args.clock if args.sim else "monotonic",
+                "config": cfg.source, "waypoints": list(waypoints), "hold_s": args.hold,
+                "duration_s": duration}
+        if args.sim:
+            meta.update(seed=args.seed, sim_h0=args.sim_h0, sim_faults=args.sim_faults,
+                        sim_fault_rate=args.sim_fault_rate)
+        log = FlightLog(log_path, meta=meta, fsync_interval=cfg.loop.fsync_interval,
+                        overwrite=args.force)
+        opened.append(log)
+        if note:
+            log.event(0.0, note)
+        if port is not None:
+            log.event(0.0, f"command port {port.host}:{port.port}")
+            print(f"neuroblimp: command port {port.host}:{port.port}", file=sys.stderr)
+
+        watchdog = None
+        if cfg.watchdog.enabled and not args.no_watchdog:
+            wd_spec = _watchdog_spec(cfg, outputs_spec, args.sim)
+            if wd_spec == "none" and not args.sim:
+                log.event(0.0, f"warning: pin factory {cfg.pins.factory!r}: the watchdog can "
+                          "kill a frozen loop but cannot zero the outputs (use pigpio)")
+            watchdog = Watchdog(outputs=wd_spec, timeout=cfg.watchdog.timeout,
+                                config=args.config, log=str(log_path),
+                                start_timeout=cfg.watchdog.start_timeout)
+            log.event(0.0, f"watchdog pid {watchdog.pid}, timeout {cfg.watchdog.timeout:g} s, "
+                      f"outputs {wd_spec}")
+        loop = FlightLoop(cfg=cfg, controller=controller, dt=net.dt, clock=clock, radar=radar,
+                          outputs=outputs, log=log, schedule=schedule, duration=duration,
+                          world=world, port=port, watchdog=watchdog, meta={"backend": backend},
+                          notify=sd_notify)
+        opened.remove(log)
+        if port is not None:
+            opened.remove(port)
+        opened.remove(radar)
+        result = loop.run()
+    finally:
+        for obj in reversed(opened):
+            try:
+                obj.close()
+            except Exception:  # noqa: BLE001,S110 - the cause is already on its way
+                pass
+    if args.json:
+        from neuroblimp.cli import print_json
+
+        print_json({"log": str(log_path), **result.summary})
+    else:
+        s = result.summary
+        print(f"neuroblimp: {result.reason} (exit {result.exit_code}); {s.get('ticks', 0)} "
+              f"ticks, {s.get('deadline_misses', 0)} deadline misses, log {log_path}",
+              file=sys.stderr)
+    return result.exit_code
+
+
+def _outputs(cfg: Any, spec: str) -> Any:
+    from hardware.outputs import GpioOutputs, NullOutputs, RecordingOutputs, make_pin_factory
+
+    if spec == "none":
+        return NullOutputs()
+    if spec.startswith("record:"):
+        path = spec[len("record:"):]
+        if not path:
+            raise UserError("--outputs record:PATH needs a path")
+        inner = GpioOutputs(cfg, make_pin_factory("mock"))
+        return RecordingOutputs(path, inner, neutral_deg=cfg.servo.neutral_deg)
+    return GpioOutputs(cfg)
+
+
+def _watchdog_spec(cfg: Any, outputs_spec: str, sim: bool) -> str:
+    if outputs_spec.startswith("record:"):
+        return outputs_spec
+    if outputs_spec == "gpio" and not sim and cfg.pins.factory == "pigpio":
+        return "pigpio"
+    return "none"
+
+
+def motors_off(args: argparse.Namespace) -> int:
+    """`neuroblimp motors-off`: zero the motor outputs and put the servo to neutral, through
+    pigpiod when the factory is pigpio (the systemd unit's ExecStopPost), else through gpiozero
+    in this process."""
+    from hardware.config import load_config
+    from hardware.outputs import GpioOutputs, zero_pigpio
+
+    cfg = load_config(args.config)
+    if args.factory:
+        cfg = cfg.with_("pins", factory=args.factory)
+    if cfg.pins.factory == "pigpio":
+        try:
+            zero_pigpio(cfg)
+        except ImportError:
+            raise UserError("the pigpio module is missing (sudo apt install python3-pigpio)") \
+                from None
+    else:
+        out = GpioOutputs(cfg)
+        out.close()
+    if not args.quiet:
+        print(f"motors off (GPIO {cfg.pins.motor1_pwm}, {cfg.pins.motor2_pwm}), servo neutral "
+              f"({cfg.servo.neutral_deg:g} deg, GPIO {cfg.pins.servo})")
+    return 0

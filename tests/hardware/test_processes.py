@@ -1,0 +1,132 @@
+"""Whole processes: signals, the command port, the watchdog (SIGKILL, SIGSTOP), log durability.
+
+The loop runs as `neuroblimp fly --sim` in a child process with `--outputs record:FILE`, an
+actuator backend that appends every command (with the system-wide monotonic time) to a file
+that the watchdog process writes to as well. Wall-clock bounds here are generous; the 0.5 s
+figure is measured by `bench/soak.py --watchdog`.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import pytest
+
+from hardware.command import send
+from hardware.flightlog import read_flight_log
+from hardware.outputs import read_records
+
+
+def _start(hw, tmp, *extra, clock="real"):
+    log, rec = tmp / "f.csv", tmp / "rec.csv"
+    # a watchdog timeout a loaded CI machine keeps (the production 0.35 s is benchmarked)
+    cfg = tmp / "blimp.toml"
+    cfg.write_text("[watchdog]\ntimeout = 1.0\n")
+    p = hw.spawn_fly("--sim", "--clock", clock, "--controller", hw.snn, "--log", str(log),
+                     "--config", str(cfg),
+                     "--outputs", f"record:{rec}", "--waypoints", "2.0", "--hold", "600",
+                     "--duration", "600", *extra)
+    return p, log, rec
+
+
+def _flying(rec):
+    if not rec.exists():
+        return False
+    return any(r["source"] == "loop" and r["duty1"] > 0 for r in read_records(rec))
+
+
+def _stop(p):
+    if p.poll() is None:
+        p.kill()
+    p.wait(timeout=10)
+
+
+@pytest.mark.parametrize("sig,code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_signal_motors_off_log_flushed_exit_code(hw, tmp, sig, code):
+    p, log, rec = _start(hw, tmp)
+    try:
+        assert hw.wait_for(lambda: _flying(rec)), p.stderr.read() if p.poll() else ""
+        p.send_signal(sig)
+        assert p.wait(timeout=15) == code
+    finally:
+        _stop(p)
+    last = read_records(rec)[-1]
+    assert last["source"] in ("loop", "watchdog")
+    assert last["duty1"] == 0 and last["duty2"] == 0 and last["servo_deg"] == 90.0
+    loop_last = [r for r in read_records(rec) if r["source"] == "loop"][-1]
+    assert loop_last["duty1"] == 0 and loop_last["servo_deg"] == 90.0
+    d = read_flight_log(log)
+    assert d["summary"]["exit_code"] == code
+    assert any(f"exit {code}" in text for _, text in d["events"])
+    assert not any("watchdog: tripped" in text for _, text in d["events"])
+
+
+@pytest.mark.parametrize("how", ["SIGKILL", "SIGSTOP"])
+def test_watchdog_zeroes_outputs_when_the_loop_dies_or_freezes(hw, tmp, how):
+    p, log, rec = _start(hw, tmp)
+    try:
+        assert hw.wait_for(lambda: _flying(rec))
+        t_kill = time.monotonic()
+        os.kill(p.pid, getattr(signal, how))
+        zero = hw.wait_for(lambda: [r for r in read_records(rec) if r["source"] == "watchdog"
+                                    and r["mono"] >= t_kill], timeout=10)
+        assert zero, "the watchdog never zeroed the outputs"
+        assert zero[0]["duty1"] == 0 and zero[0]["duty2"] == 0
+        assert zero[0]["servo_deg"] == 90.0
+        latency = zero[0]["mono"] - t_kill
+        assert latency < 3.0          # generous here; bench/soak.py --watchdog measures 0.5 s
+        # the frozen loop is killed too: it cannot wake up and drive again
+        assert p.wait(timeout=10) == -signal.SIGKILL
+        after = [r for r in read_records(rec) if r["mono"] >= t_kill]
+        assert all(r["duty1"] == 0 for r in after if r["mono"] >= zero[0]["mono"])
+    finally:
+        _stop(p)
+    text = log.read_text()
+    assert "watchdog: tripped" in text
+    assert ("ended without a clean stop" in text) if how == "SIGKILL" else ("frozen" in text)
+
+
+def test_sigkill_loses_at_most_one_second_of_log(hw, tmp):
+    p, log, rec = _start(hw, tmp, clock="virtual")
+    try:
+        assert hw.wait_for(lambda: hw.log_rows(log) > 2000)
+        os.kill(p.pid, signal.SIGKILL)
+        p.wait(timeout=10)
+    finally:
+        _stop(p)
+    applied = [r for r in read_records(rec) if r["source"] == "loop"]
+    ticks_applied = len(applied) - 1                 # the first record is the initial off()
+    rows = hw.log_rows(log)
+    assert ticks_applied - rows <= 5                 # 1 s at 5 Hz; in fact at most 1 tick
+    d = read_flight_log(log)                          # every line complete and readable
+    assert len(d["t"]) == rows and d["summary"] is None
+
+
+def test_command_port_setpoint_status_stop(hw, tmp):
+    p, log, rec = _start(hw, tmp)
+    try:
+        def port():
+            if not log.exists():
+                return None
+            for line in log.read_text().splitlines():
+                if line.startswith("# event") and "command port 127.0.0.1:" in line:
+                    return int(line.rsplit(":", 1)[1])
+            return None
+
+        n = hw.wait_for(port)
+        assert n
+        assert send("setpoint 9", n).startswith("error")          # outside the envelope
+        assert send("bogus", n).startswith("error unknown command")
+        assert send("setpoint 1.25", n) == "ok setpoint 1.25"
+        hw.wait_for(lambda: '"h_ref": 1.25' in send("status", n), timeout=5)
+        assert '"h_ref": 1.25' in send("status", n)
+        assert send("stop", n) == "ok stop"
+        assert p.wait(timeout=15) == 4
+    finally:
+        _stop(p)
+    d = read_flight_log(log)
+    assert d["summary"]["exit_code"] == 4
+    assert 1.25 in set(d["h_ref"].tolist())
+    assert read_records(rec)[-1]["duty1"] == 0

@@ -1,0 +1,263 @@
+"""Config, supervisor, command parsing, log durability, mocap import, imports, systemd bits."""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from hardware.command import CommandPort, parse, send
+from hardware.config import SafetyConfig, config_from_dict, load_config
+from hardware.flightlog import FlightLog, read_flight_log
+from hardware.safety import Supervisor
+from hardware.watchdog import sd_notify
+from neuroblimp.errors import UserError
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+# ---------------------------------------------------------------------------- config
+
+
+def test_example_config_is_the_defaults():
+    ex = load_config(ROOT / "examples" / "blimp.toml")
+    de = load_config(None)
+    for section in ("pins", "motors", "servo", "radar", "safety", "watchdog", "loop"):
+        assert getattr(ex, section) == getattr(de, section), section
+    assert (de.pins.motor1_pwm, de.pins.motor1_dir, de.pins.motor2_pwm, de.pins.motor2_dir,
+            de.pins.servo) == (19, 26, 12, 21, 17)
+
+
+@pytest.mark.parametrize("data,key", [
+    ({"pins": {"sevro": 17}}, "pins.sevro"),
+    ({"pinz": {}}, "pinz"),
+    ({"pins": {"servo": 19}}, "pins"),
+    ({"servo": {"min_us": 3000.0}}, "servo.min_us"),
+    ({"safety": {"envelope": [3.0, 1.0]}}, "safety.envelope"),
+    ({"safety": {"descent_u": 0.5}}, "safety.descent_u"),
+    ({"motors": {"hardware_pwm": 1}}, "motors.hardware_pwm"),
+    ({"radar": {"window": 2.5}}, "radar.window"),
+])
+def test_config_errors_name_the_key(data, key):
+    with pytest.raises(UserError) as e:
+        config_from_dict(data, source="b.toml")
+    assert key in str(e.value) and "\n" not in str(e.value)
+
+
+def test_config_toml_syntax_error(tmp_path):
+    p = tmp_path / "b.toml"
+    p.write_text("[pins\n")
+    with pytest.raises(UserError, match="not valid TOML"):
+        load_config(p)
+
+
+# ---------------------------------------------------------------------------- supervisor
+
+
+def test_supervisor_sequence():
+    s = Supervisor(SafetyConfig(zero_s=1.0, descent_s=2.0, resume_valid=3))
+    assert s.update(0.0, 1.0, True) == 0.0 and s.mode == "wait"
+    s.update(0.2, 1.0, True)
+    assert s.update(0.4, 1.0, True) is None and s.mode == "fly" and s.resumed
+    assert s.update(0.6, None, False) == 0.0 and s.mode == "zero"
+    assert s.update(1.4, None, False) == 0.0 and s.mode == "zero"
+    assert s.update(1.6, None, False) == -0.35 and s.mode == "descent"
+    assert s.update(3.6, None, False) == 0.0 and s.mode == "off"
+    assert s.update(3.8, 1.0, True) == 0.0 and s.update(4.0, 1.0, True) == 0.0
+    assert s.update(4.2, None, False) == 0.0 and s.valid_run == 0       # run broken
+    for t in (4.4, 4.6):
+        assert s.update(t, 1.0, True) == 0.0
+    assert s.update(4.8, 1.0, True) is None and s.resumed
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.floats(-2, 7), st.booleans()), min_size=1, max_size=80))
+def test_supervisor_commands_are_bounded(seq):
+    c = SafetyConfig()
+    s = Supervisor(c)
+    for i, (alt, fresh) in enumerate(seq):
+        u = s.update(0.2 * i, alt, fresh)
+        if not fresh:
+            assert u in (0.0, c.descent_u)
+        elif u is not None:
+            assert abs(u) <= max(c.envelope_u, abs(c.descent_u))
+            if s.mode == "envelope":
+                assert (u > 0) == (alt < c.envelope[0])
+        else:
+            assert c.envelope[0] <= alt <= c.envelope[1] and s.mode == "fly"
+
+
+# ---------------------------------------------------------------------------- command port
+
+
+def test_parse_commands():
+    assert parse("setpoint 1.5").value == 1.5 and parse("SP 2").name == "setpoint"
+    for bad in ("", "setpoint", "setpoint x", "setpoint nan", "fly away", "stop now"):
+        with pytest.raises(ValueError):
+            parse(bad)
+
+
+def test_command_port_roundtrip():
+    import threading
+
+    port = CommandPort(0)
+    got = []
+    done = threading.Event()
+
+    def serve():
+        while not done.is_set():
+            port.poll(lambda c: (got.append(c), f"ok {c.name}")[1])
+            done.wait(0.01)
+
+    th = threading.Thread(target=serve)
+    th.start()
+    try:
+        assert send("land", port.port) == "ok land"
+        assert send("nonsense", port.port).startswith("error")
+        with socket.create_connection(("127.0.0.1", port.port)) as s:   # two lines, one packet
+            s.sendall(b"stop\nstatus\n")
+            buf = b""
+            while buf.count(b"\n") < 2:
+                buf += s.recv(100)
+        assert buf.decode().split("\n")[:2] == ["ok stop", "ok status"]
+    finally:
+        done.set()
+        th.join()
+        port.close()
+    assert [c.name for c in got] == ["land", "stop", "status"]
+    with pytest.raises(OSError):
+        socket.create_connection(("127.0.0.1", port.port), timeout=0.5)
+
+
+# ---------------------------------------------------------------------------- flight log
+
+
+def test_log_fsync_every_second_and_append_only(tmp_path, monkeypatch):
+    now = [0.0]
+    calls = []
+    real = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: (calls.append(now[0]), real(fd))[1])
+    log = FlightLog(tmp_path / "f.csv", wall=lambda: now[0], fsync_interval=1.0)
+    n0 = len(calls)
+    for i in range(50):                   # 50 rows over 5 s of wall time
+        now[0] = 0.1 * (i + 1)
+        log.row(0.2 * i, 1.0, None, 1.0, True, 0.5, 0.0, 0.3, 0.2)
+    syncs = calls[n0:]
+    assert 4 <= len(syncs) <= 6 and np.all(np.diff(syncs) >= 1.0 - 1e-9)
+    log.close()
+    with pytest.raises(UserError, match="append-only"):
+        FlightLog(tmp_path / "f.csv")
+    with open(tmp_path / "f.csv", "a") as fh:          # a line cut short by a crash
+        fh.write("10.000,1.0,,0.9")
+    d = read_flight_log(tmp_path / "f.csv")
+    assert len(d["t"]) == 50 and np.isnan(d["h_true"]).all()
+
+
+# ---------------------------------------------------------------------------- mocap
+
+
+MOTIVE = ("Format Version,1.23,Take Name,Take 1,Capture Frame Rate,120.000000,"
+          "Length Units,Millimeters,Coordinate Space,Global\n") + """
+
+,Type,Rigid Body,Rigid Body,Rigid Body,Rigid Body,Rigid Body,Rigid Body,Rigid Body,Rigid Body
+,Name,blimp,blimp,blimp,blimp,blimp,blimp,blimp,blimp
+,ID,1,1,1,1,1,1,1,1
+,,Rotation,Rotation,Rotation,Rotation,Position,Position,Position,Mean Marker Error
+Frame,Time (Seconds),X,Y,Z,W,X,Y,Z,
+"""
+
+
+def _flight(tmp_path, t, alt):
+    log = FlightLog(tmp_path / "f.csv")
+    for ti, a in zip(t, alt):
+        log.row(ti, 1.5, None, a, True, 0.0, 0.0, 0.0, 0.2)
+    log.close()
+    return tmp_path / "f.csv"
+
+
+def test_optitrack_import_and_compare(tmp_path, capsys):
+    from hardware.analysis import read_optitrack
+    from neuroblimp.cli import main
+
+    tm = np.arange(0, 80, 1 / 120)
+    hm = 1.5 + 0.5 * np.sin(tm / 5)
+    body = "".join(f"{i},{t:.6f},0,0,0,1,10.0,{h * 1000:.3f},20.0,0.1\n"
+                   for i, (t, h) in enumerate(zip(tm, hm)))
+    mocap = tmp_path / "opti.csv"
+    mocap.write_text(MOTIVE + body)
+    t, h = read_optitrack(mocap)
+    assert np.allclose(h, hm, atol=1e-6) and np.allclose(t, tm, atol=1e-6)
+    # the flight log starts 3 s after the mocap; radar noise 0.05 m
+    rng = np.random.default_rng(0)
+    tl = np.arange(0.2, 60, 0.2)
+    alt = 1.5 + 0.5 * np.sin((tl + 3.0) / 5) + rng.normal(0, 0.05, tl.size)
+    log = _flight(tmp_path, tl, alt)
+    assert main(["log", "compare", str(log), str(mocap), "--json", "-o",
+                 str(tmp_path / "m.csv")]) == 0
+    import json
+
+    res = json.loads(capsys.readouterr().out)
+    assert res["offset_s"] == pytest.approx(-3.0, abs=0.1)
+    assert res["rmse_m"] == pytest.approx(0.05, abs=0.01)
+    plain = tmp_path / "plain.csv"
+    plain.write_text("time,height\n" + "".join(f"{a},{b}\n" for a, b in zip(tm, hm)))
+    assert main(["log", "compare", str(log), str(plain), "--offset", "-3", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["rmse_m"] == pytest.approx(0.05, abs=0.01)
+    bad = tmp_path / "bad.csv"
+    bad.write_text("a,b\n1,2\n")
+    assert main(["log", "compare", str(log), str(bad)]) == 2
+
+
+def test_log_plot_png(tmp_path):
+    pytest.importorskip("matplotlib")
+    from neuroblimp.cli import main
+
+    log = _flight(tmp_path, np.arange(0.2, 20, 0.2), np.full(99, 1.4))
+    out = tmp_path / "fig6.png"
+    assert main(["log", "plot", str(log), "-o", str(out)]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+# ---------------------------------------------------------------------------- on board
+
+
+def test_loop_imports_only_the_core():
+    code = ("import sys; import hardware.fly, hardware.loop, hardware.outputs, "
+            "hardware.radar_input, hardware.watchdog, hardware.teleop, hardware.cli, "
+            "radar.device, radar.pipeline, radar.filters, blimp.actuator, snnir.reference; "
+            "bad = [m for m in sys.modules if m.split('.')[0] in "
+            "('scipy', 'matplotlib', 'torch', 'lava', 'deap', 'dask')]; print(bad)")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                         text=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"
+
+
+def test_systemd_unit_and_motors_off(tmp_path):
+    unit = (ROOT / "hardware" / "neuroblimp-fly.service").read_text()
+    assert "WatchdogSec=" in unit and "Type=notify" in unit
+    assert "ExecStopPost=" in unit and "motors-off" in unit.split("ExecStopPost=")[1]
+    from neuroblimp.cli import main
+
+    assert main(["motors-off", "--factory", "mock", "--quiet"]) == 0
+
+
+def test_sd_notify(tmp_path, monkeypatch):
+    path = str(tmp_path / "notify")
+    s = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    s.bind(path)
+    try:
+        monkeypatch.setenv("NOTIFY_SOCKET", path)
+        assert sd_notify("WATCHDOG=1")
+        assert s.recv(100) == b"WATCHDOG=1"
+        monkeypatch.delenv("NOTIFY_SOCKET")
+        assert not sd_notify("READY=1")
+    finally:
+        s.close()
