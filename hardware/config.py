@@ -63,10 +63,14 @@ class RadarConfig:
     refine: str = "fit"
     pfa: float = 1e-3
     gate: tuple[float, float] = (0.2, 4.0)
-    filter: str = "authors"          # authors (sorted window, mean of the middle), median, none
-    window: int = 15                 # readings in the filter's window (authors: 15)
-    keep: int = 9                    # middle readings averaged (authors: 9)
-    min_readings: int = 5            # readings before the first estimate
+    # A median of 3 readings (0.45 s): the pipeline's per-frame error is ~2 cm, so the filter
+    # only has to reject outliers. The authors' 15-reading window (filter="authors", window=15,
+    # keep=9) lags ~1 s, which destabilizes controllers evolved without delay: measured in
+    # `fly --sim` with the demo's controllers, PID RMSAE 1.72 m with it, 0.31 m with this.
+    filter: str = "median"           # median, authors (sorted window, mean of the middle), none
+    window: int = 3                  # readings in the filter's window (authors: 15)
+    keep: int = 3                    # middle readings averaged (authors: 9)
+    min_readings: int = 3            # readings before the first estimate
     max_climb_rate: float = 1.0      # m/s, filter plausibility gate
     margin: float = 0.15             # m, filter plausibility margin
     filter_stale_timeout: float = 1.0  # s: the filter empties its window (safety acts sooner)

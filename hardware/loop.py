@@ -159,6 +159,10 @@ class FlightLoop:
         self.ticks = 0
         self.nan_u = 0
         self.mode_ticks: dict[str, int] = {}
+        # SPEC's op counters of the controller over the whole flight: a reset (on resuming
+        # after a radar fault) restarts the controller's own totals, so they are banked first.
+        self.counters: dict[str, int] = {}
+        self.controller_steps = 0
 
     # -- commands ------------------------------------------------------------------------
 
@@ -279,8 +283,10 @@ class FlightLoop:
             mode = self.supervisor.mode
             if override is None:
                 if self.supervisor.resumed:
+                    self._bank_counters()
                     self.controller.reset()
                 u = float(self.controller.step(self.h_ref - alt))
+                self.controller_steps += 1
                 if not math.isfinite(u):
                     self.nan_u += 1
                     raise FloatingPointError(f"controller returned {u!r}")
@@ -323,6 +329,13 @@ class FlightLoop:
                 return "landed"
         return None
 
+    def _bank_counters(self) -> None:
+        counters = getattr(self.controller, "counters", None)
+        if counters is None:
+            return
+        for k, v in counters().items():
+            self.counters[k] = self.counters.get(k, 0) + int(v)
+
     def _shutdown(self, code: int, reason: str) -> dict[str, Any]:
         errors = []
         try:
@@ -338,6 +351,12 @@ class FlightLoop:
             "radar_valid_frames": getattr(self.radar, "valid_frames", 0),
             **self.stats.summary(), **self.meta,
         }
+        try:
+            self._bank_counters()
+            summary["counters"] = dict(self.counters)
+            summary["controller_steps"] = self.controller_steps
+        except Exception as exc:  # noqa: BLE001 - a summary without counters, never no shutdown
+            errors.append(f"counters: {exc}")
         if errors:
             summary["shutdown_errors"] = errors
         try:
