@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from neuroblimp.errors import UserError
+from neuroblimp.fileio import finite
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -124,7 +125,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     if args.png:
         sysid.figure(log, fits, n_fit, args.png)
     if args.json:
-        print_json(_finite(result))
+        print_json(finite(result))
     else:
         for name in ("paper", "full"):
             s = result[name]
@@ -147,22 +148,6 @@ def _parse_dt(text: str, log_dt: float) -> float | None:
     if not dt > 0:
         raise UserError(f"--dt must be > 0, got {dt}")
     return dt
-
-
-def _finite(obj: Any) -> Any:
-    """NaN/inf -> None so that --json stays valid JSON."""
-    import math
-
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    return obj
-
-
-# ---------------------------------------------------------------------------- simulate
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:

@@ -18,16 +18,6 @@ from neuroblimp.errors import UserError
 PAPER_WAYPOINTS = "3,2,1,2.5,1.5"
 
 
-def parse_waypoints(text: str) -> tuple[float, ...]:
-    try:
-        vals = tuple(float(x) for x in text.split(",") if x.strip())
-    except ValueError:
-        raise UserError(f"--waypoints must be comma-separated numbers, got {text!r}") from None
-    if not vals or not all(math.isfinite(v) for v in vals):
-        raise UserError(f"--waypoints must be comma-separated finite numbers, got {text!r}")
-    return vals
-
-
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", required=True, metavar="NET.json",
                    help="the network to fly (snnir JSON); its dt is the loop period")
@@ -87,6 +77,8 @@ def run(args: argparse.Namespace) -> int:
     if not 0.01 <= net.dt <= 5.0:
         raise UserError(f"the network's dt ({net.dt:g} s) is not a loop period this runtime "
                         "supports (0.01..5 s)")
+    from blimp.sim import parse_waypoints
+
     waypoints = parse_waypoints(args.waypoints)
     if not args.hold > 0:
         raise UserError(f"--hold must be > 0, got {args.hold}")

@@ -32,6 +32,7 @@ from typing import Any
 
 from hardware.config import BlimpConfig
 from hardware.safety import Supervisor
+from neuroblimp.fileio import finite
 
 EXIT_OK = 0            # schedule or --duration done, or landed
 EXIT_USAGE = 2         # bad input (UserError)
@@ -361,7 +362,7 @@ class FlightLoop:
             summary["shutdown_errors"] = errors
         try:
             self._event(f"exit {code}: {reason}; motors off, servo neutral")
-            self.log.summary(_finite(summary))
+            self.log.summary(finite(summary))
         except Exception as exc:  # noqa: BLE001
             print(f"neuroblimp: cannot write the flight log: {exc}", file=sys.stderr)
         try:
@@ -383,16 +384,6 @@ def _raise_signal(signum: int, _frame: Any) -> None:
     for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         signal.signal(s, signal.SIG_IGN)
     raise FlightSignal(signum)
-
-
-def _finite(obj: Any) -> Any:
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    return obj
 
 
 def wall_time() -> float:

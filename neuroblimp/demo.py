@@ -406,7 +406,7 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
     import numpy as np
 
     from neuroblimp import report
-    from neuroblimp.fileio import read_csv, write_json
+    from neuroblimp.fileio import finite, read_csv, write_json
     from neuroblimp.provenance import provenance
 
     cfg.out.mkdir(parents=True, exist_ok=True)
@@ -448,23 +448,7 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
     with prog.stage("report and figures"):
         results["summary"] = report.write(cfg.out, results, runs, compiled, errors)
     results["summary"]["total_s"] = time.perf_counter() - prog.t0
-    write_json(cfg.out / "results.json", _jsonable(results))
+    write_json(cfg.out / "results.json", finite(results))
     print(f"[demo] wrote {cfg.out / 'report.md'} in {results['summary']['total_s']:.1f} s",
           file=sys.stderr)
     return results
-
-
-def _jsonable(obj: Any) -> Any:
-    import numpy as np
-
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, (np.floating, np.integer)):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, float) and not np.isfinite(obj):
-        return None
-    return obj

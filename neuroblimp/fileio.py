@@ -56,6 +56,21 @@ def write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
         fh.write(data)
 
 
+def finite(obj: Any) -> Any:
+    """`obj` with NaN/inf floats as None and numpy values as Python ones: valid JSON."""
+    import math
+
+    if hasattr(obj, "tolist") and not isinstance(obj, (str, bytes)):  # numpy scalar or array
+        obj = obj.tolist()
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {str(k): finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [finite(v) for v in obj]
+    return obj
+
+
 def write_json(path: str | os.PathLike[str], obj: Any, *, indent: int = 2) -> None:
     write_text(path, json.dumps(obj, indent=indent, allow_nan=False) + "\n")
 

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from snnir.protocol import StepController, check_error
 from snnir.quantize import (
     ACT_SHIFT,
     DECAY_UNITY,
@@ -22,7 +23,7 @@ from snnir.quantize import (
     QuantizedNetwork,
     quantize,
 )
-from snnir.reference import COUNTERS, encode
+from snnir.reference import encode
 
 # ---------------------------------------------------------------------------- Lava's rules
 
@@ -73,7 +74,7 @@ def fixed_counts(n_edges: int, h: int, spikes: int) -> dict[str, int]:
 # ---------------------------------------------------------------------------- controller
 
 
-class FixedController:
+class FixedController(StepController):
     """A quantized SNN behind the controller protocol (the `reference-fixed` backend)."""
 
     backend = "reference-fixed"
@@ -99,9 +100,7 @@ class FixedController:
         self.v = np.zeros(h, dtype=np.int64)
         self.u_trace = np.zeros(h, dtype=np.int64)
         self.x = np.zeros(h, dtype=np.int64)
-        self.last_spikes: np.ndarray | None = None
-        self._total = dict.fromkeys(COUNTERS, 0)
-        self._last = dict.fromkeys(COUNTERS, 0)
+        self.reset_counters()
 
     def readout(self, x: np.ndarray) -> float:
         acc = 0
@@ -115,38 +114,15 @@ class FixedController:
         return float(t) * self.u_scale
 
     def step(self, error: float) -> float:
-        e = float(error)
-        if not np.isfinite(e):
-            raise ValueError(f"error must be finite, got {e!r}")
+        e = check_error(error)
         j = int(encode(self.edges, np.array([e]))[0])
         a = weight_shift(self.w_q[:, j], self.g_h[:, 4])
         self.u, self.v, z = compartment(self.u, self.v, a, self.g_h)
         a_t = np.where(z, weight_shift(self.a_q, self.g_t[:, 4]), 0)
         self.u_trace, self.x, _ = compartment(self.u_trace, self.x, a_t, self.g_t)
         self.last_spikes = z
-        self._last = fixed_counts(self.edges.shape[0], z.shape[0], int(z.sum()))
-        for k, v in self._last.items():
-            self._total[k] += v
+        self.count(fixed_counts(self.edges.shape[0], z.shape[0], int(z.sum())))
         return self.readout(self.x)
-
-    def run(self, errors: Any) -> np.ndarray:
-        e = np.asarray(errors, dtype=np.float64).ravel()
-        if not np.all(np.isfinite(e)):
-            raise ValueError(f"error must be finite, got {e[~np.isfinite(e)][0]!r}")
-        return np.array([self.step(x) for x in e])
-
-    def run_record(self, errors: Any) -> dict[str, np.ndarray]:
-        us, spikes = [], []
-        for e in np.asarray(errors, dtype=np.float64).ravel():
-            us.append(self.step(e))
-            spikes.append(self.last_spikes)
-        return {"u": np.array(us), "spikes": np.array(spikes, dtype=bool).reshape(len(us), -1)}
-
-    def counters(self) -> dict[str, int]:
-        return dict(self._total)
-
-    def step_counters(self) -> dict[str, int]:
-        return dict(self._last)
 
     def get_state(self) -> dict[str, np.ndarray]:
         return {"u": self.u.copy(), "v": self.v.copy(), "u_trace": self.u_trace.copy(),

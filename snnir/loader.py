@@ -4,29 +4,21 @@ from __future__ import annotations
 
 import json
 import os
-from pathlib import Path
 from typing import Any
-
-from snnir.errors import IRError
 
 
 def load_any(path: str | os.PathLike[str]) -> Any:
     """A `snnir.Network`, or the quantized network of `snnir.quantize` for `snnir-fixed` files."""
     import snnir
+    from snnir.network import read_source
 
-    p = Path(path)
-    try:
-        data = p.read_bytes()
-    except FileNotFoundError:
-        raise IRError("file not found", "$", source=str(p)) from None
-    except (IsADirectoryError, PermissionError) as exc:
-        raise IRError(f"cannot read ({exc.strerror})", "$", source=str(p)) from None
+    data = read_source(path)
     fmt = _peek_format(data)
     if fmt == "snnir-fixed":
         from snnir import quantize
 
-        return quantize.loads(data, source=str(p))
-    return snnir.loads(data, source=str(p))
+        return quantize.loads(data, source=str(path))
+    return snnir.loads(data, source=str(path))
 
 
 def _peek_format(data: bytes) -> Any:

@@ -300,16 +300,20 @@ def _reject_constant(name: str) -> Any:
     raise _ConstantError(name)
 
 
-def load(path: str | os.PathLike[str]) -> Network:
-    """Load and validate a network file."""
+def read_source(path: str | os.PathLike[str]) -> bytes:
+    """The bytes of a network file; a missing or unreadable file is an `IRError`."""
     p = Path(path)
     try:
-        data = p.read_bytes()
+        return p.read_bytes()
     except FileNotFoundError:
         raise IRError("file not found", "$", source=str(p)) from None
     except (IsADirectoryError, PermissionError) as exc:
         raise IRError(f"cannot read ({exc.strerror})", "$", source=str(p)) from None
-    return loads(data, source=str(p))
+
+
+def load(path: str | os.PathLike[str]) -> Network:
+    """Load and validate a network file."""
+    return loads(read_source(path), source=str(path))
 
 
 def dumps(net: Network, provenance: dict[str, Any] | None = None) -> str:

@@ -509,14 +509,9 @@ def loads(data: str | bytes, *, source: str | None = None) -> QuantizedNetwork:
 
 def load(path: str | os.PathLike[str]) -> QuantizedNetwork:
     """Load and check a quantized network file."""
-    p = Path(path)
-    try:
-        data = p.read_bytes()
-    except FileNotFoundError:
-        raise IRError("file not found", "$", source=str(p)) from None
-    except (IsADirectoryError, PermissionError) as exc:
-        raise IRError(f"cannot read ({exc.strerror})", "$", source=str(p)) from None
-    return loads(data, source=str(p))
+    from snnir.network import read_source
+
+    return loads(read_source(path), source=str(path))
 
 
 def dumps(qnet: QuantizedNetwork, provenance: dict[str, Any] | None = None) -> str:

@@ -20,14 +20,8 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from snnir.network import Network
-
-#: SPEC.md's op counters, in the order reports list them.
-COUNTERS: tuple[str, ...] = (
-    "steps", "input_spikes", "synaptic_events", "neuron_updates", "spikes",
-    "float_add", "float_mul", "int_add", "int_mul", "int_shift", "compare",
-    "transcendental", "mem_reads",
-)
-
+from snnir.protocol import COUNTERS as COUNTERS  # re-exported: SPEC's counter names
+from snnir.protocol import StepController, check_error
 
 # ---------------------------------------------------------------------------- SNN
 
@@ -233,11 +227,10 @@ class Batch:
         return u
 
 
-class ReferenceController:
+class ReferenceController(StepController):
     """One network behind the controller protocol, executed by the reference."""
 
     backend = "reference"
-    latency = 0  # steps between an error and the u it produces
 
     def __init__(self, net: Network) -> None:
         self.net = net
@@ -251,41 +244,16 @@ class ReferenceController:
 
     def reset(self) -> None:
         self._batch.reset()
-        self._total = dict.fromkeys(COUNTERS, 0)
-        self._last = dict.fromkeys(COUNTERS, 0)
-        self.last_spikes: np.ndarray | None = None
+        self.reset_counters()
 
     def step(self, error: float) -> float:
-        u = float(self._batch.step(np.array([float(error)]))[0])
+        u = float(self._batch.step(np.array([check_error(error)]))[0])
         if self.net.kind == "snn":
             self.last_spikes = self._batch.spikes[0].copy()
-            self._last = snn_counts(self._n_edges, self._h, int(self.last_spikes.sum()))
+            self.count(snn_counts(self._n_edges, self._h, int(self.last_spikes.sum())))
         else:
-            self._last = dict(self._fixed_counts)  # type: ignore[arg-type]
-        for k, v in self._last.items():
-            self._total[k] += v
+            self.count(dict(self._fixed_counts))  # type: ignore[arg-type]
         return u
-
-    def run(self, errors: Any) -> np.ndarray:
-        return np.array([self.step(e) for e in np.asarray(errors, dtype=np.float64).ravel()])
-
-    def run_record(self, errors: Any) -> dict[str, np.ndarray]:
-        """u per step, and for an SNN the hidden spikes per step (T, H) as booleans."""
-        us, spikes = [], []
-        for e in np.asarray(errors, dtype=np.float64).ravel():
-            us.append(self.step(e))
-            if self.last_spikes is not None:
-                spikes.append(self.last_spikes)
-        out = {"u": np.array(us)}
-        if spikes:
-            out["spikes"] = np.array(spikes, dtype=bool)
-        return out
-
-    def counters(self) -> dict[str, int]:
-        return dict(self._total)
-
-    def step_counters(self) -> dict[str, int]:
-        return dict(self._last)
 
 
 def compile(net: Network, **_: Any) -> ReferenceController:  # noqa: A001 - backend entry point

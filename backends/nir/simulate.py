@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from neuroblimp.errors import UserError
+from snnir.protocol import StepController, check_error
 
 #: NIR node types this simulator steps.
 SUPPORTED: frozenset[str] = frozenset(
@@ -51,11 +52,13 @@ def _order(graph: Any) -> list[str]:
     return out
 
 
-class NIRSimulator:
-    """Steps one NIR graph over errors e, one step of `dt` seconds each (controller protocol)."""
+class NIRSimulator(StepController):
+    """Steps one NIR graph over errors e, one step of `dt` seconds each (controller protocol).
+
+    It is a check of the exported graph's meaning, not an executor with a cost model: its
+    counters count steps only."""
 
     backend = "nir"
-    latency = 0
 
     def __init__(self, graph: Any, *, dt: float | None = None) -> None:
         meta = dict(getattr(graph, "metadata", None) or {})
@@ -82,7 +85,7 @@ class NIRSimulator:
         for k, n in self.graph.nodes.items():
             if type(n).__name__ in ("LI", "LIF"):
                 self.v[k] = np.zeros(np.asarray(n.tau).shape)
-        self.last_spikes: np.ndarray | None = None
+        self.reset_counters()
 
     def _node(self, name: str, n: Any, x: np.ndarray) -> np.ndarray:
         t = type(n).__name__
@@ -112,9 +115,8 @@ class NIRSimulator:
         return z.astype(np.float64)
 
     def step(self, error: float) -> float:
-        e = float(error)
-        if not np.isfinite(e):
-            raise ValueError(f"error must be finite, got {e!r}")
+        e = check_error(error)
+        self.count({"steps": 1})
         vals: dict[str, np.ndarray] = {}
         for k in self.order:
             n = self.graph.nodes[k]
@@ -132,16 +134,3 @@ class NIRSimulator:
             return float(np.clip(y, -self.u_max, self.u_max))
         return y
 
-    def run(self, errors: Any) -> np.ndarray:
-        return np.array([self.step(e) for e in np.asarray(errors, dtype=np.float64).ravel()])
-
-    def run_record(self, errors: Any) -> dict[str, np.ndarray]:
-        us, spikes = [], []
-        for e in np.asarray(errors, dtype=np.float64).ravel():
-            us.append(self.step(e))
-            if self.last_spikes is not None:
-                spikes.append(self.last_spikes)
-        out = {"u": np.array(us)}
-        if spikes:
-            out["spikes"] = np.array(spikes, dtype=bool)
-        return out

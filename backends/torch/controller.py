@@ -4,19 +4,18 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
 import torch
 
 from backends.torch.modules import Population, check_valid, from_networks
 from snnir.network import Network
-from snnir.reference import COUNTERS, PID_COUNTS, ann_counts, snn_counts
+from snnir.protocol import StepController, check_error
+from snnir.reference import PID_COUNTS, ann_counts, snn_counts
 
 
-class TorchController:
+class TorchController(StepController):
     """reset / step / run / run_record / counters / step_counters, as `snnir.reference`."""
 
     backend = "torch"
-    latency = 0  # steps between an error and the u it produces
 
     def __init__(self, net: Network, *, device: Any = None,
                  dtype: torch.dtype = torch.float64) -> None:
@@ -34,14 +33,10 @@ class TorchController:
 
     def reset(self) -> None:
         self._state = self.module.initial_state(1)
-        self._total = dict.fromkeys(COUNTERS, 0)
-        self._last = dict.fromkeys(COUNTERS, 0)
-        self.last_spikes: np.ndarray | None = None
+        self.reset_counters()
 
     def step(self, error: float) -> float:
-        e = float(error)
-        if not np.isfinite(e):
-            raise ValueError(f"error must be finite, got {e!r}")
+        e = check_error(error)
         et = torch.tensor([[e]], dtype=self.module.genome.dtype, device=self.device)
         with torch.no_grad():
             u, self._state = self.module.step(self._params, self._state, et)
@@ -49,30 +44,8 @@ class TorchController:
             spikes = self.module.last_spikes  # set by every SNN step
             self.last_spikes = None if spikes is None else spikes[0, 0].cpu().numpy().copy()
             n_spikes = 0 if self.last_spikes is None else int(self.last_spikes.sum())
-            self._last = snn_counts(self._n_edges, self._h, n_spikes)
+            self.count(snn_counts(self._n_edges, self._h, n_spikes))
         else:
-            self._last = dict(self._fixed)  # type: ignore[arg-type]
-        for k, v in self._last.items():
-            self._total[k] += v
+            self.count(dict(self._fixed))  # type: ignore[arg-type]
         return float(u[0, 0])
 
-    def run(self, errors: Any) -> np.ndarray:
-        return np.array([self.step(e) for e in np.asarray(errors, dtype=np.float64).ravel()])
-
-    def run_record(self, errors: Any) -> dict[str, np.ndarray]:
-        """u per step, and for an SNN the hidden spikes per step (T, H) as booleans."""
-        us, spikes = [], []
-        for e in np.asarray(errors, dtype=np.float64).ravel():
-            us.append(self.step(e))
-            if self.last_spikes is not None:
-                spikes.append(self.last_spikes)
-        out = {"u": np.array(us)}
-        if spikes:
-            out["spikes"] = np.array(spikes, dtype=bool)
-        return out
-
-    def counters(self) -> dict[str, int]:
-        return dict(self._total)
-
-    def step_counters(self) -> dict[str, int]:
-        return dict(self._last)
