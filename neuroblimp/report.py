@@ -34,6 +34,12 @@ def ops_per_step(counters: dict[str, dict[str, float]]) -> dict[str, dict[str, f
     return out
 
 
+def _energy(pj: float) -> str:
+    if pj >= 1e6:
+        return f"{pj / 1e6:.2f} µJ"
+    return f"{pj / 1e3:.1f} nJ" if pj >= 1e3 else f"{pj:.1f} pJ"
+
+
 def _pm(d: dict[str, float], fmt: str = ".3f") -> str:
     return f"{d['mean']:{fmt}} ± {d['sd']:{fmt}}"
 
@@ -77,6 +83,13 @@ def write(out: Path, results: dict[str, Any], runs: dict[str, list[Any]], compil
           f"{_pm(t['control_effort'], '.1f')} | {_pm(t['total_variation'], '.1f')} | "
           f"{_pm(tib, '.1f')} |")
     w("")
+    if tracking:
+        order = sorted(tracking, key=lambda k: tracking[k]["rmsae"]["mean"])
+        w("Ranked by simulated RMSAE: " + " < ".join(k.upper() for k in order) + ". "
+          "The simulation adds what evolution did not see (the radar pipeline and filter, the "
+          "motors' dead zone, the servo's flip time, the safety supervisor), so a controller "
+          "that switches often pays for it: compare the total variation of u. BENCHMARKS.md "
+          "(Evolution) records what was checked about the SNN against the PID.\n")
     w("Evolution fitness (mean RMSAE over the 5 final re-evaluation episodes, training schedule):"
       "\n")
     w("| controller | " + " | ".join(f"seed {s}" for s in cfg["seeds"]) + " | wall time [s] |")
@@ -108,10 +121,19 @@ def write(out: Path, results: dict[str, Any], runs: dict[str, list[Any]], compil
     w("|---|---|---|---|")
     for e in results["energy"].values():
         unp = ", ".join(f"{k} {v:.2f}" for k, v in e["unpriced_per_step"].items()) or "-"
-        pj = e["picojoules_per_step"]
-        val = f"{pj / 1e6:.2f} µJ" if pj > 1e6 else f"{pj:.1f} pJ"
+        val = _energy(e["picojoules_per_step"])
         w(f"| {e['name']} | {val} | {unp} | {'; '.join(e['assumptions'])} |")
     w("")
+
+    en = results["energy"]
+    if "snn_loihi" in en and "snn_cmos" in en:
+        ratio = en["snn_loihi"]["picojoules_per_step"] / en["snn_cmos"]["picojoules_per_step"]
+        w(f"On these figures the SNN's synapses and neurons on Loihi cost {ratio:.2f}x its "
+          "arithmetic and memory reads on a 45 nm CPU datapath: every step updates all 10 "
+          "compartments (52-81 pJ each) while only one input neuron fires, so in a 10-5-1 "
+          "network the neuron updates, not the synaptic events, dominate, and event-driven "
+          "hardware has little sparsity to exploit. Both are orders of magnitude below what "
+          "the Pi spends running the loop.\n")
 
     lat = results["latency"]
     w("## Latency per step\n")
@@ -126,6 +148,9 @@ def write(out: Path, results: dict[str, Any], runs: dict[str, list[Any]], compil
     for name, v, unit in rows:
         if v is not None:
             w(f"| {name} | {v:.3g} {'µs' if unit == 'us' else 'ns'} |")
+    w("")
+    w("Lava's figures are wall time per step of a run that includes starting its runtime; each "
+      "LIF group and Dense is an OS process in Lava 0.10's CPU simulation.")
     cg = results.get("callgrind")
     if cg:
         w(f"| CPU kernel, instructions per step (callgrind) | {cg['instructions_per_step']:.0f}"
