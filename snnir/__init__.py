@@ -10,38 +10,32 @@ step semantics; `snnir.reference` executes it.
 True
 """
 
-from snnir.errors import IRError
-from snnir.genome import from_genome, layout, layout_of, to_genome
-from snnir.network import (
-    FORMAT,
-    KINDS,
-    VERSION,
-    Network,
-    ann,
-    dumps,
-    from_dict,
-    load,
-    loads,
-    pid,
-    save,
-    snn,
-    validate,
-)
-from snnir.nodes import (
-    LIF,
-    PAPER_EDGES,
-    PID,
-    REGISTRY,
-    DenseTanh,
-    LinearClamp,
-    PositionEncoder,
-    TanhReadout,
-    Trace,
-)
+from typing import Any
 
-__all__ = [
-    "FORMAT", "KINDS", "VERSION", "IRError", "Network", "ann", "dumps", "from_dict", "load",
-    "loads", "pid", "save", "snn", "validate", "from_genome", "layout", "layout_of", "to_genome",
-    "LIF", "PAPER_EDGES", "PID", "REGISTRY", "DenseTanh", "LinearClamp", "PositionEncoder",
-    "TanhReadout", "Trace",
-]
+# Names resolved on first use (PEP 562), so that `neuroblimp --help` does not import numpy:
+# it matters on a Pi Zero.
+_LAZY = {
+    "IRError": "snnir.errors",
+    **dict.fromkeys(("from_genome", "layout", "layout_of", "to_genome"), "snnir.genome"),
+    **dict.fromkeys(("FORMAT", "KINDS", "VERSION", "Network", "ann", "dumps", "from_dict",
+                     "load", "loads", "pid", "save", "snn", "validate"), "snnir.network"),
+    **dict.fromkeys(("LIF", "PAPER_EDGES", "PID", "REGISTRY", "DenseTanh", "LinearClamp",
+                     "PositionEncoder", "TanhReadout", "Trace"), "snnir.nodes"),
+}
+
+__all__ = sorted(_LAZY)
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'snnir' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))

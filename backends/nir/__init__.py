@@ -14,10 +14,12 @@ from __future__ import annotations
 
 import io
 import os
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from neuroblimp.errors import UserError, require
-from snnir.network import Network
+
+if TYPE_CHECKING:  # imported lazily: `neuroblimp --help` must not import numpy
+    from snnir.network import Network
 
 #: The snnir kinds NIR can express.
 SUPPORTED: frozenset[str] = frozenset({"snn", "ann"})

@@ -16,9 +16,10 @@ nothing else in the project needs it.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
 
 #: IR node types this backend executes.
 SUPPORTED = frozenset({"PositionEncoder", "LIF", "Trace", "TanhReadout", "DenseTanh",

@@ -35,3 +35,15 @@ def test_help_on_every_command() -> None:
 def test_unknown_command_is_an_error() -> None:
     r = run_cli("fly-to-the-moon")
     assert r.returncode == 2 and "Traceback" not in r.stderr
+
+
+def test_help_imports_no_numpy() -> None:
+    """`neuroblimp --help` on a Pi Zero must not pay for numpy (about 1 s there)."""
+    import subprocess
+    import sys
+
+    code = ("import sys; import neuroblimp.cli as c; c.build_parser(); "
+            "print(sorted(m for m in ('numpy', 'scipy', 'torch', 'lava') if m in sys.modules))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "[]"
