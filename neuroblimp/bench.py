@@ -21,7 +21,8 @@ from neuroblimp.errors import UserError
 
 ROOT = Path(__file__).resolve().parent.parent
 
-#: family -> (script in bench/, how it takes its JSON output: a path flag or stdout)
+#: family -> (script in bench/, how it takes its JSON output: `--json PATH`, `--out PATH`,
+#: or `--json` printing to stdout)
 FAMILIES: dict[str, tuple[str, str]] = {
     "kernel": ("kernel.py", "path"),
     "evolve": ("evolve.py", "path"),
@@ -29,7 +30,7 @@ FAMILIES: dict[str, tuple[str, str]] = {
     "lava": ("lava.py", "path"),
     "c": ("c_kernel.py", "stdout"),
     "torch": ("torch_backend.py", "path"),
-    "soak": ("soak.py", "path"),
+    "soak": ("soak.py", "out"),
     "energy": ("", "builtin"),
 }
 
@@ -64,7 +65,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
                             "source tree)")
         json_path = out / f"{args.family}.json"
         cmd = [sys.executable, str(path), *extra]
-        cmd += ["--json", str(json_path)] if mode == "path" else ["--json"]
+        cmd += {"path": ["--json", str(json_path)], "out": ["--out", str(json_path)],
+                "stdout": ["--json"]}[mode]
         r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
         if r.returncode != 0:
             tail = (r.stderr or r.stdout).strip().splitlines()[-1:] or ["(no output)"]
