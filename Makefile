@@ -21,8 +21,9 @@ test-python: venv native
 test-rust:
 	cargo test --workspace --exclude neuroblimp-native --release
 
-lint: venv
+lint: venv native
 	$(VENV)/bin/ruff check .
+	$(PY) -m mypy.stubtest backends.cpu._native
 	cargo fmt --all -- --check
 	cargo clippy --workspace --all-targets -- -D warnings
 

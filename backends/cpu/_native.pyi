@@ -1,9 +1,12 @@
 """Type stub of the Rust extension `backends.cpu._native` (backends/cpu/bindings)."""
 
-from typing import Any
+from typing import Any, final
 
 import numpy as np
 import numpy.typing as npt
+
+__all__ = ["IR_VERSION", "NODE_TYPES", "COUNTERS", "LANES", "__version__", "Kernel",
+           "evaluate_population", "gaussian", "fast_tanh", "_panic_for_tests"]
 
 IR_VERSION: int
 NODE_TYPES: list[str]
@@ -11,6 +14,7 @@ COUNTERS: list[str]
 LANES: int
 __version__: str
 
+@final
 class Kernel:
     @staticmethod
     def snn(edges: Any, w_in: npt.NDArray[np.float64], theta: Any, tau_v: Any, alpha_v: Any,
