@@ -228,26 +228,34 @@ def _figures(out: Path, figs: Path, results: dict[str, Any], runs: dict[str, lis
         plt.close(fig)
         files.append((f"{kind.upper()} flight: altitude over motor commands (paper Fig. 6)",
                       f"figures/{name}"))
-    # Fitness curves: best of each generation, per controller, mean over populations and seeds.
+    # Fitness curves: each generation draws a new episode, so the raw best fitness jumps with
+    # the episode's difficulty; plot its mean over seeds, smoothed, over the raw band.
     fig, ax = plt.subplots(figsize=(7, 4))
+    colors = {"snn": "tab:purple", "ann": "tab:blue", "pid": "tab:green"}
     for kind in CONTROLLERS:
-        for i, run in enumerate(runs[kind]):
-            gens: dict[int, list[float]] = {}
+        per_seed = []
+        for run in runs[kind]:
+            gens: dict[int, float] = {}
             for rec in run.logbook:
-                gens.setdefault(int(rec["gen"]), []).append(float(rec["min"]))
-            g = sorted(gens)
-            ax.plot(g, [min(gens[x]) for x in g], lw=1, alpha=0.8,
-                    color={"snn": "tab:purple", "ann": "tab:blue", "pid": "tab:green"}[kind],
-                    label=kind.upper() if i == 0 else None)
+                g = int(rec["gen"])
+                gens[g] = min(gens.get(g, np.inf), float(rec["min"]))
+            per_seed.append([gens[g] for g in sorted(gens)])
+        n = min(len(x) for x in per_seed)
+        curve = np.mean([x[:n] for x in per_seed], axis=0)
+        ax.plot(np.arange(n), curve, lw=0.5, alpha=0.3, color=colors[kind])
+        win = max(1, min(15, n // 5))
+        smooth = np.convolve(curve, np.ones(win) / win, mode="valid")
+        ax.plot(np.arange(smooth.size) + (win - 1) / 2, smooth, lw=2, color=colors[kind],
+                label=f"{kind.upper()} ({len(per_seed)} seeds, {win}-generation mean)")
     ax.set_xlabel("generation")
     ax.set_ylabel("best RMSAE on the generation's episode [m]")
     ax.set_yscale("log")
-    ax.legend()
+    ax.legend(fontsize=8)
     fig.tight_layout()
     savefig(fig, figs / "fitness.png", dpi=110)
     plt.close(fig)
-    files.append(("Fitness curves (best individual per generation, each seed)",
-                  "figures/fitness.png"))
+    files.append(("Fitness curves: best individual per generation, mean over seeds (faint: "
+                  "raw; each generation has a new training episode)", "figures/fitness.png"))
     # Spike raster of the best SNN over its flight's errors.
     import backends.cpu as cpu
 
