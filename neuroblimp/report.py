@@ -34,6 +34,25 @@ def ops_per_step(counters: dict[str, dict[str, float]]) -> dict[str, dict[str, f
     return out
 
 
+def _versions() -> dict[str, str]:
+    """Versions of the packages the demo's numbers depend on."""
+    from importlib import metadata
+
+    out = {}
+    for name in ("numpy", "scipy", "deap", "lava-nc", "torch", "gpiozero", "matplotlib"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    try:
+        import backends.cpu._native as native
+
+        out["neuroblimp-kernel"] = native.__version__
+    except ImportError:
+        out["neuroblimp-kernel"] = "not built"
+    return out
+
+
 def _energy(pj: float) -> str:
     if pj >= 1e6:
         return f"{pj / 1e6:.2f} µJ"
@@ -61,6 +80,7 @@ def write(out: Path, results: dict[str, Any], runs: dict[str, list[Any]], compil
     w(f"neuroblimp {prov['neuroblimp_version']}, commit `{prov['git_commit']}`, "
       f"Python {prov['python']}, created {prov['created']}; seeds {seeds}. "
       f"Command: `{prov['command']}`.\n")
+    w("Versions: " + ", ".join(f"{k} {v}" for k, v in _versions().items()) + ".\n")
     w(f"Evolution: {cfg['populations']} populations x {cfg['population']} individuals x "
       f"{cfg['generations']} generations per controller and seed "
       f"({'reduced test configuration' if cfg['quick'] else 'the paper protocol'}). Evaluation: "
