@@ -95,6 +95,8 @@ def soak(steps: int, controller: str, fault_rate: float, seed: int, folder: Path
         "rss_kb_last": int(r[-n:].max()) if r.size else None,
         "rss_kb_max": int(r.max()) if r.size else None,
         "rss_growth_kb": int(r[-n:].max() - warm.max()) if r.size else None,
+        # ~20 (wall s, kB) samples across the run: flat, a plateau or a slope
+        "rss_kb_samples": [(round(ts, 1), kb) for ts, kb in rss[:: max(len(rss) // 20, 1)]],
         "nan_cells": nan_cols,
         "altitude_valid_share": round(float((d["valid"] > 0).mean()), 4),
         "drift_max_ms": round(1e3 * float(np.max(np.abs(drift))), 3),

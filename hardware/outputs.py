@@ -45,8 +45,9 @@ def make_pin_factory(name: str) -> Any:
     """A gpiozero pin factory by name ("mock": MockFactory with PWM-capable pins)."""
     try:
         if name == "mock":
-            from gpiozero.pins.mock import MockFactory, MockPWMPin
-            return MockFactory(pin_class=MockPWMPin)
+            from gpiozero.pins.mock import MockFactory
+
+            return MockFactory(pin_class=_bounded_mock_pin_class())
         if name == "pigpio":
             from gpiozero.pins.pigpio import PiGPIOFactory
             return PiGPIOFactory()
@@ -68,6 +69,26 @@ def make_pin_factory(name: str) -> Any:
             if name == "pigpio" else ""
         raise UserError(f"cannot open pin factory {name!r}: {exc}{hint}") from None
     raise UserError(f"unknown pin factory {name!r}")
+
+
+MOCK_PIN_HISTORY = 64  # state changes a mock pin keeps (nothing here reads older ones)
+
+
+def _bounded_mock_pin_class() -> Any:
+    """gpiozero's MockPWMPin, keeping only its last `MOCK_PIN_HISTORY` state changes.
+
+    MockPin appends every change to `states` and never drops one: over a long `fly --sim`
+    (the 24 h soak: about 8 bytes per control step) that is the loop's only memory growth."""
+    from gpiozero.pins.mock import MockPWMPin
+
+    class BoundedMockPWMPin(MockPWMPin):  # type: ignore[misc]
+        def _change_state(self, value: Any) -> bool:
+            changed = super()._change_state(value)
+            if len(self.states) > 2 * MOCK_PIN_HISTORY:
+                del self.states[:-MOCK_PIN_HISTORY]
+            return changed
+
+    return BoundedMockPWMPin
 
 
 class _HardwarePWM:

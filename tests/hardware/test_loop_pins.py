@@ -190,3 +190,19 @@ def test_fake_position2go_pins_and_radar_silence(tmp):
     last_cmd = [c for c, _ in probe.states if c is not None][-1]
     assert last_cmd.u == pytest.approx(-0.35) and last_cmd.servo_deg == 180.0
     _expect_pins(None, probe.states[-1][1])
+
+
+def test_mock_pins_keep_a_bounded_history() -> None:
+    """gpiozero's MockPin keeps every state change; over a 24 h `fly --sim` that was the loop's
+    only memory growth. The factory `fly --sim` uses keeps the last few."""
+    from hardware.outputs import MOCK_PIN_HISTORY, make_pin_factory
+
+    factory = make_pin_factory("mock")
+    pin = factory.pin(19)
+    pin.function = "output"
+    pin.frequency = 100
+    for k in range(10 * MOCK_PIN_HISTORY):
+        pin.state = (k % 7) / 7
+    assert len(pin.states) <= 2 * MOCK_PIN_HISTORY
+    assert pin.states[-1].state == pytest.approx(((10 * MOCK_PIN_HISTORY - 1) % 7) / 7)
+    factory.close()
