@@ -13,3 +13,9 @@ class IRError(UserError, ValueError):
         self.source = source
         where = f"{source}: {path}" if source else path
         super().__init__(message, where=where)
+
+    def located(self, source: str | None) -> IRError:
+        """This error naming the file it came from (unchanged if it already names one)."""
+        if source is None or self.source is not None:
+            return self
+        return IRError(self.message, self.path, source=source)

@@ -180,9 +180,7 @@ def from_dict(d: Any, *, source: str | None = None) -> Network:
     try:
         return _from_dict(d)
     except IRError as exc:
-        if source is not None and exc.source is None:
-            raise IRError(exc.message, exc.path, source=source) from None
-        raise
+        raise exc.located(source) from None
 
 
 def _from_dict(d: Any) -> Network:

@@ -203,14 +203,11 @@ class TanhReadout(Node):
         _positive("u_max", self.u_max)
 
 
-@dataclass(frozen=True, eq=False)
-class DenseTanh(Node):
-    r"""Dense layer with tanh activation (ANN): :math:`y = \tanh(W x + b)`."""
+class _Affine(Node):
+    """What DenseTanh and LinearClamp share: `y = W x + b` with `weights` (m, n), `bias` (m)."""
 
-    weights: np.ndarray  # (m, n)
-    bias: np.ndarray     # (m,)
-
-    TYPE: ClassVar[str] = "DenseTanh"
+    weights: np.ndarray
+    bias: np.ndarray
 
     def __post_init__(self) -> None:
         _dense_init(self)
@@ -229,7 +226,17 @@ class DenseTanh(Node):
 
 
 @dataclass(frozen=True, eq=False)
-class LinearClamp(Node):
+class DenseTanh(_Affine):
+    r"""Dense layer with tanh activation (ANN): :math:`y = \tanh(W x + b)`."""
+
+    weights: np.ndarray  # (m, n)
+    bias: np.ndarray     # (m,)
+
+    TYPE: ClassVar[str] = "DenseTanh"
+
+
+@dataclass(frozen=True, eq=False)
+class LinearClamp(_Affine):
     r"""Linear output clamped to the actuator range.
 
     .. math:: u = \mathrm{clip}(W x + b, \pm u_{max})
@@ -242,19 +249,14 @@ class LinearClamp(Node):
     TYPE: ClassVar[str] = "LinearClamp"
 
     def __post_init__(self) -> None:
-        _dense_init(self)
+        super().__post_init__()
         object.__setattr__(self, "u_max", _scalar(self.u_max, "u_max"))
         if self.weights.shape[0] != 1:
             raise NodeValueError("weights", f"the output layer has one output, got "
                                  f"{self.weights.shape[0]} rows")
 
-    @property
-    def n_in(self) -> int:
-        return int(self.weights.shape[1])
-
     def validate(self) -> None:
-        _finite("weights", self.weights)
-        _finite("bias", self.bias)
+        super().validate()
         _positive("u_max", self.u_max)
 
 

@@ -422,9 +422,7 @@ def from_dict(d: Any, *, source: str | None = None) -> QuantizedNetwork:
     try:
         return _from_dict(d)
     except IRError as exc:
-        if source is not None and exc.source is None:
-            raise IRError(exc.message, exc.path, source=source) from None
-        raise
+        raise exc.located(source) from None
 
 
 def _from_dict(d: Any) -> QuantizedNetwork:
