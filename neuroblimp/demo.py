@@ -326,14 +326,23 @@ def stage_latency(cfg: DemoConfig, net: Any, errors: Any) -> dict[str, Any]:
     out["reference_us"] = 1e6 * (time.perf_counter() - t0) / n_ref
     TorchSNN = _torch_snn_class()
     if TorchSNN is not None:
+        import torch
+
         from snnir.genome import to_genome
 
-        t = TorchSNN(to_genome(net))
-        n_t = max(100, e.shape[0] // 40)
-        t0 = time.perf_counter()
-        for x in e[:n_t]:
-            t.step(float(x))
-        out["torch_per_step_us"] = 1e6 * (time.perf_counter() - t0) / n_t
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)  # one individual's tiny tensors: threads only add overhead
+        try:
+            t = TorchSNN(to_genome(net))
+            n_t = max(100, e.shape[0] // 40)
+            for x in e[:10]:
+                t.step(float(x))  # warm-up
+            t0 = time.perf_counter()
+            for x in e[:n_t]:
+                t.step(float(x))
+            out["torch_per_step_us"] = 1e6 * (time.perf_counter() - t0) / n_t
+        finally:
+            torch.set_num_threads(threads)
     return out
 
 

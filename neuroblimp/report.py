@@ -168,14 +168,13 @@ def write(out: Path, results: dict[str, Any], runs: dict[str, list[Any]], compil
     for name, v, unit in rows:
         if v is not None:
             w(f"| {name} | {v:.3g} {'µs' if unit == 'us' else 'ns'} |")
-    w("")
-    w("Lava's figures are wall time per step of a run that includes starting its runtime; each "
-      "LIF group and Dense is an OS process in Lava 0.10's CPU simulation.")
     cg = results.get("callgrind")
     if cg:
         w(f"| CPU kernel, instructions per step (callgrind) | {cg['instructions_per_step']:.0f}"
           " instructions |")
     w("")
+    w("Lava's figures are wall time per step of a run that includes starting its runtime; each "
+      "LIF group and Dense is an OS process in Lava 0.10's CPU simulation.\n")
 
     lava, fixed = results["lava"], results["fixed"]
     w("## Lava equivalence and quantization\n")
