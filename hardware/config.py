@@ -89,6 +89,7 @@ class SafetyConfig:
     land_rate: float = 0.1           # m/s, set-point ramp of `land`
     land_altitude: float = 0.3       # m, where `land` ends
     land_hold_s: float = 2.0         # s at land_altitude before the motors go off
+    land_timeout_s: float = 20.0     # s after the ramp ends: motors off even if not down
 
 
 @dataclass(frozen=True)
@@ -283,7 +284,7 @@ def validate(cfg: BlimpConfig) -> None:
     for k in ("stale_timeout", "land_rate", "envelope_u"):
         if not getattr(sf, k) > 0:
             raise bad(f"safety.{k}", f"must be > 0, got {getattr(sf, k)}")
-    for k in ("zero_s", "descent_s", "land_hold_s"):
+    for k in ("zero_s", "descent_s", "land_hold_s", "land_timeout_s"):
         if getattr(sf, k) < 0:
             raise bad(f"safety.{k}", f"must be >= 0, got {getattr(sf, k)}")
     if not -m.u_max <= sf.descent_u <= 0:

@@ -150,6 +150,7 @@ class FlightLoop:
         self.setpoint: float | None = None
         self.landing: float | None = None      # the landing ramp's current set-point
         self.land_hold = 0.0
+        self.land_wait = 0.0                    # s since the landing ramp reached its end
         self.stop_requested = False
         self.t = 0.0
         self.h_ref = schedule(0.0)
@@ -328,6 +329,13 @@ class FlightLoop:
                 self.land_hold += self.dt
             if self.land_hold >= c.land_hold_s - 1e-9:
                 return "landed"
+            # A controller that cannot settle this low (no integral action, a steady offset)
+            # must not keep the blimp flying forever: `land` always ends with the motors off.
+            self.land_wait += self.dt
+            if self.land_wait >= c.land_timeout_s - 1e-9:
+                alt = "unknown" if self.altitude is None else f"{self.altitude:.2f} m"
+                return f"landed (timeout: {c.land_timeout_s:g} s at the end of the ramp, " \
+                       f"altitude {alt}; motors off)"
         return None
 
     def _bank_counters(self) -> None:

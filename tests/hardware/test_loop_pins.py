@@ -146,6 +146,35 @@ def test_land_ramps_down_then_motors_off(tmp):
     _expect_pins(None, probe.states[-1][1])
 
 
+class _SteadyController:
+    """A controller that cannot settle low: a constant 0.2 V, whatever the error."""
+
+    latency = 0
+
+    def reset(self) -> None:
+        pass
+
+    def step(self, error: float) -> float:
+        return 0.2
+
+    def counters(self) -> dict:
+        return {"steps": 0}
+
+
+def test_land_times_out_with_motors_off_when_the_blimp_cannot_get_down(tmp):
+    ref = [None]
+    port = ScriptedPort(ref, [(10.0, Command("land"))])
+    loop, probe, _ = _sim_loop(tmp, _SteadyController(), duration=200.0, waypoints=(1.5,),
+                               port=port)
+    ref[0] = loop
+    res = loop.run()
+    assert res.exit_code == EXIT_OK and res.reason.startswith("landed (timeout")
+    d = read_flight_log(tmp / "f.csv")
+    # ramp from about 1 m to 0.3 m at 0.1 m/s (< 15 s), then the 20 s timeout
+    assert 10.0 + 20.0 < d["t"][-1] < 10.0 + 15.0 + 20.0 + 1.0
+    _expect_pins(None, probe.states[-1][1])
+
+
 def test_fake_position2go_pins_and_radar_silence(tmp):
     """The real adapter (radar.device) over a pty to the fake device; a hang = stale radar."""
     from radar.device import Position2Go
