@@ -286,13 +286,10 @@ class Plant:
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> Plant:
+        from neuroblimp.fileio import read_text
+
         p = Path(path)
-        try:
-            text = p.read_text()
-        except FileNotFoundError:
-            raise UserError("file not found", where=str(p)) from None
-        except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
-            raise UserError(f"cannot read ({exc.__class__.__name__})", where=str(p)) from None
+        text = read_text(p)
         try:
             obj = json.loads(text, parse_constant=_reject_constant)
         except json.JSONDecodeError as exc:

@@ -156,13 +156,10 @@ def load_config(path: str | os.PathLike[str] | None) -> BlimpConfig:
         cfg = BlimpConfig()
         validate(cfg)
         return cfg
+    from neuroblimp.fileio import read_text
+
     p = Path(path)
-    try:
-        text = p.read_text()
-    except FileNotFoundError:
-        raise UserError("config file not found", where=str(p)) from None
-    except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
-        raise UserError(f"cannot read config ({exc.__class__.__name__})", where=str(p)) from None
+    text = read_text(p, "config ")
     try:
         data = _toml().loads(text)
     except ValueError as exc:   # TOMLDecodeError is a ValueError

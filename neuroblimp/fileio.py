@@ -56,6 +56,21 @@ def write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
         fh.write(data)
 
 
+def read_text(path: str | os.PathLike[str], what: str = "") -> str:
+    """The text of a file a user named; missing or unreadable is a one-line `UserError`.
+
+    `what` ("config ") goes into the message: "config file not found"."""
+    from neuroblimp.errors import UserError
+
+    p = Path(path)
+    try:
+        return p.read_text()
+    except FileNotFoundError:
+        raise UserError(f"{what}file not found", where=str(p)) from None
+    except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
+        raise UserError(f"cannot read {what}({exc.__class__.__name__})", where=str(p)) from None
+
+
 def finite(obj: Any) -> Any:
     """`obj` with NaN/inf floats as None and numpy values as Python ones: valid JSON."""
     import math
@@ -133,12 +148,7 @@ def read_csv(
     from neuroblimp.errors import UserError
 
     path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise UserError("file not found", where=str(path)) from None
-    except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
-        raise UserError(f"cannot read: {exc.__class__.__name__}", where=str(path)) from None
+    text = read_text(path)
     lines = [(i + 1, ln) for i, ln in enumerate(text.splitlines()) if ln.strip() and
              not ln.lstrip().startswith("#")]
     if not lines:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 from typing import Any
 
 from neuroblimp.errors import UserError
@@ -77,7 +76,9 @@ def read_genome(path: str) -> list[float]:
     """A genome file: a JSON list, or one number per line (blank lines and # comments skipped)."""
     import sys
 
-    text = sys.stdin.read() if path == "-" else _read(path)
+    from neuroblimp.fileio import read_text
+
+    text = sys.stdin.read() if path == "-" else read_text(path)
     stripped = text.strip()
     if stripped.startswith("["):
         try:
@@ -104,15 +105,6 @@ def read_genome(path: str) -> list[float]:
     if not out:
         raise UserError("the genome is empty", where=path)
     return out
-
-
-def _read(path: str) -> str:
-    try:
-        return Path(path).read_text()
-    except FileNotFoundError:
-        raise UserError("file not found", where=path) from None
-    except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
-        raise UserError(f"cannot read ({exc.__class__.__name__})", where=path) from None
 
 
 def cmd_from_genome(args: argparse.Namespace) -> int:
