@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 FIXED_BACKENDS = ("reference-fixed", "cpu-fixed", "lava-fixed")
 
@@ -58,8 +58,8 @@ def _is_fixed(net: Any) -> bool:
 def cmd_infer(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from neuroblimp.cli import print_json
-    from neuroblimp.fileio import read_csv, write_csv
+    from nbcore.console import print_json
+    from nbcore.fileio import read_csv, write_csv
     from snnir.loader import load_any
 
     net = load_any(args.network)
@@ -97,7 +97,7 @@ def cmd_infer(args: argparse.Namespace) -> int:
 
 def cmd_compile(args: argparse.Namespace) -> int:
     from backends import TARGETS, resolve
-    from neuroblimp.cli import print_json
+    from nbcore.console import print_json
     from snnir.loader import load_any
 
     net = load_any(args.network)

@@ -126,8 +126,8 @@ def main() -> int:
     text = json.dumps(res, indent=2)
     print(text)
     if args.json:
-        from neuroblimp.fileio import write_json
-        from neuroblimp.provenance import provenance
+        from nbcore.fileio import write_json
+        from nbcore.provenance import provenance
 
         write_json(args.json, {**res, "provenance": provenance()})
     return 0

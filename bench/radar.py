@@ -127,8 +127,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"time per frame, one core, {name}: median {t['median_ms']:.3f} ms, "
               f"p99 {t['p99_ms']:.3f} ms")
     if args.json:
-        from neuroblimp.fileio import write_json
-        from neuroblimp.provenance import provenance
+        from nbcore.fileio import write_json
+        from nbcore.provenance import provenance
 
         write_json(args.json, {"accuracy": rows, "timing": tm,
                                "provenance": provenance(seed=args.seed)})

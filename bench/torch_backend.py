@@ -160,7 +160,7 @@ def main() -> int:
     if not args.skip_training:
         report["training"] = training_vs_evolution(args, Path(args.out))
     if args.json:
-        from neuroblimp.fileio import write_json
+        from nbcore.fileio import write_json
 
         write_json(args.json, report)
     return 0

@@ -8,7 +8,7 @@ The one mapping that the simulator and the on-board runtime share:
     >>> cmd.servo_deg, round(cmd.duty[0], 4), cmd.servo_pulse_us
     (0.0, 0.5078, 500.0)
 
-Rules (FACTS.md, authors' hardware):
+Rules (docs/REFERENCES.md, authors' hardware):
 - u is saturated to +-u_max (3.3 V); speed s = 10 |u| / 3.3 (our assumption).
 - u > 0 thrusts up with the shaft at 0 degrees, u < 0 down with the shaft at 180 degrees.
   The servo changes side only when u leaves the band [-hysteresis, +hysteresis]; inside the
@@ -52,7 +52,7 @@ class ActuatorConfig:
     servo_max_us: float = 2500.0   # pulse width at 180 degrees
 
     def __post_init__(self) -> None:
-        from neuroblimp.errors import UserError
+        from nbcore.errors import UserError
 
         for name in ("u_max", "speed_max"):
             if not getattr(self, name) > 0:

@@ -7,8 +7,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from neuroblimp.errors import UserError
-from neuroblimp.fileio import finite
+from nbcore.errors import UserError
+from nbcore.fileio import finite
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -85,7 +85,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     from blimp import sysid
-    from neuroblimp.cli import print_json
+    from nbcore.console import print_json
 
     log = sysid.read_log(args.log, resample=not args.no_resample)
     for note in log.notes:
@@ -166,9 +166,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         training_schedule,
         waypoint_schedule,
     )
-    from neuroblimp.cli import print_json
-    from neuroblimp.fileio import write_csv, write_json
-    from neuroblimp.provenance import provenance
+    from nbcore.console import print_json
+    from nbcore.fileio import write_csv, write_json
+    from nbcore.provenance import provenance
 
     net = snnir.load(args.network)
     plant = load_plant(args.plant)
@@ -235,7 +235,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 def _figure(t: Any, h_ref: Any, h: Any, alt: Any, u: Any, metrics: dict[str, Any], kind: str,
             path: Path) -> None:
     """Like the paper's Fig. 6: altitude and reference on top, motor commands below."""
-    from neuroblimp.errors import require
+    from nbcore.errors import require
 
     require("matplotlib", "sim")
     import matplotlib
@@ -243,7 +243,7 @@ def _figure(t: Any, h_ref: Any, h: Any, alt: Any, u: Any, metrics: dict[str, Any
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from neuroblimp.fileio import savefig
+    from nbcore.fileio import savefig
 
     fig, (ax, bx) = plt.subplots(2, 1, sharex=True, figsize=(8, 5),
                                  gridspec_kw={"height_ratios": [2, 1]})

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from neuroblimp.errors import UserError, require
+from nbcore.errors import UserError, require
 
 #: Full-scale motor command [V] (the paper's u_max).
 U_MAX = 3.3
@@ -40,13 +40,13 @@ INPUT_UNITS = ("V", "speed")
 PLANT_FORMAT = "neuroblimp-plant"
 PLANT_VERSION = 1
 
-#: The authors' identified range model at 30 Hz, input in motor speed units (FACTS.md).
+#: The authors' identified range model at 30 Hz, input in motor speed units (docs/REFERENCES.md).
 AUTHORS_30HZ_NUM = (0.0, -0.000969428630164, 0.001018772629138)
 AUTHORS_30HZ_DEN = (1.0, -1.990293321618669, 0.990311599031747)
 AUTHORS_DT = 1.0 / 30.0
 
 #: Its exact continuous equivalent (inverse ZOH by the matrix logarithm), speed units:
-#: G(s) = (B1 s + B0) / (s^2 + A1 s + A0). FACTS.md prints these rounded.
+#: G(s) = (B1 s + B0) / (s^2 + A1 s + A0). docs/REFERENCES.md prints these rounded.
 AUTHORS_CONT_B1 = -0.029969726101803224
 AUTHORS_CONT_B0 = 0.04462619605972352
 AUTHORS_CONT_A1 = 0.2920691663722472
@@ -286,7 +286,7 @@ class Plant:
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> Plant:
-        from neuroblimp.fileio import read_text
+        from nbcore.fileio import read_text
 
         p = Path(path)
         text = read_text(p)
@@ -302,8 +302,8 @@ class Plant:
     def save(self, path: str | os.PathLike[str], *, seed: int | None = None,
              **extra: Any) -> None:
         """Write plant.json atomically with this run's provenance."""
-        from neuroblimp.fileio import write_json
-        from neuroblimp.provenance import provenance
+        from nbcore.fileio import write_json
+        from nbcore.provenance import provenance
 
         write_json(path, self.to_dict(provenance(seed=seed, **extra)))
 
@@ -341,7 +341,7 @@ def zoh(b1: float, b0: float, a1: float, a0: float, dt: float) -> tuple[float, f
 
 
 def authors_30hz(unit: str = "V") -> Plant:
-    """The authors' identified 30 Hz range model (FACTS.md), in speed units or volts."""
+    """The authors' identified 30 Hz range model (docs/REFERENCES.md), in speed units or volts."""
     p = Plant.from_tf(AUTHORS_30HZ_NUM, AUTHORS_30HZ_DEN, AUTHORS_DT, input_unit="speed",
                       name="authors-30Hz")
     return p if unit == "speed" else replace(p.in_volts(), name="authors-30Hz-V")

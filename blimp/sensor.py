@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 #: Default radar noise [m] (the training noise; the radar's +-0.2 m is about two sigma).
 DEFAULT_NOISE_STD = 0.1

@@ -23,7 +23,7 @@ import numpy as np
 from blimp.actuator import ActuatorConfig, ActuatorModel
 from blimp.model import Plant, authors_30hz
 from blimp.sensor import SensorConfig, SensorModel
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 #: The paper's evaluation waypoints [m] and hold time [s].
 EVAL_WAYPOINTS = (3.0, 2.0, 1.0, 2.5, 1.5)

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from blimp.model import Plant
-from neuroblimp.errors import UserError, require
+from nbcore.errors import UserError, require
 
 MIN_SAMPLES = 50
 MIN_DURATION_S = 20.0
@@ -57,7 +57,7 @@ class Log:
 
 def read_log(path: str | os.PathLike[str], *, resample: bool = True) -> Log:
     """Read an identify log (columns t, u and h or altitude; `#` lines skipped)."""
-    from neuroblimp.fileio import read_csv
+    from nbcore.fileio import read_csv
 
     data = read_csv(path, required=("t", "u"))
     src = str(path)
@@ -314,7 +314,7 @@ def figure(log: Log, fits: dict[str, Fit], n_fit: int, path: str | os.PathLike[s
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from neuroblimp.fileio import savefig
+    from nbcore.fileio import savefig
 
     t = log.t - log.t[0]
     fig, (ax, bx) = plt.subplots(2, 1, sharex=True, figsize=(8, 5),

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from evolve.ga import PopState
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 FORMAT = "neuroblimp-evolve-checkpoint"
 VERSION = 1
@@ -56,8 +56,8 @@ def exists(run_dir: str | Path) -> bool:
 def save(run_dir: str | Path, generation: int, settings: dict[str, Any],
          states: list[PopState]) -> Path:
     """Write the checkpoint of `states` (all at `generation`) atomically."""
-    from neuroblimp.fileio import write_bytes, write_text
-    from neuroblimp.provenance import provenance
+    from nbcore.fileio import write_bytes, write_text
+    from nbcore.provenance import provenance
 
     folder = Path(run_dir) / FOLDER
     k = max((s.hof_genomes.shape[0] for s in states), default=0)

@@ -71,7 +71,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _seeds(text: str) -> list[int]:
-    from neuroblimp.errors import UserError
+    from nbcore.errors import UserError
 
     try:
         seeds = [int(s) for s in text.split(",") if s.strip()]
@@ -88,7 +88,7 @@ def _cmd_evolve(args: argparse.Namespace) -> int:
     from evolve import checkpoint
     from evolve.config import EvolveConfig
     from evolve.runner import run, sweep
-    from neuroblimp.errors import UserError
+    from nbcore.errors import UserError
 
     opts = vars(args)
     given = {field: opts[dest] for dest, field in _FIELDS.items() if dest in opts}
@@ -124,7 +124,7 @@ def _cmd_evolve(args: argparse.Namespace) -> int:
                   "robustness_mean": (r.robustness or {}).get("mean")} for r in results],
     }
     if opts.get("json"):
-        from neuroblimp.cli import print_json
+        from nbcore.console import print_json
 
         print_json(summary)
     else:

@@ -14,7 +14,7 @@ import numbers
 from dataclasses import dataclass, field
 from typing import Any
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 CONTROLLERS = ("snn", "ann", "pid")
 

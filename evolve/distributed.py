@@ -11,7 +11,7 @@ from __future__ import annotations
 import os
 from typing import Any, Callable
 
-from neuroblimp.errors import UserError, require
+from nbcore.errors import UserError, require
 
 
 class LocalExecutor:

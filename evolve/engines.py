@@ -34,7 +34,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 Evaluate = Callable[..., np.ndarray]
 

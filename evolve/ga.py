@@ -97,7 +97,7 @@ class Evolver:
         self._check_engine()
 
     def _check_engine(self) -> None:
-        from neuroblimp.errors import UserError
+        from nbcore.errors import UserError
 
         need = {"delay": self.config.sensor_delay > 0, "dropout": self.config.dropout > 0}
         missing = [k for k, on in need.items() if on and k not in self.engine.features]

@@ -9,7 +9,7 @@ from __future__ import annotations
 import os
 from typing import Any
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 from snnir.episode import LinearPlant
 
 #: Fallback when `blimp.model` is not importable: its default 5 Hz plant, in volts.

@@ -28,7 +28,7 @@ from evolve.ga import (
     evolver_for,
     finalize_task,
 )
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 LOG_COLUMNS = ("gen", "pop", "nevals", "min", "mean", "std", "max", "hof")
 
@@ -279,17 +279,17 @@ def _versions(engine: str) -> dict[str, Any]:
 
 def _write_run(job: _Job, res: Result) -> None:
     import snnir
-    from neuroblimp.fileio import write_csv, write_json
-    from neuroblimp.provenance import provenance
+    from nbcore.fileio import write_csv, write_json
+    from nbcore.provenance import provenance
 
     d = job.out_dir
     if d is None:
         return
     cfg = job.config
-    snnir.save(res.best_net, d / "best.json", seed=cfg.seed)
+    snnir.save(res.best_net, d / "best.json", provenance=provenance(seed=cfg.seed))
     for net, _ in res.hall_of_fame:
         snnir.save(net, d / "hall_of_fame" / f"{net.meta['name'].removeprefix('hof-')}.json",
-                   seed=cfg.seed)
+                   provenance=provenance(seed=cfg.seed))
     write_csv(d / "logbook.csv", LOG_COLUMNS, ([r[c] for c in LOG_COLUMNS] for r in res.logbook),
               seed=cfg.seed)
     rows = []
@@ -319,7 +319,7 @@ def _write_run(job: _Job, res: Result) -> None:
 
 
 def _plot(path: Path, res: Result, cfg: EvolveConfig) -> None:
-    from neuroblimp.errors import require
+    from nbcore.errors import require
 
     require("matplotlib", "sim")
     import matplotlib
@@ -327,7 +327,7 @@ def _plot(path: Path, res: Result, cfg: EvolveConfig) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from neuroblimp.fileio import savefig
+    from nbcore.fileio import savefig
 
     fig, ax = plt.subplots(figsize=(7, 4))
     for p in range(cfg.populations):
@@ -347,8 +347,8 @@ def _plot(path: Path, res: Result, cfg: EvolveConfig) -> None:
 
 
 def _write_sweep(out_dir: Path, config: EvolveConfig, results: list[Result]) -> None:
-    from neuroblimp.fileio import write_json
-    from neuroblimp.provenance import provenance
+    from nbcore.fileio import write_json
+    from nbcore.provenance import provenance
 
     fit = np.array([r.fitness for r in results])
     wp = np.array([r.waypoint_rmsae for r in results])
@@ -379,7 +379,7 @@ class _Progress:
         self.seed = job.config.seed
         done = job.generation + 1
         if self.mode == "bar":
-            from neuroblimp.errors import require
+            from nbcore.errors import require
 
             tqdm = require("tqdm", "sim").tqdm
             self.bar = tqdm(total=self.total, initial=done, desc=f"evolve seed {self.seed}",

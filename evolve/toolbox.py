@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from neuroblimp.errors import require
+from nbcore.errors import require
 
 FITNESS = "NeuroblimpFitnessMin"
 INDIVIDUAL = "NeuroblimpIndividual"

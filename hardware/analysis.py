@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from neuroblimp.errors import UserError, require
+from nbcore.errors import UserError, require
 
 _TIME_NAMES = ("time (seconds)", "time", "t", "time_s", "timestamp")
 _HEIGHT_NAMES = ("height", "h", "altitude", "z", "y", "height_m")
@@ -158,8 +158,8 @@ def compare(t: np.ndarray, alt: np.ndarray, valid: np.ndarray, tm: np.ndarray, h
 
 def cmd_compare(args: argparse.Namespace) -> int:
     from hardware.flightlog import read_flight_log
-    from neuroblimp.cli import print_json
-    from neuroblimp.fileio import write_csv
+    from nbcore.console import print_json
+    from nbcore.fileio import write_csv
 
     log = read_flight_log(args.log)
     tm, hm = read_optitrack(args.mocap, axis=args.axis, body=args.body)
@@ -184,8 +184,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def cmd_plot(args: argparse.Namespace) -> int:
     from hardware.flightlog import read_flight_log
-    from neuroblimp.cli import print_json
-    from neuroblimp.fileio import savefig
+    from nbcore.console import print_json
+    from nbcore.fileio import savefig
 
     require("matplotlib", "sim")
     import matplotlib

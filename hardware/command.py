@@ -21,7 +21,7 @@ import socket
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,7 @@
 """`blimp.toml`: pins, limits, calibration and safety settings of one blimp.
 
-Every key is optional; a missing key takes the default below (the authors' wiring, FACTS.md).
+Every key is optional; a missing key takes the default below (the authors' wiring,
+docs/REFERENCES.md#authors-repository).
 Unknown sections or keys are errors (a typo must not silently fall back to a default), and
 each error names the file and the key. FORMATS.md ("Flight log") lists every key.
 
@@ -16,7 +17,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 #: GPIOs with a hardware PWM channel on the BCM2835 (PWM0: 12, 18; PWM1: 13, 19).
 HARDWARE_PWM_PINS = {12: 0, 13: 1, 18: 0, 19: 1}
@@ -156,7 +157,7 @@ def load_config(path: str | os.PathLike[str] | None) -> BlimpConfig:
         cfg = BlimpConfig()
         validate(cfg)
         return cfg
-    from neuroblimp.fileio import read_text
+    from nbcore.fileio import read_text
 
     p = Path(path)
     text = read_text(p, "config ")

@@ -8,7 +8,7 @@ from __future__ import annotations
 import os
 from typing import Any
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 BACKEND_CHOICES = ("cpu", "reference")
 

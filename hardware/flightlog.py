@@ -1,6 +1,6 @@
 """The flight log: an append-only CSV, one line per control tick.
 
-    # neuroblimp_version: ...            provenance, as `neuroblimp.fileio.write_csv` writes it
+    # neuroblimp_version: ...            provenance, as `nbcore.fileio.write_csv` writes it
     t,h_ref,h_true,altitude,valid,u,servo_deg,duty,loop_time_s
     0.200,3.0000,,,0,0.0000,0.0,0.0000,0.200012
     # event 12.400: mode fly -> zero: radar invalid or stale for more than 0.5 s
@@ -11,7 +11,7 @@ A flight log cannot be written atomically like the project's other files (it mus
 the process): each line goes to the kernel in one `write` (flushed every line, so a SIGKILL
 loses nothing the loop had logged) and the file is fsync'd at least every `fsync_interval`
 seconds of wall time (a power cut loses at most that). `#` lines are the provenance header,
-events and the closing summary; `neuroblimp.fileio.read_csv` skips them.
+events and the closing summary; `nbcore.fileio.read_csv` skips them.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 COLUMNS = ("t", "h_ref", "h_true", "altitude", "valid", "u", "servo_deg", "duty",
            "loop_time_s")
@@ -41,7 +41,7 @@ class FlightLog:
                  fsync_interval: float = 1.0, overwrite: bool = False,
                  wall: Callable[[], float] = time.monotonic,
                  columns: tuple[str, ...] = COLUMNS) -> None:
-        from neuroblimp.provenance import provenance
+        from nbcore.provenance import provenance
 
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -116,7 +116,7 @@ def default_log_path(path: str | os.PathLike[str]) -> Path:
 def read_flight_log(path: str | os.PathLike[str]) -> dict[str, Any]:
     """Columns of a flight log (numpy arrays), plus `events` [(t, text)] and `summary`
     (dict or None). A last line cut short by a crash is ignored."""
-    from neuroblimp.fileio import read_csv
+    from nbcore.fileio import read_csv
 
     p = Path(path)
     try:

@@ -13,7 +13,7 @@ import math
 import sys
 from typing import Any
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 PAPER_WAYPOINTS = "3,2,1,2.5,1.5"
 
@@ -183,7 +183,7 @@ def run(args: argparse.Namespace) -> int:
             except Exception:  # noqa: BLE001,S110 - the cause is already on its way
                 pass
     if args.json:
-        from neuroblimp.cli import print_json
+        from nbcore.console import print_json
 
         print_json({"log": str(log_path), **result.summary})
     else:

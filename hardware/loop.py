@@ -32,7 +32,7 @@ from typing import Any
 
 from hardware.config import BlimpConfig
 from hardware.safety import Supervisor
-from neuroblimp.fileio import finite
+from nbcore.fileio import finite
 
 EXIT_OK = 0            # schedule or --duration done, or landed
 EXIT_USAGE = 2         # bad input (UserError)

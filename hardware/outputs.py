@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 from hardware.config import HARDWARE_PWM_PINS, BlimpConfig
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 
 class Outputs(Protocol):

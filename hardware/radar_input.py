@@ -15,7 +15,7 @@ from collections.abc import Callable
 from typing import Any
 
 from hardware.config import BlimpConfig
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 
 class RadarInput:

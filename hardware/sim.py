@@ -101,7 +101,7 @@ class FaultPlan:
 
 def parse_faults(text: str) -> list[tuple[float, float, str]]:
     """'drop:20-24,noise:40-41.5' -> [(20, 24, 'drop'), (40, 41.5, 'noise')]."""
-    from neuroblimp.errors import UserError
+    from nbcore.errors import UserError
 
     out = []
     for part in filter(None, (p.strip() for p in text.split(","))):

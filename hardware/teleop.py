@@ -19,7 +19,7 @@ import signal
 import sys
 from typing import Any
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 KEYS_HELP = "Up/k +step  Down/j -step  PgUp/PgDn +-0.5 V  space/0 zero  x stop  q quit"
 

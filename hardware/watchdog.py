@@ -32,7 +32,7 @@ import sys
 import time
 from typing import Any
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 DISARM = b"X"
 BEAT = b"."

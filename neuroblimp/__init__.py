@@ -1,10 +1,11 @@
 """neuroblimp: compiler and runtime for evolved SNN altitude controllers of a radar-guided blimp.
 
-The packages of the project sit beside this one: `snnir` (the IR and its reference semantics),
-`backends` (CPU kernel in Rust, Lava), `radar`, `blimp`, `evolve` and `hardware`. This package
-holds what they share: the command line, errors and file writing with provenance.
+This package is the roof of the project (ARCHITECTURE.md): the `neuroblimp` command, the demo,
+its report and the benchmarks. The packages it drives sit beside it, each importing only the
+layers below: `nbcore` (errors, file IO, provenance), `snnir` (the IR and its reference
+semantics), `radar`, `blimp`, `backends`, `evolve` and `hardware`.
 """
 
-__version__ = "0.1.0"
+from nbcore import __version__
 
 __all__ = ["__version__"]

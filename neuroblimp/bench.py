@@ -3,7 +3,7 @@
 Each family is a script in `bench/` (kept there so that it runs from a plain checkout too);
 this command runs it with a JSON output file, then renders that JSON as a Markdown table.
 `energy` is computed here: the example controllers fly the evaluation waypoints (SPEC episode
-on the CPU kernel) and their op counters are priced with the cited energies (FACTS.md).
+on the CPU kernel) and their op counters are priced with the cited energies (docs/REFERENCES.md).
 Timings are ratios against baselines measured in the same run; BENCHMARKS.md records them
 with the command.
 """
@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -48,7 +48,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from neuroblimp.fileio import write_json, write_text
+    from nbcore.fileio import write_json, write_text
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -77,7 +77,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     write_json(out / f"{args.family}.json", result)
     write_text(out / f"{args.family}.md", markdown(args.family, result))
     if args.json:
-        from neuroblimp.cli import print_json
+        from nbcore.console import print_json
 
         print_json(result)
     else:

@@ -2,20 +2,20 @@
 
 Each package contributes its subcommands through a `register(subparsers)` function in its
 own `cli.py`; heavy imports happen inside the command functions, so `neuroblimp --help` stays
-fast on a Pi Zero. A `UserError` becomes one line on stderr and its exit code; nothing a user
-does wrong shows a traceback.
+fast on a Pi Zero. A `UserError` (or the IR's `IRError`) becomes one line on stderr and its
+exit code; nothing a user does wrong shows a traceback.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import sys
 from collections.abc import Sequence
 
-from neuroblimp import __version__
-from neuroblimp.errors import UserError
+from nbcore import __version__
+from nbcore.errors import UserError
+from snnir.errors import IRError
 
 #: Modules whose `register(subparsers)` adds commands, in the order `--help` lists them.
 COMMAND_MODULES = (
@@ -60,7 +60,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         rc = func(args)
-    except UserError as exc:
+    except (UserError, IRError) as exc:
         print(f"neuroblimp: error: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
@@ -75,12 +75,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"neuroblimp: error: {exc.filename}: {exc.strerror}", file=sys.stderr)
         return 2
     return int(rc or 0)
-
-
-def print_json(obj: object) -> None:
-    """What `--json` prints: one JSON document on stdout."""
-    json.dump(obj, sys.stdout, indent=2, allow_nan=False)
-    sys.stdout.write("\n")
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -27,7 +27,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 CONTROLLERS = ("snn", "ann", "pid")
 PAPER_REAL_FLIGHT_RMSAE = {"pid": 0.29, "ann": 0.27, "snn": 0.27}
@@ -102,7 +102,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
                             where=str(out))
     results = run_demo(cfg)
     if args.json:
-        from neuroblimp.cli import print_json
+        from nbcore.console import print_json
 
         print_json(results["summary"])
     return 0
@@ -170,9 +170,13 @@ def stage_compile(cfg: DemoConfig, snn: Any) -> dict[str, Any]:
 
     build = cfg.out / "build"
     build.mkdir(parents=True, exist_ok=True)
-    snnir.save(snn, build / "snn.json")
+    from nbcore.provenance import provenance
+
+    snnir.save(snn, build / "snn.json", provenance=provenance())
     qnet = quantize.quantize(snn)
-    quantize.save(qnet, build / "snn.fixed.json")
+    from nbcore.provenance import provenance
+
+    quantize.save(qnet, build / "snn.fixed.json", provenance=provenance())
     info: dict[str, Any] = {"net": snn, "qnet": qnet, "files": ["build/snn.json",
                                                                 "build/snn.fixed.json"]}
     lava_info = resolve(TARGETS["lava"])(snn, build / "lava")
@@ -185,7 +189,7 @@ def stage_fly(cfg: DemoConfig, runs: dict[str, list[Any]]) -> dict[str, list[dic
     """Fly every evolved controller over the waypoints through `neuroblimp fly --sim`."""
     from blimp import metrics
     from hardware import fly
-    from neuroblimp.fileio import read_csv
+    from nbcore.fileio import read_csv
 
     flights: dict[str, list[dict[str, Any]]] = {}
     for kind, kind_runs in runs.items():
@@ -414,9 +418,9 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
     """Run every stage and write OUT/report.md; returns what the report shows."""
     import numpy as np
 
+    from nbcore.fileio import finite, read_csv, write_json
+    from nbcore.provenance import provenance
     from neuroblimp import report
-    from neuroblimp.fileio import finite, read_csv, write_json
-    from neuroblimp.provenance import provenance
 
     cfg.out.mkdir(parents=True, exist_ok=True)
     prog = Progress()

@@ -1,6 +1,6 @@
 """Energy per control step from SPEC's op counters and cited per-operation energies.
 
-Sources (see FACTS.md):
+Sources (see docs/REFERENCES.md):
 - Loihi (Davies et al., IEEE Micro 2018, Table 2; pre-silicon figures): synaptic spike op
   23.6 pJ, neuron update 52 pJ inactive / 81 pJ active, within-tile spike 1.7 pJ.
 - 45 nm CMOS at 0.9 V (Horowitz, ISSCC 2014): int32 add 0.1 pJ, int32 mult 3.1 pJ, fp32 add
@@ -32,7 +32,7 @@ CMOS45 = {
     "source": "Horowitz, ISSCC 2014 (45 nm, 0.9 V)",
 }
 
-PI_ZERO = {"idle_w": 0.6, "load_w": 1.0, "source": "FACTS.md (Raspberry Pi Zero W)"}
+PI_ZERO = {"idle_w": 0.6, "load_w": 1.0, "source": "docs/REFERENCES.md#pi-zero"}
 
 
 @dataclass(frozen=True)

@@ -133,8 +133,9 @@ def write(out: Path, results: dict[str, Any], runs: dict[str, list[Any]], compil
     w("")
 
     w("## Energy per control step\n")
-    w("From the op counts above and the cited per-operation energies (FACTS.md): Loihi 1 "
-      "figures (Davies et al. 2018, **pre-silicon**) for the SNN on neuro-cores; 45 nm CMOS "
+    w("From the op counts above and the cited per-operation energies "
+      "([docs/REFERENCES.md](../docs/REFERENCES.md)): Loihi 1 figures (Davies et al. 2018, "
+      "**pre-silicon**) for the SNN on neuro-cores; 45 nm CMOS "
       "(Horowitz 2014) arithmetic and SRAM reads for each controller on a CPU datapath; the "
       "control loop's share of the Pi Zero W's power.\n")
     w("| estimate | energy per step | not priced (count per step) | assumptions |")
@@ -205,7 +206,7 @@ def write(out: Path, results: dict[str, Any], runs: dict[str, list[Any]], compil
     for name, t in results["stage_seconds"].items():
         w(f"| {name} | {t:.1f} |")
     w("")
-    from neuroblimp.fileio import write_text
+    from nbcore.fileio import write_text
 
     write_text(out / "report.md", "\n".join(lines) + "\n")
     return {"tracking": tracking, "ops_per_step": ops, "energy": results["energy"],
@@ -214,7 +215,7 @@ def write(out: Path, results: dict[str, Any], runs: dict[str, list[Any]], compil
 
 def _figures(out: Path, figs: Path, results: dict[str, Any], runs: dict[str, list[Any]],
              compiled: dict[str, Any], errors: np.ndarray) -> list[tuple[str, str]]:
-    from neuroblimp.errors import require
+    from nbcore.errors import require
 
     require("matplotlib", "sim")
     import matplotlib
@@ -222,7 +223,7 @@ def _figures(out: Path, figs: Path, results: dict[str, Any], runs: dict[str, lis
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from neuroblimp.fileio import read_csv, savefig
+    from nbcore.fileio import read_csv, savefig
 
     files: list[tuple[str, str]] = []
     # Fig. 6 per controller: altitude and reference over motor commands, best seed.

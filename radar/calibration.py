@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 from radar.frames import RadarParams, Recording
 
 
@@ -31,7 +31,7 @@ def background_from(rec: Recording) -> np.ndarray:
 
 
 def save_calibration(path: str | os.PathLike[str], rec: Recording) -> np.ndarray:
-    from neuroblimp.fileio import atomic_open
+    from nbcore.fileio import atomic_open
 
     bg = background_from(rec)
     buf = io.BytesIO()

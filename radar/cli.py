@@ -131,8 +131,8 @@ def _num(x: float) -> float | None:
 def cmd_simulate(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from neuroblimp.cli import print_json
-    from neuroblimp.errors import UserError
+    from nbcore.console import print_json
+    from nbcore.errors import UserError
     from radar.calibration import save_calibration
     from radar.frames import RadarParams, save_recording
     from radar.simulate import Scene, altitude_profile, simulate_recording
@@ -177,7 +177,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 def cmd_calibrate(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from neuroblimp.cli import print_json
+    from nbcore.console import print_json
     from radar.calibration import save_calibration
     from radar.frames import load_recording
 
@@ -207,8 +207,8 @@ def cmd_altitude(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from neuroblimp.cli import print_json
-    from neuroblimp.fileio import write_csv
+    from nbcore.console import print_json
+    from nbcore.fileio import write_csv
 
     rec, out, _, reasons = _run_altitude(args)
     rows = [(i, float(rec.t[i]), _num(out["range"][i]), _num(out["velocity"][i]),
@@ -239,8 +239,8 @@ def cmd_altitude(args: argparse.Namespace) -> int:
 def cmd_plot(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from neuroblimp.errors import UserError, require
-    from neuroblimp.fileio import savefig
+    from nbcore.errors import UserError, require
+    from nbcore.fileio import savefig
 
     require("matplotlib", "sim")
     import matplotlib
@@ -278,7 +278,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def cmd_record(args: argparse.Namespace) -> int:
-    from neuroblimp.cli import print_json
+    from nbcore.console import print_json
     from radar.device import Position2Go
     from radar.frames import save_recording
     from radar.record import record
@@ -313,7 +313,7 @@ def cmd_record(args: argparse.Namespace) -> int:
 def cmd_replay(args: argparse.Namespace) -> int:
     from collections import Counter
 
-    from neuroblimp.cli import print_json
+    from nbcore.console import print_json
     from radar.frames import load_recording
     from radar.replay import RecordingExhausted, Replayer
 

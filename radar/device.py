@@ -15,8 +15,8 @@ What can go wrong on the wire and what happens:
 - the port vanishing (unplugged, EIO): `RadarDisconnected`; later calls raise it again.
 
 The chirp parameters (f0, bandwidth, chirp time, ADC rate, PRT) have no command in the protocol
-FACTS.md describes: they come from `params` (defaults: FACTS.md) and travel with every frame
-and recording, so that a wrong figure can be corrected afterwards.
+of docs/REFERENCES.md#position2go: they come from `params` (defaults: the figures there) and
+travel with every frame and recording, so that a wrong figure can be corrected afterwards.
 """
 
 from __future__ import annotations

@@ -25,7 +25,7 @@ from collections import deque
 
 import numpy as np
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 FILTER_METHODS = ("authors", "median", "none")
 

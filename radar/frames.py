@@ -7,7 +7,7 @@ A recording is an `.npz` holding `iq` (frames, rx, chirps, samples; complex64) a
 `truth_range`, `truth_velocity`. FORMATS.md ("Radar recordings") is the reference.
 
 Every bin the pipeline uses is computed from these parameters, never from constants: the
-Position2Go's ADC rate is quoted two ways in public code (FACTS.md).
+Position2Go's ADC rate is quoted two ways in public code (docs/REFERENCES.md).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 C = 299_792_458.0  # speed of light, m/s
 
@@ -38,7 +38,7 @@ class RadarParams:
     f0: float = 24.025e9        # start frequency of the chirp, Hz
     bandwidth: float = 200e6    # swept bandwidth, Hz
     chirp_time: float = 300e-6  # duration of the sampled up-chirp, s
-    fs: float = 64 / 300e-6     # ADC sample rate, Hz (64 samples span the sweep; FACTS.md)
+    fs: float = 64 / 300e-6     # ADC sample rate, Hz (64 samples span the sweep; REFERENCES)
     prt: float = 0.5e-3         # pulse (chirp) repetition time, s
     n_rx: int = 2
     n_chirps: int = 16
@@ -104,8 +104,8 @@ class Recording:
 
 
 def save_recording(path: str | os.PathLike[str], rec: Recording) -> None:
-    """Write `rec` as `.npz` atomically (through `neuroblimp.fileio`)."""
-    from neuroblimp.fileio import atomic_open
+    """Write `rec` as `.npz` atomically (through `nbcore.fileio`)."""
+    from nbcore.fileio import atomic_open
 
     p = rec.params
     arrays: dict[str, Any] = {

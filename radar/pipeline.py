@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 from radar.frames import RadarParams
 
 REFINE_METHODS = ("fit", "parabolic", "none")
@@ -242,7 +242,7 @@ def authors_range(iq: np.ndarray, params: RadarParams, gate: tuple[float, float]
                   nfft: int = 256) -> float:
     """The authors' estimate: per-chirp mean removal, Hann, 256-point FFT, peak bin, no interp.
 
-    Bins come from the recording's own parameters (0.1875 m for the FACTS.md Position2Go).
+    Bins come from the recording's own parameters (0.1875 m for the docs/REFERENCES.md Position2Go).
     """
     x = iq - iq.mean(axis=-1, keepdims=True)
     w = np.hanning(params.n_samples + 2)[1:-1]

@@ -1,8 +1,9 @@
 """Position2Go USB-CDC framing, commands and frame payloads (numpy only; PROTOCOL.md).
 
-Written from the description in FACTS.md; what it leaves open (the frame header's field widths
-as used here, the endpoint number, the sample bit packing) is an assumption stated in
-radar/PROTOCOL.md and kept a parameter, so the real device can be matched without new code.
+Written from the description in docs/REFERENCES.md#position2go; what it leaves open (the frame
+header's field widths as used here, the endpoint number, the sample bit packing) is an
+assumption stated in radar/PROTOCOL.md and kept a parameter, so the real device can be matched
+without new code.
 
     message: 0x5A, endpoint, len_lo, len_hi, payload[len], 0xDB, 0xE0
     status:  0x5B, endpoint, status_lo, status_hi
@@ -18,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 MSG_START = 0x5A
 STATUS_START = 0x5B

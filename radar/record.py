@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 from radar.frames import Recording
 from radar.source import FrameSource
 

@@ -20,7 +20,7 @@ class Replayer:
     def __init__(self, rec: Recording, *, realtime: bool = True, speed: float = 1.0,
                  loop: bool = False) -> None:
         if speed <= 0:
-            from neuroblimp.errors import UserError
+            from nbcore.errors import UserError
             raise UserError(f"replay speed must be positive, got {speed}")
         self.rec = rec
         self.params = rec.params

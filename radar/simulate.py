@@ -36,7 +36,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 from radar.frames import C, Frame, RadarParams, Recording
 
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from typing import Protocol, runtime_checkable
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 from radar.frames import Frame, RadarParams
 
 

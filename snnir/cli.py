@@ -6,7 +6,7 @@ import argparse
 import json
 from typing import Any
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -76,7 +76,7 @@ def read_genome(path: str) -> list[float]:
     """A genome file: a JSON list, or one number per line (blank lines and # comments skipped)."""
     import sys
 
-    from neuroblimp.fileio import read_text
+    from nbcore.fileio import read_text
 
     text = sys.stdin.read() if path == "-" else read_text(path)
     stripped = text.strip()
@@ -121,13 +121,15 @@ def cmd_from_genome(args: argparse.Namespace) -> int:
         net = snnir.from_genome(args.kind, genome, dt=args.dt, u_max=args.u_max, hidden=hidden)
     except IRError as exc:
         raise UserError(exc.message, where=f"{args.genome}: {exc.path}") from None
-    snnir.save(net, args.output)
+    from nbcore.provenance import provenance
+
+    snnir.save(net, args.output, provenance=provenance())
     print(f"wrote {args.output} ({args.kind}, {len(genome)} genes)")
     return 0
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    from neuroblimp.cli import print_json
+    from nbcore.console import print_json
     from snnir.errors import IRError
     from snnir.loader import load_any
 
@@ -185,7 +187,7 @@ def summary(net: Any) -> dict[str, Any]:
 
 
 def cmd_show(args: argparse.Namespace) -> int:
-    from neuroblimp.cli import print_json
+    from nbcore.console import print_json
     from snnir.loader import load_any
 
     net = load_any(args.network)
@@ -215,7 +217,9 @@ def cmd_upgrade(args: argparse.Namespace) -> int:
     import snnir
 
     net = snnir.load(args.network)
-    snnir.save(net, args.output, upgraded_from=args.network)
+    from nbcore.provenance import provenance
+
+    snnir.save(net, args.output, provenance=provenance(upgraded_from=args.network))
     print(f"wrote {args.output} (format snnir, version {snnir.VERSION})")
     return 0
 

@@ -30,9 +30,11 @@ def cmd_quantize(args: argparse.Namespace) -> int:
     du = fixed.compile(qnet).run(errors) - reference.compile(net).run(errors)
     err = {"rms": float(np.sqrt(np.mean(du**2))), "max": float(np.max(np.abs(du)))}
     qnet.meta["quantization_error_u"] = {**err, "steps": 5000, "errors": "N(0, 0.4), seed 0"}
-    quantize.save(qnet, args.output, quantized_from=args.network)
+    from nbcore.provenance import provenance
+
+    quantize.save(qnet, args.output, provenance=provenance(quantized_from=args.network))
     if args.json:
-        from neuroblimp.cli import print_json
+        from nbcore.console import print_json
 
         print_json({"output": args.output, **qnet.summary(), "u_error": err})
     else:

@@ -132,7 +132,7 @@ class FixedController(StepController):
 def compile(net: Any, **_: Any) -> FixedController:  # noqa: A001 - backend entry point
     """The fixed-point reference executor of a quantized network (or of a float SNN, quantized
     first)."""
-    from neuroblimp.errors import UserError
+    from nbcore.errors import UserError
 
     if not isinstance(net, QuantizedNetwork):
         if getattr(net, "kind", None) != "snn":

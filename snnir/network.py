@@ -319,11 +319,11 @@ def dumps(net: Network, provenance: dict[str, Any] | None = None) -> str:
     return json.dumps(net.to_dict(provenance), indent=2, allow_nan=False) + "\n"
 
 
-def save(net: Network, path: str | os.PathLike[str], *, seed: int | None = None,
-         **extra: Any) -> None:
-    """Write a network atomically, with provenance."""
-    from neuroblimp.fileio import write_text
-    from neuroblimp.provenance import provenance
+def save(net: Network, path: str | os.PathLike[str], *,
+         provenance: dict[str, Any] | None = None) -> None:
+    """Write a network atomically; `provenance` (`nbcore.provenance.provenance()`, the
+    caller's: it knows the command and the seed) goes into the file's `provenance` field."""
+    from nbcore.fileio import write_text
 
-    write_text(path, dumps(net, provenance(seed=seed, **extra)))
+    write_text(path, dumps(net, provenance))
 

@@ -516,9 +516,9 @@ def dumps(qnet: QuantizedNetwork, provenance: dict[str, Any] | None = None) -> s
     return json.dumps(qnet.to_dict(provenance), indent=2, allow_nan=False) + "\n"
 
 
-def save(qnet: QuantizedNetwork, path: str | os.PathLike[str], **extra: Any) -> None:
-    """Write a quantized network atomically, with provenance."""
-    from neuroblimp.fileio import write_text
-    from neuroblimp.provenance import provenance
+def save(qnet: QuantizedNetwork, path: str | os.PathLike[str], *,
+         provenance: dict[str, Any] | None = None) -> None:
+    """Write a quantized network atomically, with the caller's `provenance` (as `snnir.save`)."""
+    from nbcore.fileio import write_text
 
-    write_text(path, dumps(qnet, provenance(**extra)))
+    write_text(path, dumps(qnet, provenance))

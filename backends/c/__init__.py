@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 #: The snnir kinds the float kernel supports.
 SUPPORTED: frozenset[str] = frozenset({"snn", "ann", "pid"})
@@ -44,7 +44,7 @@ def _is_fixed(net: Any) -> bool:
 
 def render(net: Any, **opts: Any) -> dict[str, str]:
     """The files of `net`'s kernel, by name (not written)."""
-    from neuroblimp.provenance import provenance
+    from nbcore.provenance import provenance
 
     prov = provenance(**opts)
     if _is_fixed(net):
@@ -60,7 +60,7 @@ def render(net: Any, **opts: Any) -> dict[str, str]:
 
 def write_target(net: Any, out_path: str | os.PathLike[str], **opts: Any) -> dict[str, Any]:
     """Write the kernel, driver and Makefile of `net` into the folder `out_path`."""
-    from neuroblimp.fileio import write_text
+    from nbcore.fileio import write_text
 
     out = Path(out_path)
     if out.exists() and not out.is_dir():

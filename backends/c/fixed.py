@@ -1,6 +1,6 @@
 """C99 source of a quantized SNN (`snnir-fixed`): integer only, bit for bit the CPU `fixed` kernel.
 
-The step is the quantized IR's (snnir/quantize.py; Lava's bit-accurate LIF, FACTS.md), one
+The step is the quantized IR's (snnir/quantize.py; Lava's bit-accurate LIF, docs/REFERENCES.md), one
 compartment per hidden neuron and one per trace, then the table readout:
 
     j  = #{i : b_i <= e}                           (float64 compare, as the float kernel)

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 try:
     from backends.cpu import _native

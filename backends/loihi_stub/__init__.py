@@ -8,7 +8,7 @@ Intel's lava-loihi extension is installed (otherwise one clear error: this is th
     backends.loihi_stub.export.write_target(net, out) (`neuroblimp compile --target lava`)
 
 Importing this package does not import Lava; building or running a graph does, through
-`neuroblimp.errors.require("lava", "lava")`. See README.md beside this file for the graph,
+`nbcore.errors.require("lava", "lava")`. See README.md beside this file for the graph,
 its latency and which parts sit on Loihi's neuro-cores and which on its embedded CPU.
 """
 
@@ -17,7 +17,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 MODES = ("float", "fixed")
 

@@ -19,7 +19,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 GRAPH_FORMAT = "neuroblimp-lava-graph"
 RESOURCES_FORMAT = "neuroblimp-lava-resources"
@@ -40,8 +40,8 @@ def write_target(net: Any, out_path: str | os.PathLike[str], *, modes: Any = Non
     """Write DIR/graph.json and DIR/resources.json; returns a summary (the CLI's `--json`)."""
     from backends.loihi_stub import lower
     from backends.loihi_stub.resources import report
-    from neuroblimp.fileio import write_json
-    from neuroblimp.provenance import provenance
+    from nbcore.fileio import write_json
+    from nbcore.provenance import provenance
 
     fixed_only = getattr(net, "FORMAT", "snnir") != "snnir"
     if getattr(net, "kind", None) != "snn":

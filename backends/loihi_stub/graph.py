@@ -3,7 +3,7 @@
     g = build(plan, n_steps, source="ring", errors=E)      # or "host" (step mode), "plant"
     g.run(n_steps); rec = g.record(); g.stop()
 
-Lava is imported here (through `neuroblimp.errors.require`), never at module level elsewhere
+Lava is imported here (through `nbcore.errors.require`), never at module level elsewhere
 in the project. Simulation uses `Loihi2SimCfg(select_tag="floating_pt" | "fixed_pt")`; every
 process of this backend and the RingBuffer (whose error data are floats even in fixed mode:
 the encoder runs on the embedded CPU) are mapped to their models explicitly.
@@ -20,7 +20,7 @@ import numpy as np
 
 from backends.loihi_stub.lava_import import require_lava
 from backends.loihi_stub.plan import GraphPlan
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 LOIHI_NOT_INSTALLED = (
     "Loihi 2 hardware needs Intel's lava-loihi extension (lava.magma.compiler.subcompilers.nc), "

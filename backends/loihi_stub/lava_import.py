@@ -12,7 +12,7 @@ import multiprocessing as mp
 import sys
 from typing import Any
 
-from neuroblimp.errors import require
+from nbcore.errors import require
 
 _MP_MODULE = "lava.magma.runtime.message_infrastructure.multiprocessing"
 

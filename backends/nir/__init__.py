@@ -16,7 +16,7 @@ import io
 import os
 from typing import TYPE_CHECKING, Any
 
-from neuroblimp.errors import UserError, require
+from nbcore.errors import UserError, require
 
 if TYPE_CHECKING:  # imported lazily: `neuroblimp --help` must not import numpy
     from snnir.network import Network
@@ -49,8 +49,8 @@ def import_(graph: Any, *, dt: float | None = None, u_max: float | None = None) 
 def write_target(net: Network, out_path: str | os.PathLike[str], **opts: Any) -> dict[str, Any]:
     """Write `net` as a NIR HDF5 file (atomically, with provenance in the graph metadata)."""
     nir = _nir()
-    from neuroblimp.fileio import write_bytes
-    from neuroblimp.provenance import provenance
+    from nbcore.fileio import write_bytes
+    from nbcore.provenance import provenance
 
     graph = export(net, provenance=provenance(**opts))
     buf = io.BytesIO()

@@ -23,10 +23,12 @@ def register_ir(irs: argparse._SubParsersAction) -> None:
 def cmd_from_nir(args: argparse.Namespace) -> int:
     import snnir
     from backends.nir import read
-    from neuroblimp.cli import print_json
+    from nbcore.console import print_json
 
     net = read(args.nir_file, dt=args.dt, u_max=args.u_max)
-    snnir.save(net, args.output, converted_from=args.nir_file)
+    from nbcore.provenance import provenance
+
+    snnir.save(net, args.output, provenance=provenance(converted_from=args.nir_file))
     if args.json:
         print_json({"input": args.nir_file, "output": args.output, "kind": net.kind,
                     "sizes": net.sizes})

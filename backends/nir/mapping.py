@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 from snnir.network import Network, ann, snn
 
 #: Graph metadata keys (all under the graph's `metadata`).

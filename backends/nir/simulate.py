@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 from snnir.protocol import StepController, check_error
 
 #: NIR node types this simulator steps.

@@ -10,7 +10,7 @@
 - `backends.torch.train`: BPTT through the differentiable closed loop (`neuroblimp train`).
 - `backends.torch.state_dict`: the authors' saved ANNs (`neuroblimp ir from-torch`).
 
-torch is imported only when one of these is used (`neuroblimp.errors.require`), so that
+torch is imported only when one of these is used (`nbcore.errors.require`), so that
 nothing else in the project needs it.
 """
 
@@ -27,7 +27,7 @@ SUPPORTED = frozenset({"PositionEncoder", "LIF", "Trace", "TanhReadout", "DenseT
 
 
 def _torch() -> Any:
-    from neuroblimp.errors import require
+    from nbcore.errors import require
 
     return require("torch", "torch")
 
@@ -41,7 +41,7 @@ def compile(net: Any, *, device: Any = None, dtype: Any = None,  # noqa: A001 - 
 
     unsupported = [n.TYPE for n in getattr(net, "nodes", ()) if n.TYPE not in SUPPORTED]
     if unsupported or getattr(net, "FORMAT", "snnir") != "snnir":
-        from neuroblimp.errors import UserError
+        from nbcore.errors import UserError
 
         raise UserError(f"the torch backend runs float snnir networks; got "
                         f"{unsupported[0] if unsupported else getattr(net, 'FORMAT', '?')}")

@@ -78,7 +78,7 @@ def register_ir(irs: argparse._SubParsersAction) -> None:
 
 
 def _hidden(text: str | None, kind: str) -> Any:
-    from neuroblimp.errors import UserError
+    from nbcore.errors import UserError
 
     if text is None:
         return None
@@ -99,7 +99,7 @@ def _hidden(text: str | None, kind: str) -> Any:
 def cmd_train(args: argparse.Namespace) -> int:
     import sys
 
-    from neuroblimp.errors import UserError, require
+    from nbcore.errors import UserError, require
 
     torch = require("torch", "torch")
     from backends.torch.train import TrainConfig, train, write_run
@@ -148,7 +148,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                "epoch": res.epoch, "restart": res.restart, "wall_s": res.wall_s,
                "device": res.device}
     if args.json:
-        from neuroblimp.cli import print_json
+        from nbcore.console import print_json
 
         print_json(summary)
     else:
@@ -163,10 +163,12 @@ def cmd_from_torch(args: argparse.Namespace) -> int:
     from backends.torch.state_dict import import_file
 
     net = import_file(args.file, u_max=args.u_max, dt=args.dt, scale=args.scale)
-    snnir.save(net, args.output, source=str(args.file))
+    from nbcore.provenance import provenance
+
+    snnir.save(net, args.output, provenance=provenance(source=str(args.file)))
     sizes = "-".join(str(v) for v in net.sizes.values())
     if args.json:
-        from neuroblimp.cli import print_json
+        from nbcore.console import print_json
 
         print_json({"file": str(args.file), "output": args.output, "kind": net.kind,
                     "sizes": net.sizes})

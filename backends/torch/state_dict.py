@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from neuroblimp.errors import UserError, require
+from nbcore.errors import UserError, require
 
 _KEY = re.compile(r"^layer\.(\d+)\.(weight|bias)$")
 _ANSI = re.compile(r"\x1b\[[0-9;]*m")

@@ -75,7 +75,7 @@ class TrainConfig:
     extra: dict[str, Any] = field(default_factory=dict)
 
     def check(self) -> None:
-        from neuroblimp.errors import UserError
+        from nbcore.errors import UserError
 
         if self.controller not in ("snn", "ann", "pid"):
             raise UserError(f"controller must be snn, ann or pid, got {self.controller!r}")
@@ -119,7 +119,7 @@ class TrainResult:
 
 def _load_init(cfg: TrainConfig) -> Any:
     import snnir
-    from neuroblimp.errors import UserError
+    from nbcore.errors import UserError
     from snnir.errors import IRError
 
     try:
@@ -208,7 +208,7 @@ def train(cfg: TrainConfig, *, plant: Any = None,
     dtype = torch.float64 if cfg.dtype == "float64" else torch.float32
     net0 = _load_init(cfg) if cfg.init else None
     if net0 is not None and abs(net0.dt - dt) > 1e-12:
-        from neuroblimp.errors import UserError
+        from nbcore.errors import UserError
 
         raise UserError(f"the network's dt ({net0.dt} s) differs from the plant's ({dt} s)",
                         where=str(cfg.init))
@@ -344,12 +344,12 @@ def versions() -> dict[str, Any]:
 def write_run(res: TrainResult, out_dir: str | Path, cfg: TrainConfig) -> None:
     """RUN_DIR: best.json, logbook.csv, loss.png, run.json (FORMATS.md, training run)."""
     import snnir
-    from neuroblimp.fileio import write_csv, write_json
-    from neuroblimp.provenance import provenance
+    from nbcore.fileio import write_csv, write_json
+    from nbcore.provenance import provenance
 
     d = Path(out_dir)
     d.mkdir(parents=True, exist_ok=True)
-    snnir.save(res.best_net, d / "best.json", seed=cfg.seed)
+    snnir.save(res.best_net, d / "best.json", provenance=provenance(seed=cfg.seed))
     write_csv(d / "logbook.csv", LOG_COLUMNS,
               ([r[c] for c in LOG_COLUMNS] for r in res.logbook), seed=cfg.seed)
     plot(d / "loss.png", res, cfg)
@@ -382,7 +382,7 @@ def _jsonable(x: Any) -> Any:
 
 
 def plot(path: Path, res: TrainResult, cfg: TrainConfig) -> None:
-    from neuroblimp.errors import require
+    from nbcore.errors import require
 
     require("matplotlib", "sim")
     import matplotlib
@@ -390,7 +390,7 @@ def plot(path: Path, res: TrainResult, cfg: TrainConfig) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from neuroblimp.fileio import savefig
+    from nbcore.fileio import savefig
 
     ep = [r["epoch"] for r in res.logbook]
     fig, ax = plt.subplots(figsize=(7, 4))

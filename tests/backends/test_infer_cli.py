@@ -6,7 +6,7 @@ import numpy as np
 from conftest import ROOT, run_cli
 
 import snnir
-from neuroblimp.fileio import read_csv
+from nbcore.fileio import read_csv
 
 
 def test_infer_reference_snn(tmp_path) -> None:

@@ -16,7 +16,7 @@ from blimp.actuator import (
     servo_pulse_us,
     speed_of_duty,
 )
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 
 def test_duty_formula_and_dead_zone() -> None:

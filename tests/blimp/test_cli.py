@@ -12,7 +12,7 @@ import pytest
 
 import snnir
 from blimp.model import Plant, default_plant
-from neuroblimp.fileio import read_csv, write_csv
+from nbcore.fileio import read_csv, write_csv
 
 from .conftest import synthetic_log
 

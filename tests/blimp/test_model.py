@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from blimp import model as M
 from blimp.model import ContinuousModel, Plant, authors_30hz, default_plant, randomized_plants
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 
 def test_default_literals_recomputed_with_scipy() -> None:
@@ -38,7 +38,7 @@ def test_default_matches_the_issue_and_facts() -> None:
     assert np.round([d.n1, d.n2], 6).tolist() == [-0.014989, 0.020243]
     assert np.round([d.d1, d.d2], 6).tolist() == [-1.942617, 0.943260]
     assert d.dt == 0.2 and d.input_unit == "V" and d.is_stable()
-    # FACTS.md's rounded continuous model
+    # docs/REFERENCES.md's rounded continuous model
     assert M.AUTHORS_CONT_B1 == pytest.approx(-0.02997, abs=5e-6)
     assert M.AUTHORS_CONT_B0 == pytest.approx(0.04463, abs=5e-6)
     assert M.AUTHORS_CONT_A1 == pytest.approx(0.29207, abs=5e-6)

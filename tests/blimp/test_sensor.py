@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from blimp.sensor import SensorConfig, SensorModel
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 from snnir.noise import episode_noise
 
 

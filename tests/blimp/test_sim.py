@@ -18,7 +18,7 @@ from blimp.sim import (
     training_schedule,
     waypoint_schedule,
 )
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 from snnir.episode import run_episodes, training_references
 from snnir.genome import layout, random_genomes
 from snnir.reference import compile as ref_compile

@@ -9,7 +9,7 @@ import pytest
 
 from blimp import sysid
 from blimp.model import ContinuousModel, Plant, authors_30hz, default_plant
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 from .conftest import synthetic_log
 

@@ -15,7 +15,7 @@ import pytest
 
 from evolve import checkpoint, run
 from evolve import runner as runner_mod
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 
 def _outputs(d: Path, h) -> tuple:
@@ -160,7 +160,7 @@ def test_atomic_save_leaves_old_or_new(tmp_path, make_config, monkeypatch):
     d = tmp_path / "r"
     run(cfg, d, progress="none")
     gen, settings, states = checkpoint.load(d)
-    import neuroblimp.fileio as fio
+    import nbcore.fileio as fio
 
     real = fio.write_text
 

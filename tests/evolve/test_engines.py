@@ -7,7 +7,7 @@ import pytest
 
 from evolve.engines import ENGINES, get_engine, is_available, numpy_evaluate, resolve_name
 from evolve.plants import randomized, resolve_plant
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 from snnir.episode import evaluate_population, training_references
 from snnir.genome import layout, random_genomes
 

@@ -18,7 +18,7 @@ from hardware.config import SafetyConfig, config_from_dict, load_config
 from hardware.flightlog import FlightLog, read_flight_log
 from hardware.safety import Supervisor
 from hardware.watchdog import sd_notify
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 
 ROOT = Path(__file__).resolve().parents[2]
 

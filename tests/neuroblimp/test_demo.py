@@ -10,7 +10,7 @@ import pytest
 from conftest import run_cli
 
 from blimp import metrics
-from neuroblimp.fileio import read_csv
+from nbcore.fileio import read_csv
 
 
 @pytest.fixture(scope="module")

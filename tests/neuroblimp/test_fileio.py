@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from neuroblimp.errors import MissingExtra, UserError, require
-from neuroblimp.fileio import atomic_open, read_csv, write_csv, write_json
+from nbcore.errors import MissingExtra, UserError, require
+from nbcore.fileio import atomic_open, read_csv, write_csv, write_json
 
 
 def test_atomic_write_keeps_old_file_on_failure(tmp_path) -> None:

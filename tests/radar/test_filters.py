@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 from radar.filters import AltitudeFilter, filter_track
 
 

@@ -3,7 +3,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 from radar.frames import load_recording, save_recording
 from radar.replay import RecordingExhausted, Replayer
 from radar.simulate import Scene, simulate_recording

@@ -3,7 +3,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 from radar.pipeline import AltitudePipeline, PipelineConfig, authors_range, cfar_scale
 from radar.simulate import Scene, simulate_recording
 

@@ -94,7 +94,7 @@ def test_compile_fixed_takes_a_quantized_network() -> None:
     q = quantize.quantize(snnir.load("examples/snn.json"))
     e = np.linspace(-1, 1, 500)
     np.testing.assert_array_equal(cpu.compile_fixed(q).run(e), fixed.compile(q).run(e))
-    from neuroblimp.errors import UserError
+    from nbcore.errors import UserError
 
     with pytest.raises(UserError, match="SNNs only"):
         cpu.compile_fixed(snnir.load("examples/ann.json"))

@@ -24,7 +24,9 @@ def test_round_trip_exact(kind: str) -> None:
 def test_save_load_with_provenance(tmp_path, kind: str) -> None:
     net = make_net(kind)
     path = tmp_path / "net.json"
-    snnir.save(net, path, seed=11)
+    from nbcore.provenance import provenance
+
+    snnir.save(net, path, provenance=provenance(seed=11))
     d = json.loads(path.read_text())
     assert d["format"] == "snnir" and d["version"] == 1
     prov = d["provenance"]

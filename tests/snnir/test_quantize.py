@@ -92,7 +92,9 @@ def test_json_round_trip_and_files(tmp_path) -> None:
     p = tmp_path / "n.fixed.json"
     quantize.save(q, p)
     d = json.loads(p.read_text())
-    assert d["format"] == "snnir-fixed" and d["version"] == 1 and "provenance" in d
+    assert d["format"] == "snnir-fixed" and d["version"] == 1 and "provenance" not in d
+    quantize.save(q, p, provenance={"seed": 3})
+    assert json.loads(p.read_text())["provenance"] == {"seed": 3}
     assert quantize.load(p) == q
     from snnir.loader import load_any
 

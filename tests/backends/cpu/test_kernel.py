@@ -174,7 +174,7 @@ def test_without_the_extension_compile_says_so_in_one_line() -> None:
     code = ("import sys; sys.modules['backends.cpu._native'] = None\n"
             "import backends.cpu as c, snnir\n"
             "assert not c.AVAILABLE\n"
-            "from neuroblimp.errors import UserError\n"
+            "from nbcore.errors import UserError\n"
             "try:\n    c.compile(snnir.load('examples/pid.json'))\n"
             "except UserError as e:\n    print(e)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -16,7 +16,7 @@ from backends import BACKENDS, TARGETS, resolve
 from backends.loihi_stub import compile as lava_compile
 from backends.loihi_stub.export import write_target
 from backends.loihi_stub.graph import LOIHI_NOT_INSTALLED, lava_loihi_available
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 from snnir.fixed import compile as fixed_compile
 from snnir.reference import compile as ref_compile
 

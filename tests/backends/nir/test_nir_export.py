@@ -10,7 +10,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import snnir
-from neuroblimp.errors import UserError
+from nbcore.errors import UserError
 from snnir import reference
 
 nir = pytest.importorskip("nir")

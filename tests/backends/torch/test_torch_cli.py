@@ -56,7 +56,7 @@ def test_train_and_infer(tmp_path) -> None:  # noqa: ANN001
     r = run_cli("infer", "snn.json", "--errors", "errors.csv", "--backend", "torch", "-o",
                 "u.csv", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
-    from neuroblimp.fileio import read_csv
+    from nbcore.fileio import read_csv
 
     got = read_csv(tmp_path / "u.csv", required=["u"])["u"]
     want = snnir.reference.compile(make_net("snn", 2)).run([0.5, -0.2, 0.05, 1.0])

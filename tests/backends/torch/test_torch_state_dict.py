@@ -11,7 +11,7 @@ torch = pytest.importorskip("torch")
 from torch import nn  # noqa: E402
 
 from backends.torch.state_dict import import_file  # noqa: E402
-from neuroblimp.errors import UserError  # noqa: E402
+from nbcore.errors import UserError  # noqa: E402
 
 
 class MyANN(nn.Module):

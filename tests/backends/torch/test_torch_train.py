@@ -86,7 +86,7 @@ def test_fine_tuning_starts_at_the_network(tmp_path) -> None:  # noqa: ANN001
 
 
 def test_bad_settings() -> None:
-    from neuroblimp.errors import UserError
+    from nbcore.errors import UserError
 
     with pytest.raises(UserError, match="epochs"):
         train(TrainConfig(epochs=-1), plant=PLANT_5HZ)

@@ -11,7 +11,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-from neuroblimp import __version__
+from nbcore import __version__
 
 _ROOT = Path(__file__).resolve().parent.parent
 

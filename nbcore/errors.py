@@ -1,0 +1,45 @@
+"""Errors a user can act on.
+
+Every package raises `UserError` (or a subclass) for bad input: the CLI prints its one-line
+message on stderr and exits with `exit_code`, without a traceback. Anything else that escapes
+is a bug and keeps its traceback.
+"""
+
+from __future__ import annotations
+
+
+class UserError(Exception):
+    """Bad input or bad use: printed as one line, exit code 2 unless said otherwise."""
+
+    exit_code = 2
+
+    def __init__(self, message: str, *, where: str | None = None) -> None:
+        self.message = message
+        self.where = where
+        super().__init__(f"{where}: {message}" if where else message)
+
+
+class MissingExtra(UserError):
+    """An optional dependency is not installed: names the extra that brings it."""
+
+    exit_code = 3
+
+    def __init__(self, module: str, extra: str) -> None:
+        super().__init__(
+            f"this needs the '{module}' package, which is not installed; "
+            f"install it with: pip install 'neuroblimp[{extra}]'"
+        )
+        self.module = module
+        self.extra = extra
+
+
+def require(module: str, extra: str):  # noqa: ANN201 - returns a module
+    """Import `module` or raise `MissingExtra` naming the pip extra that provides it."""
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError as exc:
+        if exc.name is not None and exc.name.split(".")[0] != module.split(".")[0]:
+            raise
+        raise MissingExtra(module, extra) from None
