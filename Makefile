@@ -23,6 +23,7 @@ test-rust:
 
 lint: venv native
 	$(VENV)/bin/ruff check .
+	$(VENV)/bin/lint-imports
 	$(PY) -m mypy.stubtest backends.cpu._native
 	cargo fmt --all -- --check
 	cargo clippy --workspace --all-targets -- -D warnings

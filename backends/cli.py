@@ -1,17 +1,29 @@
-"""`neuroblimp infer` and `neuroblimp compile`: run a network on a backend, or write an artefact."""
+"""`neuroblimp infer`, `compile` and `simulate`: a network on an executor or as a target.
+
+Every name comes from `backends.registry`; `simulate` flies the network in closed loop
+against the blimp model (`blimp.sim`), on any executor.
+"""
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
 
 from nbcore.errors import UserError
 
-FIXED_BACKENDS = ("reference-fixed", "cpu-fixed", "lava-fixed")
+#: Target options of `neuroblimp compile`: dest -> (flag, help). A target lists the dests it
+#: accepts in its registry entry; any other given option is refused in one line.
+TARGET_OPTIONS: dict[str, tuple[str, str]] = {
+    "plant": ("--plant", "plant.json whose closed loop the lava target's resource report "
+              "measures spikes on (default: the built-in model)"),
+}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from backends import BACKENDS, TARGETS
+    from backends import registry
+    from snnir.paper import waypoints_text
+    executors = registry.names(registry.EXECUTOR)
 
     p = sub.add_parser("infer", help="open-loop inference over a CSV of errors",
                        description="Run a network over the `error` column of a CSV and write "
@@ -19,7 +31,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "string).")
     p.add_argument("network", help="network file (snnir or snnir-fixed JSON)")
     p.add_argument("--errors", required=True, help="CSV with an `error` column")
-    p.add_argument("--backend", default="reference", choices=sorted(BACKENDS),
+    p.add_argument("--backend", default="reference", choices=executors,
                    help="executor (default: reference, the numpy oracle)")
     p.add_argument("-o", "--output", required=True, help="CSV to write")
     p.add_argument("--json", action="store_true", help="print a summary as JSON")
@@ -28,52 +40,71 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("compile", help="compile a network for a target (lava, nir, c)",
                        description="Compile a network into an artefact for another toolchain.")
     p.add_argument("network", help="network file (snnir JSON)")
-    p.add_argument("--target", required=True, choices=sorted(TARGETS))
+    p.add_argument("--target", required=True, choices=registry.names(registry.TARGET))
     p.add_argument("-o", "--output", required=True, help="file or folder to write")
+    for dest, (flag, text) in TARGET_OPTIONS.items():
+        p.add_argument(flag, dest=dest, help=text)
     p.add_argument("--json", action="store_true", help="print a summary as JSON")
     p.set_defaults(func=cmd_compile)
 
-
-def compile_backend(net: Any, backend: str) -> Any:
-    """The controller of `net` on `backend` (a name of `backends.BACKENDS`)."""
-    from backends import BACKENDS, resolve
-
-    if backend not in BACKENDS:
-        raise UserError(f"unknown backend {backend!r} (choose from {', '.join(sorted(BACKENDS))})")
-    if _is_fixed(net) and backend not in FIXED_BACKENDS:
-        raise UserError(f"a quantized (snnir-fixed) network runs only on "
-                        f"{', '.join(FIXED_BACKENDS)}; got --backend {backend}")
-    try:
-        factory = resolve(BACKENDS[backend])
-    except ModuleNotFoundError as exc:
-        raise UserError(f"backend {backend!r} is not available in this install "
-                        f"(missing module {exc.name})") from None
-    return factory(net)
-
-
-def _is_fixed(net: Any) -> bool:
-    return getattr(net, "FORMAT", "snnir") != "snnir"
+    p = sub.add_parser(
+        "simulate", help="fly a network in closed loop against the blimp model",
+        description="Closed-loop simulation (SPEC's episode) of a network against a plant: "
+        "the paper's waypoints by default, or the training schedule; writes trajectory.csv, "
+        "metrics.json and simulate.png into the output folder.")
+    p.add_argument("network", help="network file (snnir JSON)")
+    p.add_argument("-o", "--output", required=True, help="output folder")
+    p.add_argument("--plant", help="plant.json (default: the authors' model at 5 Hz in volts)")
+    p.add_argument("--waypoints", default=waypoints_text(),
+                   help=f"comma-separated altitudes [m] (default {waypoints_text()})")
+    p.add_argument("--hold", type=float, default=60.0,
+                   help="seconds each waypoint is held (default 60)")
+    p.add_argument("--training", action="store_true",
+                   help="use the training schedule instead: --setpoints random set-points in "
+                   "[0, 3] m of --setpoint-hold s, drawn with --seed")
+    p.add_argument("--setpoints", type=int, default=10)
+    p.add_argument("--setpoint-hold", type=float, default=15.0)
+    p.add_argument("--noise", type=float, default=0.1,
+                   help="std of the Gaussian radar noise [m] (default 0.1)")
+    p.add_argument("--seed", type=int, default=0, help="noise (and schedule) seed")
+    p.add_argument("--backend", default="reference", choices=executors,
+                   help="executor (default reference, the numpy oracle)")
+    p.add_argument("--delay", type=float, default=0.0,
+                   help="radar delay [s], rounded to whole control steps")
+    p.add_argument("--dropout", type=float, default=0.0,
+                   help="probability that a step has no new radar reading (held)")
+    p.add_argument("--outliers", type=float, default=0.0,
+                   help="probability of an outlier reading, uniform in 0-4 m")
+    p.add_argument("--actuator", action="store_true",
+                   help="add the actuator model: dead zone, servo hysteresis and flip time")
+    p.add_argument("--duty-levels", type=int, default=None,
+                   help="with --actuator: PWM duty resolution (default continuous)")
+    p.add_argument("--servo-flip", type=float, default=0.3,
+                   help="with --actuator: servo time for 180 degrees [s] (default 0.3)")
+    p.add_argument("--hysteresis", type=float, default=0.3,
+                   help="with --actuator: servo switching band around u = 0 [V] (default 0.3)")
+    p.add_argument("--no-png", action="store_true", help="skip the figure")
+    p.add_argument("--json", action="store_true", help="print metrics.json on stdout")
+    p.set_defaults(func=cmd_simulate)
 
 
 def cmd_infer(args: argparse.Namespace) -> int:
     import numpy as np
 
+    import snnir
+    from backends import registry
     from nbcore.console import print_json
     from nbcore.fileio import read_csv, write_csv
-    from snnir.loader import load_any
 
-    net = load_any(args.network)
+    net = snnir.load(args.network, fixed=True)
     table = read_csv(args.errors, required=["error"])
     errors = table["error"]
     bad = np.flatnonzero(~np.isfinite(errors))
     if bad.size:
         raise UserError(f"column 'error' is not a finite number: {errors[bad[0]]!r}",
                         where=f"{args.errors}:{table['__line__'][bad[0]]}")
-    controller = compile_backend(net, args.backend)
-    if hasattr(controller, "run_record"):
-        rec = controller.run_record(errors)
-    else:
-        rec = {"u": np.asarray(controller.run(errors))}
+    controller = registry.compile(net, args.backend)
+    rec = controller.run_record(errors)
     u = np.asarray(rec["u"], dtype=np.float64)
     spikes = rec.get("spikes")
     header = ["step", "error", "u"] + (["spikes"] if spikes is not None else [])
@@ -85,9 +116,8 @@ def cmd_infer(args: argparse.Namespace) -> int:
         rows.append(row)
     write_csv(args.output, header, rows, meta={"network": args.network, "backend": args.backend})
     summary = {"network": args.network, "backend": args.backend, "steps": int(errors.shape[0]),
-               "output": args.output}
-    if hasattr(controller, "counters"):
-        summary["counters"] = {k: int(v) for k, v in controller.counters().items()}
+               "output": args.output,
+               "counters": {k: int(v) for k, v in controller.counters().items()}}
     if args.json:
         print_json(summary)
     else:
@@ -96,19 +126,102 @@ def cmd_infer(args: argparse.Namespace) -> int:
 
 
 def cmd_compile(args: argparse.Namespace) -> int:
-    from backends import TARGETS, resolve
+    import snnir
+    from backends import registry
     from nbcore.console import print_json
-    from snnir.loader import load_any
 
-    net = load_any(args.network)
-    try:
-        writer = resolve(TARGETS[args.target])
-    except ModuleNotFoundError as exc:
-        raise UserError(f"target {args.target!r} is not available in this install "
-                        f"(missing module {exc.name})") from None
-    info = writer(net, args.output) or {}
+    net = snnir.load(args.network, fixed=True)
+    options = {dest: getattr(args, dest) for dest in TARGET_OPTIONS}
+    if "plant" in registry.get(registry.TARGET, args.target).accepts:
+        from blimp.model import load_plant
+
+        options["plant"] = load_plant(options["plant"]).linear()
+    info = registry.write(net, args.target, args.output, **options)
     if args.json:
         print_json({"target": args.target, "output": args.output, **info})
     else:
         print(f"wrote {args.output} (target {args.target})")
+    return 0
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    import snnir
+    from backends import registry
+    from blimp import metrics
+    from blimp.actuator import ActuatorConfig
+    from blimp.figures import episode_figure
+    from blimp.model import load_plant
+    from blimp.sensor import SensorConfig
+    from blimp.sim import (
+        check_dt,
+        parse_waypoints,
+        simulate,
+        training_schedule,
+        waypoint_schedule,
+    )
+    from nbcore.console import print_json
+    from nbcore.fileio import write_csv, write_json
+    from nbcore.provenance import provenance
+
+    net = snnir.load(args.network)
+    plant = load_plant(args.plant)
+    check_dt(net, plant, where=args.network)
+    dt = plant.dt
+    if args.training:
+        if args.setpoints < 1:
+            raise UserError(f"--setpoints must be >= 1, got {args.setpoints}")
+        if round(args.setpoint_hold / dt) < 1:
+            raise UserError(f"--setpoint-hold must be at least one step ({dt:g} s)")
+        refs = training_schedule(args.seed, dt=dt, n_setpoints=args.setpoints,
+                                 hold_s=args.setpoint_hold)
+        schedule: dict[str, Any] = {"kind": "training", "setpoints": args.setpoints,
+                                    "hold_s": args.setpoint_hold}
+    else:
+        wp = parse_waypoints(args.waypoints)
+        refs = waypoint_schedule(wp, args.hold, dt)
+        schedule = {"kind": "waypoints", "waypoints": list(wp), "hold_s": args.hold}
+    if not (args.noise >= 0 and np.isfinite(args.noise)):
+        raise UserError(f"--noise must be >= 0, got {args.noise}")
+    if args.delay < 0:
+        raise UserError(f"--delay must be >= 0, got {args.delay}")
+    sensor = SensorConfig(noise_std=args.noise, delay_steps=int(round(args.delay / dt)),
+                          dropout_p=args.dropout, outlier_p=args.outliers)
+    actuator = (ActuatorConfig(duty_levels=args.duty_levels, servo_flip_s=args.servo_flip,
+                               hysteresis=args.hysteresis) if args.actuator else None)
+    ctrl = registry.compile(net, args.backend)
+    res = simulate(ctrl, plant, refs, seed=args.seed, sensor=sensor, actuator=actuator)
+    t = np.arange(refs.shape[1]) * dt
+    h_ref, h, alt, u = res["h_ref"][0], res["h"][0], res["altitude"][0], res["u"][0]
+    scores = metrics.compute(h_ref, h, u, dt)
+    out = Path(args.output)
+    header = ["t", "h_ref", "h_true", "altitude", "u"]
+    cols = [t, h_ref, h, alt, u]
+    if actuator is not None:
+        header.append("u_applied")
+        cols.append(res["u_applied"][0])
+        scores["control_effort_applied"] = metrics.control_effort(res["u_applied"][0], dt)
+    write_csv(out / "trajectory.csv", header, zip(*(c.tolist() for c in cols)), seed=args.seed)
+    doc = {
+        **scores,
+        "network": str(args.network), "kind": net.kind, "backend": args.backend,
+        "plant": plant.to_dict(provenance={}),
+        "schedule": schedule,
+        "sensor": {"noise_std": sensor.noise_std, "delay_steps": sensor.delay_steps,
+                   "dropout_p": sensor.dropout_p, "outlier_p": sensor.outlier_p},
+        "actuator": None if actuator is None else {
+            "dead_zone": actuator.dead_zone, "hysteresis": actuator.hysteresis,
+            "duty_levels": actuator.duty_levels, "servo_flip_s": actuator.servo_flip_s},
+        "provenance": provenance(seed=args.seed),
+    }
+    doc["plant"].pop("provenance", None)
+    write_json(out / "metrics.json", doc)
+    if not args.no_png:
+        episode_figure(t, h_ref, h, alt, u, scores, net.kind, out / "simulate.png")
+    if args.json:
+        print_json(doc)
+    else:
+        print(f"RMSAE {scores['rmsae']:.3f} m, time in band {100 * scores['time_in_band']:.1f}"
+              f" %, effort {scores['control_effort']:.1f} V s -> {out}")
     return 0

@@ -33,8 +33,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+import snnir  # noqa: E402
 from backends import c as bc  # noqa: E402
-from snnir.loader import load_any  # noqa: E402
 
 DEFAULT_NETS = ("examples/snn.json", "examples/ann.json", "examples/pid.json")
 
@@ -89,9 +89,9 @@ RUST_MIN_STEPS = 200_000
 RUST_SCRIPT = """
 import sys, numpy as np
 sys.path.insert(0, {root!r})
-from snnir.loader import load_any
+import snnir
 import backends.cpu as cpu
-net = load_any({net!r})
+net = snnir.load({net!r}, fixed=True)
 if {mode!r} == "fixed" and getattr(net, "FORMAT", "snnir") == "snnir":
     from snnir.quantize import quantize
     net = quantize(net)
@@ -146,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     rows = []
     for path in args.nets:
-        net = load_any(ROOT / path if not Path(path).is_absolute() else path)
+        net = snnir.load(ROOT / path if not Path(path).is_absolute() else path, fixed=True)
         fixed = getattr(net, "FORMAT", "snnir") != "snnir"
         variants: list[tuple[str, Any]] = [("fixed", net)] if fixed else \
             [("f64", net), ("f32", net)]

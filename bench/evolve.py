@@ -100,12 +100,12 @@ def deap_bookkeeping(generations: int = 300, n: int = 100, p: int = 80) -> float
 
     from deap import base, creator, tools
 
-    from snnir.genome import snn_layout
+    from snnir.genome import layout
 
     if not hasattr(creator, "BenchFitness"):
         creator.create("BenchFitness", base.Fitness, weights=(-1.0,))
         creator.create("BenchList", list, fitness=creator.BenchFitness)
-    lay = snn_layout()
+    lay = layout("snn")
     low, high, m = lay.low.tolist(), lay.high.tolist(), lay.mutation.tolist()
 
     def mutate(ind: list[float]) -> tuple[list[float]]:

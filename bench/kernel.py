@@ -37,18 +37,20 @@ def best_of(fn, repeats: int) -> float:
 def evaluator(repeats: int) -> dict:
     import backends.cpu as cpu
     from snnir import episode
-    from snnir.genome import random_genomes, snn_layout
+    from snnir.genome import layout, random_genomes
 
     plant = episode.LinearPlant(-1.942617, 0.943260, -0.014989, 0.020243, 0.2)
     refs = episode.training_references(0)
-    g = random_genomes(snn_layout(), 100, np.random.default_rng(0))
+    lay = layout("snn")
+    scenario = episode.Scenario(plant, refs, 0.1, 0)
+    g = random_genomes(lay, 100, np.random.default_rng(0))
     n = g.shape[0] * refs.shape[1]
     out: dict = {"genomes": 100, "steps": refs.shape[1], "noise_std": 0.1}
     for name, par in (("rust_all_cores", True), ("rust_one_thread", False)):
-        dt = best_of(lambda par=par: cpu.evaluate_population("snn", g, plant, refs, 0.1, 0,
-                                                             parallel=par), repeats)
+        dt = best_of(lambda par=par: cpu.evaluate_population(lay, g, scenario, parallel=par),
+                     repeats)
         out[name] = {"seconds": dt, "steps_per_s": n / dt}
-    dt = best_of(lambda: episode.evaluate_population("snn", g, plant, refs, 0.1, 0), 3)
+    dt = best_of(lambda: episode.evaluate_population(lay, g, scenario), 3)
     out["numpy_reference"] = {"seconds": dt, "steps_per_s": n / dt}
     try:
         sys.path.insert(0, str(ROOT / "bench"))

@@ -97,13 +97,13 @@ def closed_loop(n_search: int) -> dict:
     import snnir
     from backends.loihi_stub.closed_loop import compare_closed_loop
     from blimp.model import default_plant
-    from snnir.episode import training_references, waypoint_references
+    from snnir.episode import Scenario, training_references, waypoint_references
     from snnir.genome import layout, random_genomes
 
     plant = default_plant().linear()
     train = training_references(0, n_episodes=3)
     g = random_genomes(layout("snn"), n_search, np.random.default_rng(4))
-    fit = cpu.evaluate_population("snn", g, plant, train, 0.1, 0)
+    fit = cpu.evaluate_population(layout("snn"), g, Scenario(plant, train, 0.1, 0))
     best = snnir.from_genome("snn", g[int(np.argmin(fit))])
     refs = waypoint_references()[0]
     out = {"search": {"genomes": n_search, "best_training_rmsae": float(np.min(fit)),

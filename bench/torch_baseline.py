@@ -28,12 +28,12 @@ class TorchSNN:
                  dtype: Any = None) -> None:
         import torch
 
-        from snnir.genome import snn_layout
+        from snnir.genome import layout
         from snnir.nodes import PAPER_EDGES
 
         self.torch = torch
         dtype = dtype or torch.float64
-        p = snn_layout().unpack(genome)
+        p = layout("snn").unpack(genome)
         t = {k: torch.tensor(v, dtype=dtype) for k, v in p.items()}
         self.edges = torch.tensor(PAPER_EDGES if edges is None else edges, dtype=dtype)
         self.w, self.theta = t["w_in"], t["theta"]
@@ -77,14 +77,14 @@ def steps_per_second(individuals: int = 3, steps: int = 750, seed: int = 0) -> d
     import torch
 
     from snnir.episode import LinearPlant, training_references
-    from snnir.genome import random_genomes, snn_layout
+    from snnir.genome import layout, random_genomes
     from snnir.noise import episode_noise
 
     torch.set_num_threads(1)
     plant = LinearPlant(-1.942617, 0.943260, -0.014989, 0.020243)
     refs = training_references(seed)[0, :steps]
     noise = episode_noise(seed, 1, steps, 0.1)[0]
-    genomes = random_genomes(snn_layout(), individuals, np.random.default_rng(seed))
+    genomes = random_genomes(layout("snn"), individuals, np.random.default_rng(seed))
     evaluate(genomes[0], plant, refs[:10], noise[:10])  # warm-up
     t0 = time.perf_counter()
     for g in genomes:

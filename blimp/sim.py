@@ -24,10 +24,7 @@ from blimp.actuator import ActuatorConfig, ActuatorModel
 from blimp.model import Plant, authors_30hz
 from blimp.sensor import SensorConfig, SensorModel
 from nbcore.errors import UserError
-
-#: The paper's evaluation waypoints [m] and hold time [s].
-EVAL_WAYPOINTS = (3.0, 2.0, 1.0, 2.5, 1.5)
-EVAL_HOLD_S = 60.0
+from snnir.paper import PAPER_HOLD_S, PAPER_WAYPOINTS
 
 
 def training_schedule(seed: int, *, dt: float = 0.2, n_setpoints: int = 10,
@@ -40,7 +37,7 @@ def training_schedule(seed: int, *, dt: float = 0.2, n_setpoints: int = 10,
                                high=high, n_episodes=n_episodes)
 
 
-def waypoint_schedule(waypoints: Any = EVAL_WAYPOINTS, hold_s: float = EVAL_HOLD_S,
+def waypoint_schedule(waypoints: Any = PAPER_WAYPOINTS, hold_s: float = PAPER_HOLD_S,
                       dt: float = 0.2) -> np.ndarray:
     """Each waypoint held `hold_s` seconds, as one episode: (1, T)."""
     from snnir.episode import waypoint_references
@@ -64,19 +61,6 @@ def parse_waypoints(text: str) -> tuple[float, ...]:
     return vals
 
 
-def as_controller(controller: Any, plant: Plant, backend: str = "reference") -> Any:
-    """A controller of the protocol: a `snnir.Network` is compiled with `backend` (after its dt
-    is checked against the plant's); anything with reset/step passes through."""
-    from snnir.network import Network
-
-    if isinstance(controller, Network):
-        check_dt(controller, plant)
-        return compile_network(controller, backend)
-    if not (hasattr(controller, "reset") and hasattr(controller, "step")):
-        raise TypeError("a controller needs reset() and step(error)")
-    return controller
-
-
 def check_dt(net: Any, plant: Plant, where: str | None = None) -> None:
     if abs(net.dt - plant.dt) > 1e-12:
         raise UserError(f"the network's dt ({net.dt:g} s) differs from the plant's "
@@ -84,23 +68,9 @@ def check_dt(net: Any, plant: Plant, where: str | None = None) -> None:
                         where=where)
 
 
-def compile_network(net: Any, backend: str = "reference") -> Any:
-    """`backends.BACKENDS[backend]` applied to `net`; a one-line error if it is unavailable."""
-    from backends import BACKENDS, resolve
-
-    if backend not in BACKENDS:
-        raise UserError(f"unknown backend {backend!r} (one of {', '.join(BACKENDS)})")
-    try:
-        factory = resolve(BACKENDS[backend])
-    except (ImportError, AttributeError) as exc:
-        raise UserError(f"backend {backend!r} is not available here: {exc}") from None
-    return factory(net)
-
-
 def simulate(controller: Any, plant: Plant, references: Any, noise_std: float = 0.0,
              seed: int = 0, *, sensor: SensorConfig | None = None,
-             actuator: ActuatorConfig | None = None, backend: str = "reference"
-             ) -> dict[str, np.ndarray]:
+             actuator: ActuatorConfig | None = None) -> dict[str, np.ndarray]:
     """Closed-loop episodes (controller reset before each): returns `rmsae` (R,) and (R, T)
     arrays `h_ref`, `h` (true), `altitude` (what the controller saw), `u` (controller output)
     and `u_applied` (what reached the plant).
@@ -108,7 +78,10 @@ def simulate(controller: Any, plant: Plant, references: Any, noise_std: float = 
     `sensor` replaces `noise_std` when given (its own noise_std counts)."""
     from snnir.episode import as_references
 
-    ctrl = as_controller(controller, plant, backend)
+    if not (hasattr(controller, "reset") and hasattr(controller, "step")):
+        raise TypeError("a controller needs reset() and step(error): compile the network "
+                        "first (backends.registry.compile)")
+    ctrl = controller
     lin = plant.linear()                     # volts, SPEC's order of operations
     refs = as_references(references)
     n_ep, n_steps = refs.shape

@@ -59,6 +59,39 @@ class PopState:
 
 
 @dataclass
+class _Live:
+    """One population while it advances: its last snapshot and the live objects built from it
+    (generator, DEAP hall of fame and logbook, current genomes and their fitness)."""
+
+    state: PopState
+    rng: np.random.Generator
+    hof: Any
+    log: Any
+    genomes: np.ndarray
+    fitness: np.ndarray
+
+    @classmethod
+    def resume(cls, st: PopState, tb: Any) -> _Live:
+        from evolve.toolbox import hof_from_arrays
+
+        rng = np.random.Generator(np.random.PCG64())
+        rng.bit_generator.state = st.rng_state
+        log = tb.logbook()
+        for rec in st.logbook:
+            log.record(**rec)
+        return cls(st, rng, hof_from_arrays(tb, st.hof_genomes, st.hof_fitness), log,
+                   st.genomes, st.fitness)
+
+    def snapshot(self, gen: int, size: int) -> PopState:
+        from evolve.toolbox import hof_to_arrays
+
+        hg, hf = hof_to_arrays(self.hof, size)
+        return PopState(self.state.index, max(gen, self.state.generation), self.genomes,
+                        self.fitness, hg, hf, self.rng.bit_generator.state,
+                        [dict(r) for r in self.log])
+
+
+@dataclass
 class FinalResult:
     """A population's re-evaluation: candidates are its hall of fame then its population."""
 
@@ -84,16 +117,11 @@ class Evolver:
 
         self.config = config
         self.kind = config.controller
-        sizes: dict[str, Any] = {}
-        if config.hidden is not None:
-            sizes = ({"n_hidden": int(config.hidden)} if self.kind == "snn"
-                     else {"hidden": tuple(config.hidden)} if self.kind == "ann" else {})
-        self.layout = layout(self.kind, **sizes)
         self.engine = get_engine(engine or config.engine)
         self.plant = resolve_plant(config.plant)
+        hidden = None if self.kind == "pid" else config.hidden
+        self.layout = layout(self.kind, hidden=hidden, dt=self.plant.dt)
         self.toolbox = build_toolbox(config, self.layout)
-        self.net_opts: dict[str, Any] = ({} if config.hidden is None or self.kind == "pid"
-                                         else {"hidden": config.hidden})
         self._check_engine()
 
     def _check_engine(self) -> None:
@@ -117,6 +145,15 @@ class Evolver:
                                    hold_s=self.config.hold_s, dt=self.plant.dt)
         return refs, derived_seed(s, 0)
 
+    def scenario(self, gen: int) -> Any:
+        """Generation `gen`'s `snnir.episode.Scenario`: its training episode on its plant,
+        with the radar delay and dropouts of the config."""
+        from snnir.episode import Scenario
+
+        refs, noise_seed = self.episode(gen)
+        return Scenario(self.plant_at(gen), refs, self.config.noise, noise_seed,
+                        delay=self.config.sensor_delay, dropout=self.dropout_at(gen, refs.shape))
+
     def plant_at(self, gen: int) -> Any:
         if not self.config.randomize_plant:
             return self.plant
@@ -132,12 +169,8 @@ class Evolver:
         return rng.random(shape) < self.config.dropout
 
     def evaluate(self, genomes: np.ndarray, gen: int) -> np.ndarray:
-        """Fitness of every genome on generation `gen`'s episode (NaN -> inf)."""
-        refs, noise_seed = self.episode(gen)
-        f = self.engine(self.kind, genomes, self.plant_at(gen), refs, self.config.noise,
-                        noise_seed, delay=self.config.sensor_delay,
-                        dropout=self.dropout_at(gen, refs.shape), **self.net_opts)
-        return np.where(np.isnan(f), np.inf, f)
+        """Fitness of every genome on generation `gen`'s episode (+inf where it diverged)."""
+        return self.engine(self.layout, genomes, self.scenario(gen))
 
     def evaluate_many(self, populations: list[np.ndarray], gen: int) -> list[np.ndarray]:
         """Every individual of every population scored on generation `gen`'s episode, in one
@@ -173,50 +206,34 @@ class Evolver:
         """Run `states` in lockstep up to generation `until` (inclusive); new states.
 
         `on_generation(gen, records)` gets the logbook records of each generation."""
-        from evolve.toolbox import hof_from_arrays, hof_update
+        from evolve.toolbox import hof_update
 
         tb = self.toolbox
-        work = []
-        for st in states:
-            rng = np.random.Generator(np.random.PCG64())
-            rng.bit_generator.state = st.rng_state
-            hof = hof_from_arrays(tb, st.hof_genomes, st.hof_fitness)
-            log = tb.logbook()
-            for rec in st.logbook:
-                log.record(**rec)
-            work.append([st, rng, hof, log, st.genomes, st.fitness])
+        work = [_Live.resume(st, tb) for st in states]
         gen = min(st.generation for st in states) + 1
         while gen <= until:
-            active = [w for w in work if w[0].generation < gen]
+            active = [w for w in work if w.state.generation < gen]
             offspring = []
             for w in active:
-                genomes, fitness, rng = w[4], w[5], w[1]
+                genomes = w.genomes
                 if gen > 0:
-                    genomes, _ = tb.mutate(genomes[tb.select(fitness, rng)], rng)
+                    genomes, _ = tb.mutate(genomes[tb.select(w.fitness, w.rng)], w.rng)
                 offspring.append(genomes)
             scores = self.evaluate_many(offspring, gen)
             records = []
             for w, genomes, fitness in zip(active, offspring, scores):
-                st, hof, log = w[0], w[2], w[3]
-                hof_update(hof, genomes, fitness)
+                hof_update(w.hof, genomes, fitness)
                 rec = tb.statistics.compile(fitness)
-                log.record(gen=gen, pop=st.index, nevals=int(fitness.shape[0]),
-                           **{k: float(v) for k, v in rec.items()},
-                           hof=float(hof[0].fitness.values[0]))
-                w[4], w[5] = genomes, fitness
-                records.append(log[-1])
+                w.log.record(gen=gen, pop=w.state.index, nevals=int(fitness.shape[0]),
+                             **{k: float(v) for k, v in rec.items()},
+                             hof=float(w.hof[0].fitness.values[0]),
+                             diverged=int(np.isinf(fitness).sum()))
+                w.genomes, w.fitness = genomes, fitness
+                records.append(w.log[-1])
             if on_generation is not None:
                 on_generation(gen, records)
             gen += 1
-        return [self._snapshot(w, until) for w in work]
-
-    def _snapshot(self, w: list[Any], gen: int) -> PopState:
-        from evolve.toolbox import hof_to_arrays
-
-        st, rng, hof, log, genomes, fitness = w
-        hg, hf = hof_to_arrays(hof, self.layout.size)
-        return PopState(st.index, max(gen, st.generation), genomes, fitness, hg, hf,
-                        rng.bit_generator.state, [dict(r) for r in log])
+        return [w.snapshot(until, self.layout.size) for w in work]
 
     # ------------------------------------------------------------------ final
 
@@ -232,12 +249,13 @@ class Evolver:
     def finalize(self, st: PopState) -> FinalResult:
         """Re-evaluate the hall of fame and the final population on the final episodes
         (nominal plant, radar noise, no delay or dropouts)."""
+        from snnir.episode import Scenario
+
         refs, noise_seed = self.final_references()
         genomes = np.concatenate([st.hof_genomes, st.genomes])
         train = np.concatenate([st.hof_fitness, st.fitness])
-        f = self.engine(self.kind, genomes, self.plant, refs, self.config.noise, noise_seed,
-                        **self.net_opts)
-        f = np.where(np.isnan(f), np.inf, f)
+        f = self.engine(self.layout, genomes, Scenario(self.plant, refs, self.config.noise,
+                                                       noise_seed))
         return FinalResult(st.index, genomes, train, f, st.hof_genomes.shape[0])
 
 
@@ -254,7 +272,9 @@ def clear_cache() -> None:
 
 
 def evolver_for(config: EvolveConfig, engine: str) -> Evolver:
-    key = (repr(config.settings(engine=engine)), engine)
+    from evolve.engines import revision
+
+    key = (repr(config.settings(engine=engine)), engine, revision())
     ev = _CACHE.get(key)
     if ev is None:
         if len(_CACHE) > 8:

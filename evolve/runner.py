@@ -30,7 +30,7 @@ from evolve.ga import (
 )
 from nbcore.errors import UserError
 
-LOG_COLUMNS = ("gen", "pop", "nevals", "min", "mean", "std", "max", "hof")
+LOG_COLUMNS = ("gen", "pop", "nevals", "min", "mean", "std", "max", "hof", "diverged")
 
 
 @dataclass
@@ -194,8 +194,7 @@ def _finalize(jobs: list[_Job], executor: Any) -> list[list[FinalResult]]:
 
 
 def _result(job: _Job, finals: list[FinalResult], executor: Any) -> Result:
-    from snnir.episode import waypoint_references
-    from snnir.genome import from_genome
+    from snnir.episode import Scenario, waypoint_references
 
     cfg = job.config
     best_pop = min(finals, key=lambda f: (f.final_fitness[f.best], f.index))
@@ -204,22 +203,21 @@ def _result(job: _Job, finals: list[FinalResult], executor: Any) -> Result:
     fitness = float(best_pop.final_fitness[i])
     source = "hall_of_fame" if i < best_pop.n_hof else "population"
     ev = evolver_for(cfg, job.engine)
-    wp = waypoint_references(dt=ev.plant.dt)
-    wp_rmsae = float(ev.engine(cfg.controller, genome[None, :], ev.plant, wp, cfg.noise,
-                               derived_seed(cfg.seed, ROBUST, 0), **ev.net_opts)[0])
+    wp = Scenario(ev.plant, waypoint_references(dt=ev.plant.dt), cfg.noise,
+                  derived_seed(cfg.seed, ROBUST, 0))
+    wp_rmsae = float(ev.engine(ev.layout, genome[None, :], wp)[0])
     meta = {"name": f"evolved-{cfg.controller}", "fitness": fitness,
             "fitness_kind": f"mean RMSAE [m] over {cfg.final_episodes} final episodes",
             "train_fitness": float(best_pop.train_fitness[i]), "population": best_pop.index,
             "source": source, "seed": cfg.seed, "generations": cfg.generations,
             "waypoint_rmsae": wp_rmsae}
-    net = from_genome(cfg.controller, genome, dt=ev.plant.dt, hidden=cfg.hidden, meta=meta)
+    net = ev.layout.network(genome, meta=meta)
     hof = []
     for f in finals:
         for r in range(f.n_hof):
             m = {"name": f"hof-pop{f.index}-{r}", "fitness": float(f.final_fitness[r]),
                  "train_fitness": float(f.train_fitness[r]), "population": f.index, "rank": r}
-            hof.append((from_genome(cfg.controller, f.genomes[r], dt=ev.plant.dt,
-                                    hidden=cfg.hidden, meta=m), float(f.final_fitness[r])))
+            hof.append((ev.layout.network(f.genomes[r], meta=m), float(f.final_fitness[r])))
     logbook = sorted((rec for st in job.states for rec in st.logbook),
                      key=lambda r: (r["gen"], r["pop"]))
     res = Result(net, fitness, genome.copy(), best_pop.index, source, logbook, finals,
@@ -235,18 +233,16 @@ def robustness(config: EvolveConfig, genome: np.ndarray, engine: str | None = No
     """RMSAE of one genome on the evaluation waypoints for `n` randomized plants (+-pct %,
     default the run's --randomize-plant or 10 %), and on the nominal plant."""
     from evolve.plants import randomized
-    from snnir.episode import waypoint_references
+    from snnir.episode import Scenario, waypoint_references
 
     ev = evolver_for(config, engine or config.engine)
     pct = float(pct if pct is not None else (config.randomize_plant or 10.0))
-    wp = waypoint_references(dt=ev.plant.dt)
-    noise_seed = derived_seed(config.seed, ROBUST, 0)
+    wp = Scenario(ev.plant, waypoint_references(dt=ev.plant.dt), config.noise,
+                  derived_seed(config.seed, ROBUST, 0))
     g = np.asarray(genome, dtype=np.float64)[None, :]
     plants = randomized(ev.plant, pct, derived_seed(config.seed, ROBUST, 1), n)
-    vals = [float(ev.engine(config.controller, g, p, wp, config.noise, noise_seed,
-                            **ev.net_opts)[0]) for p in plants]
-    nominal = float(ev.engine(config.controller, g, ev.plant, wp, config.noise, noise_seed,
-                              **ev.net_opts)[0])
+    vals = [float(ev.engine(ev.layout, g, wp.with_plant(p))[0]) for p in plants]
+    nominal = float(ev.engine(ev.layout, g, wp)[0])
     arr = np.array(vals)
     return {"plants": n, "pct": pct, "nominal_rmsae": nominal, "rmsae": vals,
             "mean": float(arr.mean()), "sd": float(arr.std(ddof=1)) if n > 1 else 0.0,
@@ -268,12 +264,9 @@ def _versions(engine: str) -> dict[str, Any]:
         except md.PackageNotFoundError:
             out[pkg] = None
     if engine == "rust":
-        try:
-            from backends.cpu import _native
+        from backends.cpu import KERNEL_VERSION
 
-            out["backends.cpu"] = getattr(_native, "__version__", None)
-        except ImportError:
-            pass
+        out["backends.cpu"] = KERNEL_VERSION
     return out
 
 
@@ -290,8 +283,9 @@ def _write_run(job: _Job, res: Result) -> None:
     for net, _ in res.hall_of_fame:
         snnir.save(net, d / "hall_of_fame" / f"{net.meta['name'].removeprefix('hof-')}.json",
                    provenance=provenance(seed=cfg.seed))
-    write_csv(d / "logbook.csv", LOG_COLUMNS, ([r[c] for c in LOG_COLUMNS] for r in res.logbook),
-              seed=cfg.seed)
+    # records of checkpoints written before 0.2 have no "diverged" count
+    write_csv(d / "logbook.csv", LOG_COLUMNS,
+              ([r.get(c, 0) for c in LOG_COLUMNS] for r in res.logbook), seed=cfg.seed)
     rows = []
     for f in res.finals:
         for i in range(f.genomes.shape[0]):
@@ -307,12 +301,16 @@ def _write_run(job: _Job, res: Result) -> None:
         "format": "neuroblimp-evolve-run", "version": 1,
         "provenance": provenance(seed=cfg.seed),
         "settings": job.settings,
+        "layout": evolver_for(cfg, job.engine).layout.to_dict(),
         "execution": {"checkpoint_every": cfg.checkpoint_every, "robustness": cfg.robustness,
                       "resumed_from": job.resumed_from, "wall_s": res.wall_s,
                       "extra": cfg.extra},
         "versions": _versions(job.engine),
         "result": {"fitness": res.fitness, "population": res.population, "source": res.source,
                    "waypoint_rmsae": res.waypoint_rmsae,
+                   "divergent_evaluations": sum(int(r.get("diverged", 0))
+                                                for r in res.logbook)
+                   + sum(int(np.isinf(f.final_fitness).sum()) for f in res.finals),
                    "final_best_per_population": [float(f.final_fitness[f.best])
                                                  for f in res.finals]},
     })

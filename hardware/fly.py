@@ -14,8 +14,7 @@ import sys
 from typing import Any
 
 from nbcore.errors import UserError
-
-PAPER_WAYPOINTS = "3,2,1,2.5,1.5"
+from snnir.paper import waypoints_text
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -27,8 +26,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="flight log CSV to create (a folder: flight-<UTC time>.csv inside)")
     p.add_argument("--force", action="store_true", help="overwrite an existing log")
     p.add_argument("--duration", type=float, help="seconds (default: the whole schedule)")
-    p.add_argument("--waypoints", default=PAPER_WAYPOINTS,
-                   help=f"set-points in metres (default: the paper's {PAPER_WAYPOINTS})")
+    p.add_argument("--waypoints", default=waypoints_text(),
+                   help=f"set-points in metres (default: the paper's {waypoints_text()})")
     p.add_argument("--hold", type=float, default=60.0, help="seconds per waypoint (60)")
     p.add_argument("--backend", default="cpu", choices=("cpu", "reference"),
                    help="cpu: the Rust kernel (falls back to reference when not built)")
@@ -61,19 +60,21 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import snnir
     from hardware.clock import MonotonicClock, VirtualClock
     from hardware.command import CommandPort
     from hardware.config import load_config
-    from hardware.controller import load_network, make_controller
+    from hardware.controller import make_controller
     from hardware.flightlog import FlightLog, default_log_path
     from hardware.loop import FlightLoop, Schedule
+    from hardware.outputs import open_outputs
     from hardware.radar_input import RadarInput, build_pipeline, open_device
-    from hardware.watchdog import Watchdog, sd_notify
+    from hardware.watchdog import Watchdog, sd_notify, watchdog_outputs
 
     cfg = load_config(args.config)
     if args.sim:
         cfg = cfg.with_("pins", factory="mock")
-    net = load_network(args.controller)
+    net = snnir.load(args.controller)
     if not 0.01 <= net.dt <= 5.0:
         raise UserError(f"the network's dt ({net.dt:g} s) is not a loop period this runtime "
                         "supports (0.01..5 s)")
@@ -113,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
                 VirtualClock(charge_compute=args.clock == "charged")
         else:
             clock = MonotonicClock()
-        outputs = _outputs(cfg, outputs_spec)
+        outputs = open_outputs(cfg, outputs_spec)
         opened.append(outputs)
         if args.sim:
             from blimp.model import load_plant
@@ -158,7 +159,7 @@ def run(args: argparse.Namespace) -> int:
 
         watchdog = None
         if cfg.watchdog.enabled and not args.no_watchdog:
-            wd_spec = _watchdog_spec(cfg, outputs_spec, args.sim)
+            wd_spec = watchdog_outputs(cfg, outputs_spec, args.sim)
             if wd_spec == "none" and not args.sim:
                 log.event(0.0, f"warning: pin factory {cfg.pins.factory!r}: the watchdog can "
                           "kill a frozen loop but cannot zero the outputs (use pigpio)")
@@ -192,28 +193,6 @@ def run(args: argparse.Namespace) -> int:
               f"ticks, {s.get('deadline_misses', 0)} deadline misses, log {log_path}",
               file=sys.stderr)
     return result.exit_code
-
-
-def _outputs(cfg: Any, spec: str) -> Any:
-    from hardware.outputs import GpioOutputs, NullOutputs, RecordingOutputs, make_pin_factory
-
-    if spec == "none":
-        return NullOutputs()
-    if spec.startswith("record:"):
-        path = spec[len("record:"):]
-        if not path:
-            raise UserError("--outputs record:PATH needs a path")
-        inner = GpioOutputs(cfg, make_pin_factory("mock"))
-        return RecordingOutputs(path, inner, neutral_deg=cfg.servo.neutral_deg)
-    return GpioOutputs(cfg)
-
-
-def _watchdog_spec(cfg: Any, outputs_spec: str, sim: bool) -> str:
-    if outputs_spec.startswith("record:"):
-        return outputs_spec
-    if outputs_spec == "gpio" and not sim and cfg.pins.factory == "pigpio":
-        return "pigpio"
-    return "none"
 
 
 def motors_off(args: argparse.Namespace) -> int:

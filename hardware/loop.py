@@ -225,7 +225,7 @@ class FlightLoop:
         old = {}
         if self.install_signals:
             for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
-                old[s] = signal.signal(s, _raise_signal)
+                old[s] = signal.signal(s, raise_flight_signal)
         code, reason = EXIT_INTERNAL, "internal error"
         try:
             code, reason = self._run()
@@ -387,8 +387,9 @@ class FlightLoop:
         return summary
 
 
-def _raise_signal(signum: int, _frame: Any) -> None:
-    # ignore further signals while unwinding: the shutdown must run to its end
+def raise_flight_signal(signum: int, _frame: Any) -> None:
+    """The loops' signal handler: raise `FlightSignal`, ignoring further signals while the
+    stack unwinds (the shutdown must run to its end)."""
     for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         signal.signal(s, signal.SIG_IGN)
     raise FlightSignal(signum)

@@ -308,6 +308,20 @@ class NullOutputs:
 # ---------------------------------------------------------------------------- out of process
 
 
+def open_outputs(cfg: BlimpConfig, spec: str) -> Any:
+    """The outputs `--outputs SPEC` names: `gpio` (the configured pin factory), `record:PATH`
+    (gpio on mock pins plus a command record other processes can read), or `none`."""
+    if spec == "none":
+        return NullOutputs()
+    if spec.startswith("record:"):
+        path = spec[len("record:"):]
+        if not path:
+            raise UserError("--outputs record:PATH needs a path")
+        inner = GpioOutputs(cfg, make_pin_factory("mock"))
+        return RecordingOutputs(path, inner, neutral_deg=cfg.servo.neutral_deg)
+    return GpioOutputs(cfg)
+
+
 def zero_pigpio(cfg: BlimpConfig, pi: Any | None = None) -> None:
     """Motors to zero and servo to neutral straight through pigpiod (any process may do it:
     pigpiod holds the outputs, not the process that set them)."""

@@ -29,10 +29,10 @@ def run(args: argparse.Namespace) -> int:
     from hardware.clock import MonotonicClock
     from hardware.config import load_config
     from hardware.flightlog import FlightLog, default_log_path
-    from hardware.fly import _outputs, _watchdog_spec
-    from hardware.loop import FlightSignal, _raise_signal
+    from hardware.loop import FlightSignal, raise_flight_signal
+    from hardware.outputs import open_outputs
     from hardware.radar_input import RadarInput, build_pipeline, open_device
-    from hardware.watchdog import Watchdog
+    from hardware.watchdog import Watchdog, watchdog_outputs
 
     cfg = load_config(args.config)
     if args.sim:
@@ -47,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
     world = None
     code = 0
     try:
-        outputs = _outputs(cfg, args.outputs)
+        outputs = open_outputs(cfg, args.outputs)
         opened.append(outputs)
         if args.sim:
             from hardware.sim import SimOutputs, SimRadar, SimWorld
@@ -68,11 +68,11 @@ def run(args: argparse.Namespace) -> int:
         opened.append(log)
         watchdog = None
         if cfg.watchdog.enabled and not args.no_watchdog:
-            watchdog = Watchdog(outputs=_watchdog_spec(cfg, args.outputs, args.sim),
+            watchdog = Watchdog(outputs=watchdog_outputs(cfg, args.outputs, args.sim),
                                 timeout=cfg.watchdog.timeout, config=args.config,
                                 log=str(log_path), start_timeout=cfg.watchdog.start_timeout)
         mapping = ActuatorMapping(cfg.actuator_config())
-        old = {s: signal.signal(s, _raise_signal)
+        old = {s: signal.signal(s, raise_flight_signal)
                for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
         state = {"rows": 0, "reason": "quit"}
         try:

@@ -121,6 +121,16 @@ class Watchdog:
 # ---------------------------------------------------------------------------- systemd
 
 
+def watchdog_outputs(cfg: Any, outputs_spec: str, sim: bool) -> str:
+    """What the watchdog process zeroes when it trips, for the loop's `--outputs`: the same
+    command record, pigpio on board, or nothing it can reach (mock pins live in the loop)."""
+    if outputs_spec.startswith("record:"):
+        return outputs_spec
+    if outputs_spec == "gpio" and not sim and cfg.pins.factory == "pigpio":
+        return "pigpio"
+    return "none"
+
+
 def sd_notify(message: str) -> bool:
     """Send `message` (READY=1, WATCHDOG=1, STATUS=..., STOPPING=1) to systemd when the
     service runs with NOTIFY_SOCKET set; False (and nothing sent) otherwise."""

@@ -117,16 +117,14 @@ def energy_bench() -> dict[str, Any]:
     import snnir
     from blimp.model import default_plant
     from neuroblimp import energy
-    from neuroblimp.demo import _episode_rmsae
-    from snnir.episode import waypoint_references
+    from snnir.episode import Scenario, run_controller, waypoint_references
 
-    plant = default_plant().linear()
-    refs = waypoint_references()
+    waypoints = Scenario(default_plant().linear(), waypoint_references(), 0.1, 1)
     res: dict[str, Any] = {}
     for kind in ("snn", "ann", "pid"):
         net = snnir.load(ROOT / "examples" / f"{kind}.json")
         ctl = cpu.compile(net, mode="f64")
-        rmsae = _episode_rmsae(ctl, plant, refs, 0.1, 1)
+        rmsae = float(run_controller(ctl, waypoints)[0])
         c = ctl.counters()
         row: dict[str, Any] = {"rmsae": rmsae, "ops_per_step": energy.per_step(c),
                                "cmos": energy.cmos(c, kind).to_dict()}

@@ -19,9 +19,9 @@ from snnir.errors import IRError
 
 #: Modules whose `register(subparsers)` adds commands, in the order `--help` lists them.
 COMMAND_MODULES = (
-    "snnir.cli",          # ir ...
-    "backends.cli",       # infer, compile
-    "blimp.cli",          # identify, simulate
+    "neuroblimp.ir",      # ir ...
+    "backends.cli",       # infer, compile, simulate
+    "blimp.cli",          # identify
     "radar.cli",          # radar ...
     "evolve.cli",         # evolve
     "hardware.cli",       # fly, teleop, log

@@ -28,10 +28,8 @@ from pathlib import Path
 from typing import Any
 
 from nbcore.errors import UserError
-
-CONTROLLERS = ("snn", "ann", "pid")
-PAPER_REAL_FLIGHT_RMSAE = {"pid": 0.29, "ann": 0.27, "snn": 0.27}
-WAYPOINTS = (3.0, 2.0, 1.0, 2.5, 1.5)
+from neuroblimp.claims import CONTROLLERS
+from snnir.paper import PAPER_WAYPOINTS, waypoints_text
 
 
 @dataclass
@@ -165,7 +163,8 @@ def best_of(runs: list[Any]) -> Any:
 def stage_compile(cfg: DemoConfig, snn: Any) -> dict[str, Any]:
     """Quantize the best SNN, build its CPU kernels and Lava graph description."""
     import snnir
-    from backends import TARGETS, resolve
+    from backends import registry
+    from blimp.model import default_plant
     from snnir import quantize
 
     build = cfg.out / "build"
@@ -179,7 +178,7 @@ def stage_compile(cfg: DemoConfig, snn: Any) -> dict[str, Any]:
     quantize.save(qnet, build / "snn.fixed.json", provenance=provenance())
     info: dict[str, Any] = {"net": snn, "qnet": qnet, "files": ["build/snn.json",
                                                                 "build/snn.fixed.json"]}
-    lava_info = resolve(TARGETS["lava"])(snn, build / "lava")
+    lava_info = registry.write(snn, "lava", build / "lava", plant=default_plant().linear())
     info["lava_graph"] = lava_info or {}
     info["files"].append("build/lava")
     return info
@@ -205,7 +204,7 @@ def stage_fly(cfg: DemoConfig, runs: dict[str, list[Any]]) -> dict[str, list[dic
             fly.add_arguments(parser)
             args = parser.parse_args([
                 "--sim", "--controller", str(net_path), "--log", str(log),
-                "--waypoints", ",".join(map(str, WAYPOINTS)), "--hold", str(cfg.hold_s),
+                "--waypoints", waypoints_text(), "--hold", str(cfg.hold_s),
                 "--seed", str(seed), "--no-watchdog", "--port", "-1"])
             summary = _fly(fly, args)
             table = read_csv(log)
@@ -235,7 +234,7 @@ def stage_fixed(cfg: DemoConfig, compiled: dict[str, Any], errors: Any) -> dict[
 
     import backends.cpu as cpu
     from blimp.model import default_plant
-    from snnir.episode import run_episodes, waypoint_references
+    from snnir.episode import Scenario, run_controller, run_episodes, waypoint_references
     from snnir.fixed import compile as fixed_compile
 
     net, qnet = compiled["net"], compiled["qnet"]
@@ -244,32 +243,14 @@ def stage_fixed(cfg: DemoConfig, compiled: dict[str, Any], errors: Any) -> dict[
     ufx_ref = fixed_compile(qnet).run(errors)
     d = ufx - u64
     plant = default_plant().linear()
-    refs = waypoint_references(WAYPOINTS, cfg.hold_s, net.dt)
+    refs = waypoint_references(PAPER_WAYPOINTS, cfg.hold_s, net.dt)
     f64_rmsae = float(run_episodes(net, plant, refs, cfg.noise, 1)["rmsae"][0])
-    fixed_rmsae = _episode_rmsae(cpu.compile(qnet, mode="fixed"), plant, refs, cfg.noise, 1)
+    fixed_rmsae = float(run_controller(cpu.compile(qnet, mode="fixed"),
+                                       Scenario(plant, refs, cfg.noise, 1))[0])
     return {"steps": int(errors.shape[0]), "u_rms_error": float(np.sqrt(np.mean(d * d))),
             "u_max_error": float(np.max(np.abs(d))),
             "cpu_fixed_equals_reference_fixed": bool(np.array_equal(ufx, ufx_ref)),
             "closed_loop_rmsae_f64": f64_rmsae, "closed_loop_rmsae_fixed": fixed_rmsae}
-
-
-def _episode_rmsae(controller: Any, plant: Any, refs: Any, noise: float, seed: int) -> float:
-    """SPEC's closed-loop episode with any controller of the protocol (one episode)."""
-    import numpy as np
-
-    from snnir.noise import episode_noise
-
-    ref = refs[0]
-    n = episode_noise(seed, 1, ref.shape[0], noise)[0]
-    controller.reset()
-    h = h_prev = u_prev = 0.0
-    sq = 0.0
-    for k in range(ref.shape[0]):
-        u = controller.step(ref[k] - (h + n[k]))
-        sq += (ref[k] - h) ** 2
-        h, h_prev = plant.step(h, h_prev, u, u_prev), h
-        u_prev = u
-    return float(np.sqrt(sq / ref.shape[0]))
 
 
 def stage_lava(cfg: DemoConfig, compiled: dict[str, Any], errors: Any) -> dict[str, Any]:
@@ -277,17 +258,17 @@ def stage_lava(cfg: DemoConfig, compiled: dict[str, Any], errors: Any) -> dict[s
     import numpy as np
 
     import backends.cpu as cpu
-    from backends import BACKENDS, resolve
+    from backends import registry
 
     e = errors[: cfg.lava_steps]
     out: dict[str, Any] = {"steps": int(e.shape[0])}
     for name, net, mode in (("lava", compiled["net"], "f64"),
                             ("lava-fixed", compiled["qnet"], "fixed")):
         t0 = time.perf_counter()
-        ctl = resolve(BACKENDS[name])(net)
+        ctl = registry.compile(net, name)
         t_build = time.perf_counter() - t0
         t0 = time.perf_counter()
-        rec = ctl.run_record(e) if hasattr(ctl, "run_record") else {"u": ctl.run(e)}
+        rec = ctl.run_record(e)
         t_run = time.perf_counter() - t0
         cpu_rec = cpu.compile(net, mode=mode).run_record(e)
         diff = np.abs(np.asarray(rec["u"]) - cpu_rec["u"])

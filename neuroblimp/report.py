@@ -7,7 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from neuroblimp.demo import CONTROLLERS, PAPER_REAL_FLIGHT_RMSAE
+from neuroblimp.claims import CONTROLLERS, PAPER_REAL_FLIGHT_RMSAE
+from snnir.paper import PAPER_WAYPOINTS
 
 METRIC_KEYS = ("rmsae", "control_effort", "total_variation", "time_in_band")
 
@@ -44,12 +45,9 @@ def _versions() -> dict[str, str]:
             out[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
             out[name] = "not installed"
-    try:
-        import backends.cpu._native as native
+    from backends.cpu import KERNEL_VERSION
 
-        out["neuroblimp-kernel"] = native.__version__
-    except ImportError:
-        out["neuroblimp-kernel"] = "not built"
+    out["neuroblimp-kernel"] = KERNEL_VERSION or "not built"
     return out
 
 
@@ -66,100 +64,127 @@ def _pm(d: dict[str, float], fmt: str = ".3f") -> str:
 def write(out: Path, results: dict[str, Any], runs: dict[str, list[Any]], compiled: dict[str, Any],
           errors: np.ndarray) -> dict[str, Any]:
     """Write report.md and the figures; return the summary the report's numbers come from."""
+    from nbcore.fileio import write_text
+
     figs = out / "figures"
     figs.mkdir(parents=True, exist_ok=True)
     tracking = tracking_table(results["flights"])
     ops = ops_per_step(results["counters"])
     fig_files = _figures(out, figs, results, runs, compiled, errors)
-    prov = results["provenance"]
-    cfg = results["config"]
-    lines: list[str] = []
-    w = lines.append
-    w("# neuroblimp demo report\n")
-    seeds = ", ".join(map(str, cfg["seeds"]))
-    w(f"neuroblimp {prov['neuroblimp_version']}, commit `{prov['git_commit']}`, "
-      f"Python {prov['python']}, created {prov['created']}; seeds {seeds}. "
-      f"Command: `{prov['command']}`.\n")
-    w("Versions: " + ", ".join(f"{k} {v}" for k, v in _versions().items()) + ".\n")
-    w(f"Evolution: {cfg['populations']} populations x {cfg['population']} individuals x "
-      f"{cfg['generations']} generations per controller and seed "
-      f"({'reduced test configuration' if cfg['quick'] else 'the paper protocol'}). Evaluation: "
-      f"waypoints 3, 2, 1, 2.5, 1.5 m, {cfg['hold_s']:g} s each, flown by `neuroblimp fly --sim` "
-      "(the on-board loop with simulated radar frames through the radar pipeline, the 30 Hz "
-      "blimp model, the actuator mapping).\n")
+    sections = (_header(results), _tracking(results, tracking), _op_counts(ops),
+                _energy_section(results, ops), _latency(results), _lava(results),
+                _figure_list(fig_files), _stage_times(results))
+    write_text(out / "report.md", "\n".join(line for sec in sections for line in sec) + "\n")
+    return {"tracking": tracking, "ops_per_step": ops, "energy": results["energy"],
+            "figures": [rel for _, rel in fig_files]}
 
-    w("## Tracking\n")
-    w("Simulation: mean ± sd over the seeds (one evolution and one flight per seed). "
-      "Real flight: the paper's figures (one flight each, real blimp).\n")
-    w("| controller | RMSAE [m] (simulation) | RMSAE [m] (paper, real flight) | control effort "
-      "[V s] | total variation of u [V] | time in ±0.2 m [%] |")
-    w("|---|---|---|---|---|---|")
-    for kind in CONTROLLERS:
-        if kind not in tracking:
-            continue
+
+def _header(results: dict[str, Any]) -> list[str]:
+    prov, cfg = results["provenance"], results["config"]
+    seeds = ", ".join(map(str, cfg["seeds"]))
+    waypoints = ", ".join(f"{w:g}" for w in PAPER_WAYPOINTS)
+    return [
+        "# neuroblimp demo report\n",
+        f"neuroblimp {prov['neuroblimp_version']}, commit `{prov['git_commit']}`, "
+        f"Python {prov['python']}, created {prov['created']}; seeds {seeds}. "
+        f"Command: `{prov['command']}`.\n",
+        "Versions: " + ", ".join(f"{k} {v}" for k, v in _versions().items()) + ".\n",
+        f"Evolution: {cfg['populations']} populations x {cfg['population']} individuals x "
+        f"{cfg['generations']} generations per controller and seed "
+        f"({'reduced test configuration' if cfg['quick'] else 'the paper protocol'}). "
+        f"Evaluation: waypoints {waypoints} m, {cfg['hold_s']:g} s each, flown by "
+        "`neuroblimp fly --sim` (the on-board loop with simulated radar frames through the radar "
+        "pipeline, the 30 Hz blimp model, the actuator mapping).\n",
+    ]
+
+
+def _tracking(results: dict[str, Any], tracking: dict[str, dict[str, Any]]) -> list[str]:
+    cfg = results["config"]
+    lines = [
+        "## Tracking\n",
+        "Simulation: mean ± sd over the seeds (one evolution and one flight per seed). "
+        "Real flight: the paper's figures (one flight each, real blimp).\n",
+        "| controller | RMSAE [m] (simulation) | RMSAE [m] (paper, real flight) | control effort "
+        "[V s] | total variation of u [V] | time in ±0.2 m [%] |",
+        "|---|---|---|---|---|---|",
+    ]
+    for kind in (k for k in CONTROLLERS if k in tracking):
         t = tracking[kind]
         tib = {"mean": 100 * t["time_in_band"]["mean"], "sd": 100 * t["time_in_band"]["sd"]}
-        w(f"| {kind.upper()} | {_pm(t['rmsae'])} | {PAPER_REAL_FLIGHT_RMSAE[kind]:.2f} | "
-          f"{_pm(t['control_effort'], '.1f')} | {_pm(t['total_variation'], '.1f')} | "
-          f"{_pm(tib, '.1f')} |")
-    w("")
+        lines.append(f"| {kind.upper()} | {_pm(t['rmsae'])} | "
+                     f"{PAPER_REAL_FLIGHT_RMSAE[kind]:.2f} | {_pm(t['control_effort'], '.1f')} | "
+                     f"{_pm(t['total_variation'], '.1f')} | {_pm(tib, '.1f')} |")
+    lines.append("")
     if tracking:
         order = sorted(tracking, key=lambda k: tracking[k]["rmsae"]["mean"])
-        w("Ranked by simulated RMSAE: " + " < ".join(k.upper() for k in order) + ". "
-          "The simulation adds what evolution did not see (the radar pipeline and filter, the "
-          "motors' dead zone, the servo's flip time, the safety supervisor), so a controller "
-          "that switches often pays for it: compare the total variation of u. BENCHMARKS.md "
-          "(Evolution) records what was checked about the SNN against the PID.\n")
-    w("Evolution fitness (mean RMSAE over the 5 final re-evaluation episodes, training schedule):"
-      "\n")
-    w("| controller | " + " | ".join(f"seed {s}" for s in cfg["seeds"]) + " | wall time [s] |")
-    w("|---|" + "---|" * (len(cfg["seeds"]) + 1))
+        lines.append("Ranked by simulated RMSAE: " + " < ".join(k.upper() for k in order) + ". "
+                     "The simulation adds what evolution did not see (the radar pipeline and "
+                     "filter, the motors' dead zone, the servo's flip time, the safety "
+                     "supervisor), so a controller that switches often pays for it: compare the "
+                     "total variation of u. BENCHMARKS.md (Evolution) records what was checked "
+                     "about the SNN against the PID.\n")
+    lines += ["Evolution fitness (mean RMSAE over the 5 final re-evaluation episodes, training "
+              "schedule):\n",
+              "| controller | " + " | ".join(f"seed {s}" for s in cfg["seeds"]) +
+              " | wall time [s] |",
+              "|---|" + "---|" * (len(cfg["seeds"]) + 1)]
     for kind in CONTROLLERS:
         rs = results["runs"][kind]
-        w(f"| {kind.upper()} | " + " | ".join(f"{r['fitness']:.3f}" for r in rs) +
-          f" | {sum(r['wall_s'] for r in rs):.1f} |")
-    w("")
+        lines.append(f"| {kind.upper()} | " + " | ".join(f"{r['fitness']:.3f}" for r in rs) +
+                     f" | {sum(r['wall_s'] for r in rs):.1f} |")
+    return lines + [""]
 
-    w("## Op counts per control step\n")
-    w("Read from the kernels' counters during the simulated flights above (SPEC.md section 7), "
-      "averaged over every step of every flight.\n")
-    keys = ["input_spikes", "synaptic_events", "neuron_updates", "spikes", "float_add",
-            "float_mul", "int_add", "int_mul", "compare", "transcendental", "mem_reads"]
-    w("| counter | " + " | ".join(k.upper() for k in CONTROLLERS if k in ops) + " |")
-    w("|---|" + "---|" * len([k for k in CONTROLLERS if k in ops]))
-    for key in keys:
-        w(f"| {key} | " + " | ".join(f"{ops[k].get(key, 0):.3f}" for k in CONTROLLERS
-                                     if k in ops) + " |")
-    w("")
 
-    w("## Energy per control step\n")
-    w("From the op counts above and the cited per-operation energies "
-      "([docs/REFERENCES.md](../docs/REFERENCES.md)): Loihi 1 figures (Davies et al. 2018, "
-      "**pre-silicon**) for the SNN on neuro-cores; 45 nm CMOS "
-      "(Horowitz 2014) arithmetic and SRAM reads for each controller on a CPU datapath; the "
-      "control loop's share of the Pi Zero W's power.\n")
-    w("| estimate | energy per step | not priced (count per step) | assumptions |")
-    w("|---|---|---|---|")
-    for e in results["energy"].values():
-        unp = ", ".join(f"{k} {v:.2f}" for k, v in e["unpriced_per_step"].items()) or "-"
-        val = _energy(e["picojoules_per_step"])
-        w(f"| {e['name']} | {val} | {unp} | {'; '.join(e['assumptions'])} |")
-    w("")
+#: The counters the op-count table shows, in its order (SPEC section 7).
+OP_KEYS = ("input_spikes", "synaptic_events", "neuron_updates", "spikes", "float_add",
+           "float_mul", "int_add", "int_mul", "compare", "transcendental", "mem_reads")
 
+
+def _op_counts(ops: dict[str, dict[str, float]]) -> list[str]:
+    kinds = [k for k in CONTROLLERS if k in ops]
+    lines = ["## Op counts per control step\n",
+             "Read from the kernels' counters during the simulated flights above (SPEC.md "
+             "section 7), averaged over every step of every flight.\n",
+             "| counter | " + " | ".join(k.upper() for k in kinds) + " |",
+             "|---|" + "---|" * len(kinds)]
+    for key in OP_KEYS:
+        lines.append(f"| {key} | " + " | ".join(f"{ops[k].get(key, 0):.3f}" for k in kinds) +
+                     " |")
+    return lines + [""]
+
+
+def _energy_section(results: dict[str, Any], ops: dict[str, dict[str, float]]) -> list[str]:
+    lines = ["## Energy per control step\n",
+             "From the op counts above and the cited per-operation energies "
+             "([docs/REFERENCES.md](../docs/REFERENCES.md)): Loihi 1 figures (Davies et al. "
+             "2018, **pre-silicon**) for the SNN on neuro-cores; 45 nm CMOS (Horowitz 2014) "
+             "arithmetic and SRAM reads for each controller on a CPU datapath; the control "
+             "loop's share of the Pi Zero W's power.\n",
+             "| estimate | energy per step | not priced (count per step) | assumptions |",
+             "|---|---|---|---|"]
     en = results["energy"]
-    if "snn_loihi" in en and "snn_cmos" in en:
+    for e in en.values():
+        unp = ", ".join(f"{k} {v:.2f}" for k, v in e["unpriced_per_step"].items()) or "-"
+        lines.append(f"| {e['name']} | {_energy(e['picojoules_per_step'])} | {unp} | "
+                     f"{'; '.join(e['assumptions'])} |")
+    lines.append("")
+    snn = ops.get("snn", {})
+    if "snn_loihi" in en and "snn_cmos" in en and snn:
         ratio = en["snn_loihi"]["picojoules_per_step"] / en["snn_cmos"]["picojoules_per_step"]
-        w(f"On these figures the SNN's synapses and neurons on Loihi cost {ratio:.2f}x its "
-          "arithmetic and memory reads on a 45 nm CPU datapath: every step updates all 10 "
-          "compartments (52-81 pJ each) while only one input neuron fires, so in a 10-5-1 "
-          "network the neuron updates, not the synaptic events, dominate, and event-driven "
-          "hardware has little sparsity to exploit. Both are orders of magnitude below what "
-          "the Pi spends running the loop.\n")
+        lines.append(
+            f"On these figures the SNN's synapses and neurons on Loihi cost {ratio:.2f}x its "
+            f"arithmetic and memory reads on a 45 nm CPU datapath: every step updates "
+            f"{snn.get('neuron_updates', 0):.0f} compartments (52-81 pJ each) while "
+            f"{snn.get('input_spikes', 0):.0f} input neuron and {snn.get('spikes', 0):.2f} hidden "
+            "neurons fire on average, so the neuron updates, not the synaptic events, dominate, "
+            "and event-driven hardware has little sparsity to exploit. Both are orders of "
+            "magnitude below what the Pi spends running the loop.\n")
+    return lines
 
+
+def _latency(results: dict[str, Any]) -> list[str]:
     lat = results["latency"]
-    w("## Latency per step\n")
-    w("| executor | per step |")
-    w("|---|---|")
+    lines = ["## Latency per step\n", "| executor | per step |", "|---|---|"]
     rows = [("CPU kernel, native (inside `run`)", lat.get("cpu_native_ns"), "ns"),
             ("CPU kernel, `Kernel.step` from Python", lat.get("cpu_python_us"), "us"),
             ("numpy reference", lat.get("reference_us"), "us"),
@@ -168,49 +193,47 @@ def write(out: Path, results: dict[str, Any], runs: dict[str, list[Any]], compil
             ("Lava simulation, fixed point", lat.get("lava_fixed_us"), "us")]
     for name, v, unit in rows:
         if v is not None:
-            w(f"| {name} | {v:.3g} {'µs' if unit == 'us' else 'ns'} |")
+            lines.append(f"| {name} | {v:.3g} {'µs' if unit == 'us' else 'ns'} |")
     cg = results.get("callgrind")
     if cg:
-        w(f"| CPU kernel, instructions per step (callgrind) | {cg['instructions_per_step']:.0f}"
-          " instructions |")
-    w("")
-    w("Lava's figures are wall time per step of a run that includes starting its runtime; each "
-      "LIF group and Dense is an OS process in Lava 0.10's CPU simulation.\n")
+        lines.append(f"| CPU kernel, instructions per step (callgrind) | "
+                     f"{cg['instructions_per_step']:.0f} instructions |")
+    return lines + ["", "Lava's figures are wall time per step of a run that includes starting "
+                        "its runtime; each LIF group and Dense is an OS process in Lava 0.10's "
+                        "CPU simulation.\n"]
 
+
+def _lava(results: dict[str, Any]) -> list[str]:
     lava, fixed = results["lava"], results["fixed"]
-    w("## Lava equivalence and quantization\n")
-    w(f"The best SNN on the first {lava['steps']} errors of its flight, in Lava "
-      "(`Loihi2SimCfg`) against the CPU kernel:\n")
-    w("| run | max abs u difference | spikes equal | verdict |")
-    w("|---|---|---|---|")
+    lines = ["## Lava equivalence and quantization\n",
+             f"The best SNN on the first {lava['steps']} errors of its flight, in Lava "
+             "(`Loihi2SimCfg`) against the CPU kernel:\n",
+             "| run | max abs u difference | spikes equal | verdict |", "|---|---|---|---|"]
     for name, label in (("lava", "Lava floating_pt vs CPU f64"),
                         ("lava-fixed", "Lava fixed_pt vs CPU fixed")):
         r = lava[name]
-        w(f"| {label} | {r['max_abs_u_diff']:.3g} | {r.get('spikes_equal', '-')} | "
-          f"{'equal' if r['equal'] else 'DIFFERENT'} |")
-    w("")
-    w(f"Quantization (8-bit weights, 12-bit decays, 24-bit state, 16-bit tanh table) over "
-      f"{fixed['steps']} flight steps: u error RMS {fixed['u_rms_error']:.4f} V, max "
-      f"{fixed['u_max_error']:.4f} V; closed-loop RMSAE on the waypoints (SPEC episode) "
-      f"{fixed['closed_loop_rmsae_f64']:.3f} m in f64, {fixed['closed_loop_rmsae_fixed']:.3f} m "
-      f"in fixed point. The CPU fixed kernel equals the numpy fixed reference bit for bit: "
-      f"{fixed['cpu_fixed_equals_reference_fixed']}.\n")
+        lines.append(f"| {label} | {r['max_abs_u_diff']:.3g} | {r.get('spikes_equal', '-')} | "
+                     f"{'equal' if r['equal'] else 'DIFFERENT'} |")
+    return lines + [
+        "",
+        f"Quantization (8-bit weights, 12-bit decays, 24-bit state, 16-bit tanh table) over "
+        f"{fixed['steps']} flight steps: u error RMS {fixed['u_rms_error']:.4f} V, max "
+        f"{fixed['u_max_error']:.4f} V; closed-loop RMSAE on the waypoints (SPEC episode) "
+        f"{fixed['closed_loop_rmsae_f64']:.3f} m in f64, {fixed['closed_loop_rmsae_fixed']:.3f} "
+        f"m in fixed point. The CPU fixed kernel equals the numpy fixed reference bit for bit: "
+        f"{fixed['cpu_fixed_equals_reference_fixed']}.\n"]
 
-    w("## Figures\n")
+
+def _figure_list(fig_files: list[tuple[str, str]]) -> list[str]:
+    lines = ["## Figures\n"]
     for caption, rel in fig_files:
-        w(f"![{caption}]({rel})\n")
-        w(f"*{caption}*\n")
-    w("## Stage times\n")
-    w("| stage | seconds |")
-    w("|---|---|")
-    for name, t in results["stage_seconds"].items():
-        w(f"| {name} | {t:.1f} |")
-    w("")
-    from nbcore.fileio import write_text
+        lines += [f"![{caption}]({rel})\n", f"*{caption}*\n"]
+    return lines
 
-    write_text(out / "report.md", "\n".join(lines) + "\n")
-    return {"tracking": tracking, "ops_per_step": ops, "energy": results["energy"],
-            "figures": [rel for _, rel in fig_files]}
+
+def _stage_times(results: dict[str, Any]) -> list[str]:
+    return ["## Stage times\n", "| stage | seconds |", "|---|---|",
+            *(f"| {name} | {t:.1f} |" for name, t in results["stage_seconds"].items()), ""]
 
 
 def _figures(out: Path, figs: Path, results: dict[str, Any], runs: dict[str, list[Any]],

@@ -18,7 +18,8 @@ _LAZY = {
     "IRError": "snnir.errors",
     **dict.fromkeys(("from_genome", "layout", "layout_of", "to_genome"), "snnir.genome"),
     **dict.fromkeys(("FORMAT", "KINDS", "VERSION", "Network", "ann", "dumps", "from_dict",
-                     "load", "loads", "pid", "save", "snn", "validate"), "snnir.network"),
+                     "loads", "pid", "save", "snn", "validate"), "snnir.network"),
+    "load": "snnir.loader",
     **dict.fromkeys(("LIF", "PAPER_EDGES", "PID", "REGISTRY", "DenseTanh", "LinearClamp",
                      "PositionEncoder", "TanhReadout", "Trace"), "snnir.nodes"),
 }

@@ -1,25 +1,38 @@
 """SPEC's closed-loop episode, executed by the reference: controller, linear plant, noise.
 
     h_0 = h_{-1} = 0,  u_{-1} = u_{-2} = 0
-    e_k     = h_ref[k] - (h_k + n_k)                    n_k = std * gauss(seed, episode, k)
+    m_k     = h_{k-delay} + n_k                         n_k = std * gauss(seed, episode, k)
+    m_k     = m_{k-1}  where dropout[r, k] (k > 0)      (the last reading is held)
+    e_k     = h_ref[k] - m_k
     u_k     = controller(e_k)
     h_{k+1} = -d1 h_k - d2 h_{k-1} + n1 u_k + n2 u_{k-1}
-    RMSAE   = sqrt(mean_k (h_ref[k] - h_k)^2),  k = 0 .. T-1
+    RMSAE   = sqrt(mean_k (h_ref[k] - h_k)^2),  k = 0 .. T-1;  +inf if some h_k is not finite
 
-`references[R, T]` is R separate episodes (controllers reset between them); the fitness of a
-network is the mean RMSAE over its episodes.
+A `Scenario` is what the episodes are (plant, references, noise, and the training extras
+delay and dropout, off by default); `references[R, T]` is R separate episodes (controllers
+reset between them), and the fitness of a network is its mean RMSAE over them. Every
+population evaluator (this one, `backends.cpu`, `backends.torch`) takes a genome `Layout`,
+the genomes and a `Scenario`, and gives the same numbers.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from snnir.genome import from_genome
+from snnir.genome import Layout
 from snnir.network import Network
 from snnir.noise import episode_noise
+from snnir.paper import (
+    DT,
+    PAPER_HOLD_S,
+    PAPER_WAYPOINTS,
+    SETPOINT_RANGE,
+    TRAIN_HOLD_S,
+    TRAIN_SETPOINTS,
+)
 from snnir.reference import Batch
 
 
@@ -31,14 +44,18 @@ class LinearPlant:
     d2: float
     n1: float
     n2: float
-    dt: float = 0.2
+    dt: float = DT
 
     def step(self, h: Any, h_prev: Any, u: Any, u_prev: Any) -> Any:
         """h_{k+1} from (h_k, h_{k-1}, u_k, u_{k-1}), in SPEC's order of operations."""
         return -self.d1 * h - self.d2 * h_prev + self.n1 * u + self.n2 * u_prev
 
+    @property
+    def coefficients(self) -> tuple[float, float, float, float]:
+        return (float(self.d1), float(self.d2), float(self.n1), float(self.n2))
+
     @classmethod
-    def double_integrator(cls, a1: float, a2: float, dt: float = 0.2) -> LinearPlant:
+    def double_integrator(cls, a1: float, a2: float, dt: float = DT) -> LinearPlant:
         """The paper's eq. (8): h = (a1 z^-1 + a2 z^-2) / (1 - 2 z^-1 + z^-2) u."""
         return cls(-2.0, 1.0, a1, a2, dt)
 
@@ -54,68 +71,174 @@ def as_references(references: Any) -> np.ndarray:
     return r
 
 
-def run_batch(batch: Batch, plant: LinearPlant, references: Any, noise_std: float, seed: int,
-              *, record: bool = False) -> dict[str, np.ndarray]:
+@dataclass(frozen=True)
+class Scenario:
+    """The episodes a population is scored on (SPEC section 5).
+
+    `plant`, `references` (R, T) and the measurement noise (`noise_std` times SPEC section 6's
+    Gaussian for `seed`); the training extras `delay` (radar delay in steps) and `dropout`
+    (an (R, T) mask of lost readings, the last one held) are off by default. An evaluator
+    that lacks an extra in use refuses the scenario (`extras`)."""
+
+    plant: LinearPlant
+    references: np.ndarray
+    noise_std: float = 0.0
+    seed: int = 0
+    delay: int = 0
+    dropout: np.ndarray | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        refs = as_references(self.references)
+        object.__setattr__(self, "references", refs)
+        if not (np.isfinite(self.noise_std) and self.noise_std >= 0):
+            raise ValueError(f"noise_std must be finite and >= 0, got {self.noise_std!r}")
+        if int(self.delay) != self.delay or self.delay < 0:
+            raise ValueError(f"delay must be a whole number of steps >= 0, got {self.delay!r}")
+        object.__setattr__(self, "delay", int(self.delay))
+        if self.dropout is not None:
+            mask = np.asarray(self.dropout, dtype=bool)
+            if mask.shape != refs.shape:
+                raise ValueError(f"dropout mask shape {mask.shape} != references {refs.shape}")
+            object.__setattr__(self, "dropout", mask if mask.any() else None)
+
+    @property
+    def n_episodes(self) -> int:
+        return int(self.references.shape[0])
+
+    @property
+    def n_steps(self) -> int:
+        return int(self.references.shape[1])
+
+    @property
+    def extras(self) -> frozenset[str]:
+        """The training extras in use: a subset of {"delay", "dropout"}."""
+        return frozenset(name for name, on in (("delay", self.delay > 0),
+                                               ("dropout", self.dropout is not None)) if on)
+
+    def noise(self) -> np.ndarray:
+        """n_k of every episode: (R, T)."""
+        return episode_noise(self.seed, self.n_episodes, self.n_steps, self.noise_std)
+
+    def with_plant(self, plant: LinearPlant) -> Scenario:
+        return Scenario(plant, self.references, self.noise_std, self.seed, self.delay,
+                        self.dropout)
+
+
+def run_batch(batch: Batch, scenario: Scenario, *, record: bool = False
+              ) -> dict[str, np.ndarray]:
     """Closed-loop episodes of a batch of B networks: `rmsae` (B, R), and with `record`
-    `h` (B, R, T) true altitude, `altitude` (B, R, T) measured, `u` (B, R, T)."""
-    refs = as_references(references)
+    `h` (B, R, T) true altitude, `altitude` (B, R, T) measured, `u` (B, R, T).
+
+    A network whose episode diverges (a non-finite h_k) scores +inf on it; it is not stepped
+    on a non-finite error, and its recorded values after that step are NaN."""
+    refs = scenario.references
     n_ep, n_steps = refs.shape
-    noise = episode_noise(seed, n_ep, n_steps, noise_std)
+    noise = scenario.noise()
+    plant, delay, dropout = scenario.plant, scenario.delay, scenario.dropout
     b = batch.size
+    before = np.zeros(b)                    # h_j = 0 for j < 0
     rmsae = np.empty((b, n_ep))
     out: dict[str, np.ndarray] = {}
     if record:
         out = {k: np.empty((b, n_ep, n_steps)) for k in ("h", "altitude", "u")}
-    for r in range(n_ep):
-        batch.reset()
-        h = np.zeros(b)
-        h_prev = np.zeros(b)
-        u_prev = np.zeros(b)
-        sq = np.zeros(b)
-        for k in range(n_steps):
-            measured = h + noise[r, k]
-            e = refs[r, k] - measured
-            u = batch.step(e)
-            d = refs[r, k] - h
-            sq = sq + d * d
-            if record:
-                out["h"][:, r, k] = h
-                out["altitude"][:, r, k] = measured
-                out["u"][:, r, k] = u
-            h, h_prev = plant.step(h, h_prev, u, u_prev), h
-            u_prev = u
-        rmsae[:, r] = np.sqrt(sq / n_steps)
+    with np.errstate(over="ignore", invalid="ignore"):   # a diverging episode is scored, not
+        for r in range(n_ep):                            # warned about
+            _episode(batch, plant, refs[r], noise[r], delay,
+                     None if dropout is None else dropout[r], before, r, rmsae, out, record)
     out["rmsae"] = rmsae
     return out
+
+
+def _episode(batch: Batch, plant: LinearPlant, ref: np.ndarray, noise: np.ndarray, delay: int,
+             dropout: np.ndarray | None, before: np.ndarray, r: int, rmsae: np.ndarray,
+             out: dict[str, np.ndarray], record: bool) -> None:
+    """Episode r of `run_batch`, the whole batch at once; writes rmsae[:, r] (and `out`)."""
+    n_steps, b = ref.shape[0], batch.size
+    batch.reset()
+    hist = np.zeros((n_steps + 1, b))   # hist[k] = h_k
+    h_prev = np.zeros(b)
+    u_prev = np.zeros(b)
+    sq = np.zeros(b)
+    measured = np.zeros(b)
+    diverged = np.zeros(b, dtype=bool)
+    for k in range(n_steps):
+        h = hist[k]
+        diverged |= ~np.isfinite(h)
+        if not (dropout is not None and k > 0 and dropout[k]):
+            measured = (hist[k - delay] if k >= delay else before) + noise[k]
+        e = ref[k] - measured
+        u = batch.step(np.where(diverged, 0.0, e) if diverged.any() else e)
+        d = ref[k] - h
+        sq = sq + d * d
+        if record:
+            out["h"][:, r, k] = h
+            out["altitude"][:, r, k] = np.where(diverged, np.nan, measured)
+            out["u"][:, r, k] = np.where(diverged, np.nan, u)
+        hist[k + 1] = plant.step(h, h_prev, u, u_prev)
+        h_prev = h
+        u_prev = u
+    rmsae[:, r] = np.where(np.isfinite(sq), np.sqrt(sq / n_steps), np.inf)
 
 
 def run_episodes(net: Network, plant: LinearPlant, references: Any, noise_std: float = 0.0,
                  seed: int = 0, *, record: bool = True) -> dict[str, np.ndarray]:
     """Closed-loop episodes of one network: `rmsae` (R,), and `h`, `altitude`, `u` (R, T)."""
-    _check_dt(net, plant)
-    res = run_batch(Batch([net]), plant, references, noise_std, seed, record=record)
+    check_dt(net.dt, plant)
+    res = run_batch(Batch([net]), Scenario(plant, references, noise_std, seed), record=record)
     return {k: v[0] for k, v in res.items()}
 
 
-def evaluate_population(kind: str, genomes: Any, plant: LinearPlant, references: Any,
-                        noise_std: float, seed: int, *, per_episode: bool = False,
-                        **net_opts: Any) -> np.ndarray:
-    """Fitness of each genome: mean RMSAE over the episodes (or (N, R) with `per_episode`).
+def run_controller(controller: Any, scenario: Scenario) -> np.ndarray:
+    """SPEC's episodes with any controller of the protocol (`reset`, `step`): RMSAE (R,).
 
-    The reference population evaluator: the Rust `evaluate_population` must equal it."""
+    The same loop as `run_batch` for one controller, stepped through its own `step` (a
+    compiled kernel, a Lava graph, a torch module); the training extras are not used."""
+    if scenario.extras:
+        raise ValueError(f"run_controller takes no training extras, got "
+                         f"{', '.join(sorted(scenario.extras))}")
+    noise = scenario.noise()
+    plant = scenario.plant
+    out = np.empty(scenario.n_episodes)
+    for r, ref in enumerate(scenario.references):
+        controller.reset()
+        h = h_prev = u_prev = sq = 0.0
+        diverged = False
+        for k in range(ref.shape[0]):
+            if not np.isfinite(h):
+                diverged = True
+                break
+            u = float(controller.step(ref[k] - (h + noise[r, k])))
+            d = ref[k] - h
+            sq += d * d
+            h, h_prev = plant.step(h, h_prev, u, u_prev), h
+            u_prev = u
+        out[r] = np.inf if diverged else np.sqrt(sq / ref.shape[0])
+    return out
+
+
+def evaluate_population(layout: Layout, genomes: Any, scenario: Scenario, *,
+                        per_episode: bool = False) -> np.ndarray:
+    """Fitness of each genome: mean RMSAE over the episodes (or (N, R) with `per_episode`);
+    +inf for a genome whose episode diverged.
+
+    The reference population evaluator (engine `numpy`); the Rust and torch evaluators must
+    equal it to 1e-9."""
+    check_dt(layout.dt, scenario.plant)
     g = np.atleast_2d(np.asarray(genomes, dtype=np.float64))
-    nets = [from_genome(kind, row, dt=plant.dt, **net_opts) for row in g]
-    res = run_batch(Batch(nets), plant, references, noise_std, seed)["rmsae"]
+    nets = [layout.network(row) for row in g]
+    res = run_batch(Batch(nets), scenario)["rmsae"]
     return res if per_episode else res.mean(axis=1)
 
 
-def _check_dt(net: Network, plant: LinearPlant) -> None:
-    if abs(net.dt - plant.dt) > 1e-12:
-        raise ValueError(f"the network's dt ({net.dt} s) differs from the plant's ({plant.dt} s)")
+def check_dt(dt: float, plant: LinearPlant) -> None:
+    """A network (or layout) of step `dt` runs only against a plant of the same step."""
+    if abs(dt - plant.dt) > 1e-12:
+        raise ValueError(f"the network's dt ({dt} s) differs from the plant's ({plant.dt} s)")
 
 
-def training_references(seed: int, *, n_setpoints: int = 10, hold_s: float = 15.0,
-                        dt: float = 0.2, low: float = 0.0, high: float = 3.0,
+def training_references(seed: int, *, n_setpoints: int = TRAIN_SETPOINTS,
+                        hold_s: float = TRAIN_HOLD_S, dt: float = DT,
+                        low: float = SETPOINT_RANGE[0], high: float = SETPOINT_RANGE[1],
                         n_episodes: int = 1) -> np.ndarray:
     """The paper's training schedule: `n_setpoints` uniform set-points in [low, high], each held
     `hold_s` seconds, as one continuous episode (750 steps at 5 Hz); (n_episodes, T)."""
@@ -125,8 +248,8 @@ def training_references(seed: int, *, n_setpoints: int = 10, hold_s: float = 15.
     return np.repeat(pts, steps, axis=1)
 
 
-def waypoint_references(waypoints: Any = (3.0, 2.0, 1.0, 2.5, 1.5), hold_s: float = 60.0,
-                        dt: float = 0.2) -> np.ndarray:
+def waypoint_references(waypoints: Any = PAPER_WAYPOINTS, hold_s: float = PAPER_HOLD_S,
+                        dt: float = DT) -> np.ndarray:
     """The paper's evaluation schedule: each waypoint held `hold_s` seconds; (1, T)."""
     steps = int(round(hold_s / dt))
     return np.repeat(np.asarray(waypoints, dtype=np.float64), steps)[None, :]

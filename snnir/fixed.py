@@ -83,15 +83,15 @@ class FixedController(StepController):
     def __init__(self, qnet: QuantizedNetwork) -> None:
         self.qnet = qnet
         f = qnet.flat()
-        self.edges = f["edges"]
-        self.w_q = f["w_q"]
-        self.g_h = f["hidden"]
-        self.a_q = f["a_q"]
-        self.g_t = f["traces"]
-        self.w_out = f["w_out_q"]
-        self.shift = f["shift"]
-        self.lut = f["lut"]
-        self.u_scale = f["u_max"] / 32767.0
+        self.edges = f.edges
+        self.w_q = f.w_q
+        self.g_h = f.hidden
+        self.a_q = f.a_q
+        self.g_t = f.traces
+        self.w_out = f.w_out_q
+        self.shift = f.shift
+        self.lut = f.lut
+        self.u_scale = f.u_max / 32767.0
         self.reset()
 
     def reset(self) -> None:

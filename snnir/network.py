@@ -14,8 +14,9 @@ from dataclasses import MISSING, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from snnir import nodes as N
+from snnir import nodes
 from snnir.errors import IRError
+from snnir.paper import DT, PAPER_EDGES, U_MAX
 
 FORMAT = "snnir"
 VERSION = 1
@@ -23,9 +24,9 @@ SUPPORTED_VERSIONS = (1,)
 
 #: The chains each kind allows: a tuple of node types, `...` after a type meaning "one or more".
 KINDS: dict[str, tuple[Any, ...]] = {
-    "snn": (N.PositionEncoder, N.LIF, N.Trace, N.TanhReadout),
-    "ann": (N.DenseTanh, ..., N.LinearClamp),
-    "pid": (N.PID,),
+    "snn": (nodes.PositionEncoder, nodes.LIF, nodes.Trace, nodes.TanhReadout),
+    "ann": (nodes.DenseTanh, ..., nodes.LinearClamp),
+    "pid": (nodes.PID,),
 }
 
 _TOP_FIELDS = {"format", "version", "kind", "dt", "nodes", "meta", "provenance"}
@@ -37,14 +38,14 @@ class Network:
 
     kind: str                      # "snn" | "ann" | "pid"
     dt: float                      # control period [s]; decays are per step of dt
-    nodes: tuple[N.Node, ...]      # the chain, in evaluation order
+    nodes: tuple[nodes.Node, ...]      # the chain, in evaluation order
     meta: dict[str, Any] = field(default_factory=dict)  # free-form: name, fitness, ...
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "nodes", tuple(self.nodes))
         validate(self)
 
-    def node(self, cls: type[N.Node]) -> Any:
+    def node(self, cls: type[nodes.Node]) -> Any:
         """The first node of type `cls` (e.g. `net.node(LIF)`)."""
         for n in self.nodes:
             if isinstance(n, cls):
@@ -58,7 +59,7 @@ class Network:
     @property
     def sizes(self) -> dict[str, int]:
         if self.kind == "snn":
-            lif = self.node(N.LIF)
+            lif = self.node(nodes.LIF)
             return {"inputs": lif.n_in, "hidden": lif.n_out, "outputs": 1}
         if self.kind == "ann":
             return {"inputs": 1, **{f"hidden{i + 1}": n.n_out for i, n in
@@ -99,12 +100,12 @@ def validate(net: Network) -> None:
     for i, node in enumerate(net.nodes):
         try:
             node.validate()
-        except N.NodeValueError as exc:
+        except nodes.NodeValueError as exc:
             raise IRError(str(exc), f"$.nodes[{i}].{exc.field}") from None
     _check_shapes(net)
 
 
-def _check_chain(kind: str, chain: tuple[N.Node, ...]) -> None:
+def _check_chain(kind: str, chain: tuple[nodes.Node, ...]) -> None:
     pattern = KINDS[kind]
     names = " -> ".join(p.TYPE if p is not ... else "..." for p in pattern)
     i = 0
@@ -151,25 +152,26 @@ def _check_shapes(net: Network) -> None:
 
 
 def snn(w_in: Any, theta: Any, tau_v: Any, alpha_v: Any, tau_t: Any, alpha_t: Any, w_out: Any,
-        *, edges: Any = N.PAPER_EDGES, u_max: float = 3.3, dt: float = 0.2,
+        *, edges: Any = PAPER_EDGES, u_max: float = U_MAX, dt: float = DT,
         meta: dict[str, Any] | None = None) -> Network:
     """An SNN network from its parameters (shapes as in `LIF`, `Trace`, `TanhReadout`)."""
-    return Network("snn", dt, (N.PositionEncoder(edges), N.LIF(w_in, theta, tau_v, alpha_v),
-                               N.Trace(tau_t, alpha_t), N.TanhReadout(w_out, u_max)), meta or {})
+    chain = (nodes.PositionEncoder(edges), nodes.LIF(w_in, theta, tau_v, alpha_v),
+             nodes.Trace(tau_t, alpha_t), nodes.TanhReadout(w_out, u_max))
+    return Network("snn", dt, chain, meta or {})
 
 
-def ann(layers: list[tuple[Any, Any]], *, u_max: float = 3.3, dt: float = 0.2,
+def ann(layers: list[tuple[Any, Any]], *, u_max: float = U_MAX, dt: float = DT,
         meta: dict[str, Any] | None = None) -> Network:
     """An ANN from [(W, b), ...]: tanh on every layer but the last, which is clamped linear."""
     *hidden, (w, b) = layers
-    chain = [N.DenseTanh(wh, bh) for wh, bh in hidden] + [N.LinearClamp(w, b, u_max)]
+    chain = [nodes.DenseTanh(wh, bh) for wh, bh in hidden] + [nodes.LinearClamp(w, b, u_max)]
     return Network("ann", dt, tuple(chain), meta or {})
 
 
-def pid(kp: float, ki: float, kd: float, *, u_max: float = 3.3, dt: float = 0.2,
+def pid(kp: float, ki: float, kd: float, *, u_max: float = U_MAX, dt: float = DT,
         meta: dict[str, Any] | None = None) -> Network:
     """A PID controller in IR form."""
-    return Network("pid", dt, (N.PID(kp, ki, kd, u_max),), meta or {})
+    return Network("pid", dt, (nodes.PID(kp, ki, kd, u_max),), meta or {})
 
 
 # ---------------------------------------------------------------------------- JSON
@@ -219,13 +221,14 @@ def _from_dict(d: Any) -> Network:
     return Network(kind, float(dt), chain, meta)
 
 
-def _node_from_dict(d: Any, path: str) -> N.Node:
+def _node_from_dict(d: Any, path: str) -> nodes.Node:
     if not isinstance(d, dict):
         raise IRError(f"a node must be an object, got {_jtype(d)}", path)
     tag = d.get("type")
-    if tag not in N.REGISTRY:
-        raise IRError(f"unknown node type {tag!r} (known: {', '.join(N.REGISTRY)})", path + ".type")
-    cls = N.REGISTRY[tag]
+    if tag not in nodes.REGISTRY:
+        raise IRError(f"unknown node type {tag!r} (known: {', '.join(nodes.REGISTRY)})",
+                      path + ".type")
+    cls = nodes.REGISTRY[tag]
     names = [f.name for f in fields(cls)]  # type: ignore[arg-type]
     required = [f.name for f in fields(cls) if f.default is MISSING]  # type: ignore[arg-type]
     for key in d:
@@ -240,7 +243,7 @@ def _node_from_dict(d: Any, path: str) -> N.Node:
             kwargs[key] = _numbers(d[key], f"{path}.{key}")
     try:
         return cls(**kwargs)
-    except N.NodeValueError as exc:
+    except nodes.NodeValueError as exc:
         raise IRError(str(exc), f"{path}.{exc.field}") from None
 
 
@@ -307,11 +310,6 @@ def read_source(path: str | os.PathLike[str]) -> bytes:
         raise IRError("file not found", "$", source=str(p)) from None
     except (IsADirectoryError, PermissionError) as exc:
         raise IRError(f"cannot read ({exc.strerror})", "$", source=str(p)) from None
-
-
-def load(path: str | os.PathLike[str]) -> Network:
-    """Load and validate a network file."""
-    return loads(read_source(path), source=str(path))
 
 
 def dumps(net: Network, provenance: dict[str, Any] | None = None) -> str:

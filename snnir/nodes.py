@@ -14,6 +14,8 @@ from typing import Any, ClassVar, Union
 
 import numpy as np
 
+from snnir.paper import PAPER_EDGES as PAPER_EDGES  # re-exported: snnir.PAPER_EDGES
+
 
 class NodeValueError(ValueError):
     """A bad value in a node: `field` (with an optional index suffix) names where."""
@@ -311,6 +313,3 @@ AnyNode = Union[PositionEncoder, LIF, Trace, TanhReadout, DenseTanh, LinearClamp
 REGISTRY: dict[str, type[Node]] = {
     cls.TYPE: cls for cls in (PositionEncoder, LIF, Trace, TanhReadout, DenseTanh, LinearClamp, PID)
 }
-
-#: The paper's position-coding edges: ]-inf,-0.4[, 8 uniform bins over [-0.4, 0.4], [0.4, inf[.
-PAPER_EDGES: tuple[float, ...] = (-0.4, -0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3, 0.4)

@@ -155,6 +155,24 @@ class Group:
         return d
 
 
+
+@dataclass(frozen=True)
+class FlatFixed:
+    """A quantized SNN as per-neuron integer arrays: what every fixed-point executor steps
+    (SPEC section 12). Group constants are spread to their neurons; compartment rows are
+    `(du, dv, vth, bias_mant << bias_exp, weight_exp)`."""
+
+    edges: np.ndarray       # (E,) float64 encoder edges
+    w_q: np.ndarray         # (H, N) int64 input weights (mantissas)
+    hidden: np.ndarray      # (H, 5) int64 rows of the hidden compartments
+    a_q: np.ndarray         # (H,) int64 trace input weights
+    traces: np.ndarray      # (H, 5) int64 rows of the trace compartments
+    w_out_q: np.ndarray     # (H,) int64 readout weights
+    shift: int              # readout right shift k
+    lut: np.ndarray         # the 16-bit tanh table (6145 entries)
+    u_max: float            # output scale [V]
+
+
 @dataclass(frozen=True, eq=False)
 class QuantizedNetwork:
     """A quantized SNN (`snnir-fixed`): see the module docstring and SPEC.md, "Fixed point"."""
@@ -180,9 +198,8 @@ class QuantizedNetwork:
     def sizes(self) -> dict[str, int]:
         return {"inputs": int(self.edges.shape[0]) + 1, "hidden": self.n_hidden, "outputs": 1}
 
-    def flat(self) -> dict[str, Any]:
-        """Per-neuron arrays for the executors: groups as (H, 5) rows
-        (du, dv, vth, bias_mant << bias_exp, weight_exp)."""
+    def flat(self) -> FlatFixed:
+        """Per-neuron arrays for the executors (`FlatFixed`)."""
         h, n = self.n_hidden, self.edges.shape[0] + 1
         w_q = np.zeros((h, n), dtype=np.int64)
         hid = np.zeros((h, 5), dtype=np.int64)
@@ -196,9 +213,9 @@ class QuantizedNetwork:
             for r, i in enumerate(g.neurons):
                 a_q[i] = g.weights[r]
                 tr[i] = (g.du, g.dv, g.vth, _bias(g.bias_mant, g.bias_exp), g.weight_exp)
-        return {"edges": np.asarray(self.edges, dtype=np.float64), "w_q": w_q, "hidden": hid,
-                "a_q": a_q, "traces": tr, "w_out_q": np.asarray(self.w_out, dtype=np.int64),
-                "shift": int(self.shift), "lut": tanh_lut(), "u_max": float(self.u_max)}
+        return FlatFixed(edges=np.asarray(self.edges, dtype=np.float64), w_q=w_q, hidden=hid,
+                         a_q=a_q, traces=tr, w_out_q=np.asarray(self.w_out, dtype=np.int64),
+                         shift=int(self.shift), lut=tanh_lut(), u_max=float(self.u_max))
 
     def to_dict(self, provenance: dict[str, Any] | None = None) -> dict[str, Any]:
         d: dict[str, Any] = {
@@ -331,7 +348,7 @@ def _trace_group(neurons: np.ndarray, dv: int, alpha: np.ndarray) -> tuple[Group
 
 def quantize(net: Any) -> QuantizedNetwork:
     """The quantized IR of a float SNN (`snnir.Network` of kind "snn")."""
-    from snnir import nodes as N
+    from snnir import nodes
     from snnir.network import Network
 
     if not isinstance(net, Network):
@@ -339,7 +356,8 @@ def quantize(net: Any) -> QuantizedNetwork:
     if net.kind != "snn":
         raise IRError(f"fixed point is defined for SNNs only, got a {net.kind} network", "$.kind")
     enc, lif, tr, out = net.nodes
-    assert isinstance(lif, N.LIF) and isinstance(tr, N.Trace) and isinstance(out, N.TanhReadout)
+    assert isinstance(lif, nodes.LIF) and isinstance(tr, nodes.Trace)
+    assert isinstance(out, nodes.TanhReadout)
     h = lif.n_out
     wn = (lif.alpha_v[:, None] * lif.weights) / lif.theta[:, None]
     dv = np.clip(np.rint((1.0 - lif.tau_v) * DECAY_UNITY), 0, DECAY_UNITY - 1).astype(np.int64)
@@ -503,13 +521,6 @@ def loads(data: str | bytes, *, source: str | None = None) -> QuantizedNetwork:
         raise IRError(f"invalid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})", "$",
                       source=source) from None
     return from_dict(obj, source=source)
-
-
-def load(path: str | os.PathLike[str]) -> QuantizedNetwork:
-    """Load and check a quantized network file."""
-    from snnir.network import read_source
-
-    return loads(read_source(path), source=str(path))
 
 
 def dumps(qnet: QuantizedNetwork, provenance: dict[str, Any] | None = None) -> str:

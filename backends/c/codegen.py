@@ -28,14 +28,14 @@ def lit(x: float) -> str:
     return s if ("." in s or "e" in s) else s + ".0"
 
 
-def _vec(values: Any, indent: str = "    ", per_line: int = 4) -> str:
+def c_array(values: Any, indent: str = "    ", per_line: int = 4) -> str:
     items = [lit(v) for v in values]
     lines = [", ".join(items[i:i + per_line]) for i in range(0, len(items), per_line)]
     return "{\n" + ",\n".join(indent + ln for ln in lines) + "\n}"
 
 
 def _mat(rows: Any) -> str:
-    return "{\n" + ",\n".join("    " + _vec(r, indent="        ").replace("\n}", "\n    }")
+    return "{\n" + ",\n".join("    " + c_array(r, indent="        ").replace("\n}", "\n    }")
                               for r in rows) + "\n}"
 
 
@@ -116,14 +116,14 @@ def _snn(net: Network) -> str:
 #define NB_N_EDGES {enc.edges.shape[0]}
 
 /* Encoder edges b_0 < ... < b_{{N-2}}: input neuron j = #{{i : b_i <= e}}. */
-static const nb_real nb_edges[NB_N_EDGES] = {_vec(enc.edges)};
+static const nb_real nb_edges[NB_N_EDGES] = {c_array(enc.edges)};
 /* alpha_v[i] * W_in[i][j], stored by input j: column j of SPEC's W_in is one row here. */
 static const nb_real nb_w_in[NB_N_INPUTS][NB_N_HIDDEN] = {_mat(w_fold.T)};
-static const nb_real nb_theta[NB_N_HIDDEN] = {_vec(lif.theta)};
-static const nb_real nb_tau_v[NB_N_HIDDEN] = {_vec(lif.tau_v)};
-static const nb_real nb_tau_t[NB_N_HIDDEN] = {_vec(tr.tau_t)};
-static const nb_real nb_alpha_t[NB_N_HIDDEN] = {_vec(tr.alpha_t)};
-static const nb_real nb_w_out[NB_N_HIDDEN] = {_vec(out.weights)};
+static const nb_real nb_theta[NB_N_HIDDEN] = {c_array(lif.theta)};
+static const nb_real nb_tau_v[NB_N_HIDDEN] = {c_array(lif.tau_v)};
+static const nb_real nb_tau_t[NB_N_HIDDEN] = {c_array(tr.tau_t)};
+static const nb_real nb_alpha_t[NB_N_HIDDEN] = {c_array(tr.alpha_t)};
+static const nb_real nb_w_out[NB_N_HIDDEN] = {c_array(out.weights)};
 static const nb_real nb_u_max = {lit(out.u_max)};
 
 void nb_reset(nb_state *s)
@@ -173,7 +173,7 @@ def _ann(net: Network) -> str:
     for k, layer in enumerate(net.nodes, 1):
         m, n = layer.weights.shape
         tables.append(f"static const nb_real nb_w{k}[{m}][{n}] = {_mat(layer.weights)};\n"
-                      f"static const nb_real nb_b{k}[{m}] = {_vec(layer.bias)};\n")
+                      f"static const nb_real nb_b{k}[{m}] = {c_array(layer.bias)};\n")
         last = k == n_layers
         act = "y" if last else f"NB_TANH(acc + nb_b{k}[i])"
         store = f"x{k}[i] = {act};" if not last else ""

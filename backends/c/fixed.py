@@ -80,10 +80,10 @@ def _banner(qnet: Any, name: str, what: str, prov: dict[str, Any]) -> str:
 
 def source(qnet: Any, prov: dict[str, Any]) -> str:
     f = qnet.flat()
-    h, n = f["w_q"].shape
-    lut = np.asarray(f["lut"], dtype=np.int64)
-    hid, tr = f["hidden"], f["traces"]   # rows: du, dv, vth, bias, weight_exp
-    u_scale = float(f["u_max"]) / 32767.0   # the same float64 quotient as the CPU kernel
+    h, n = f.w_q.shape
+    lut = np.asarray(f.lut, dtype=np.int64)
+    hid, tr = f.hidden, f.traces   # rows: du, dv, vth, bias, weight_exp
+    u_scale = float(f.u_max) / 32767.0   # the same float64 quotient as the CPU kernel
     return _banner(qnet, codegen.SOURCE, "the integer kernel.", prov) + f"""
 #include "nb_net.h"
 
@@ -91,17 +91,17 @@ def source(qnet: Any, prov: dict[str, Any]) -> str:
 #define NB_LUT_MAX {lut.shape[0] - 1}
 #define NB_MAX_UV 8388608   /* 2^23 */
 
-static const nb_real nb_edges[NB_N_EDGES] = {codegen._vec(f["edges"])};
+static const nb_real nb_edges[NB_N_EDGES] = {codegen.c_array(f.edges)};
 /* 8-bit weight mantissas w_q[i][j], stored by input j (one row per input neuron). */
-static const int16_t nb_w_q[NB_N_INPUTS][NB_N_HIDDEN] = {_int_mat(np.asarray(f["w_q"]).T)};
+static const int16_t nb_w_q[NB_N_INPUTS][NB_N_HIDDEN] = {_int_mat(np.asarray(f.w_q).T)};
 /* Per hidden neuron: du, dv (12-bit), vth (17-bit), bias, weight_exp. */
 static const int32_t nb_hid[NB_N_HIDDEN][5] = {_int_mat(hid)};
 /* Per trace: du, dv, vth, bias, weight_exp, and the 8-bit increment a_q. */
 static const int32_t nb_tr[NB_N_HIDDEN][5] = {_int_mat(tr)};
-static const int16_t nb_a_q[NB_N_HIDDEN] = {_ints(f["a_q"])};
+static const int16_t nb_a_q[NB_N_HIDDEN] = {_ints(f.a_q)};
 /* 16-bit readout weights and the index shift. */
-static const int32_t nb_w_out[NB_N_HIDDEN] = {_ints(f["w_out_q"])};
-static const int nb_shift = {int(f["shift"])};
+static const int32_t nb_w_out[NB_N_HIDDEN] = {_ints(f.w_out_q)};
+static const int nb_shift = {int(f.shift)};
 static const nb_real nb_u_scale = {codegen.lit(u_scale)};   /* u_max / 32767 */
 /* snnir's table: round(32767 tanh(i / 1024)), i = 0 .. {lut.shape[0] - 1}. */
 static const int16_t nb_tanh_lut[NB_LUT_MAX + 1] = {_ints(lut, 12)};

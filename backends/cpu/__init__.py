@@ -1,8 +1,7 @@
 """The CPU backend: SPEC's networks compiled into the Rust kernel (`backends.cpu._native`).
 
-    compile(net, mode="f64" | "f32" | "fixed") -> Kernel
-    compile_f64 / compile_f32 / compile_fixed(net, **opts)     (the BACKENDS registry)
-    evaluate_population(kind, genomes, plant, references, noise_std, seed, ...) -> rmsae
+    compile(net, mode="f64" | "f32" | "fixed") -> Kernel   (executors cpu, cpu-f32, cpu-fixed)
+    evaluate_population(layout, genomes, scenario) -> rmsae    (the `rust` evolution engine)
 
 A `Kernel` has the controller protocol of `snnir.reference` (`reset`, `step`, `run`,
 `run_record`, `counters`, `step_counters`, `latency = 0`, `backend`) plus `get_state` /
@@ -40,8 +39,11 @@ MODES = ("f64", "f32", "fixed")
 SUPPORTED: frozenset[str] = frozenset(
     ("PositionEncoder", "LIF", "Trace", "TanhReadout", "DenseTanh", "LinearClamp", "PID"))
 
-__all__ = ["AVAILABLE", "MODES", "NOT_BUILT", "SUPPORTED", "Kernel", "compile", "compile_f32",
-           "compile_f64", "compile_fixed", "evaluate_population"]
+#: The extension's version (None when it is not built).
+KERNEL_VERSION: str | None = getattr(_native, "__version__", None)
+
+__all__ = ["AVAILABLE", "KERNEL_VERSION", "MODES", "NOT_BUILT", "SUPPORTED", "Kernel", "compile",
+           "evaluate_population"]
 
 
 def _require() -> Any:
@@ -56,7 +58,7 @@ def compile(net: Any, mode: str = "f64", **_: Any) -> Any:  # noqa: A001 - backe
     if mode not in MODES:
         raise UserError(f"unknown mode {mode!r} (expected one of {', '.join(MODES)})")
     if mode == "fixed":
-        return compile_fixed(net)
+        return _compile_fixed(native, net)
     from snnir.network import Network
 
     if not isinstance(net, Network):
@@ -71,73 +73,47 @@ def compile(net: Any, mode: str = "f64", **_: Any) -> Any:  # noqa: A001 - backe
     return native.Kernel.pid(p.kp, p.ki, p.kd, net.dt, p.u_max, mode)
 
 
-def compile_f64(net: Any, **opts: Any) -> Any:
-    """`--backend cpu`: float64, equal to the reference to 1e-9."""
-    return compile(net, "f64", **opts)
+def _compile_fixed(native: Any, net: Any) -> Any:
+    """A quantized network (`snnir-fixed`), or a float SNN quantized first with
+    `snnir.quantize.quantize`."""
+    from snnir import quantize
 
-
-def compile_f32(net: Any, **opts: Any) -> Any:
-    """`--backend cpu-f32`: float32 neurons, traces and readout."""
-    return compile(net, "f32", **opts)
-
-
-def compile_fixed(net: Any, **_: Any) -> Any:
-    """`--backend cpu-fixed`: a quantized network (`snnir-fixed`), or a float SNN quantized
-    first with `snnir.quantize.quantize`."""
-    native = _require()
-    from snnir import quantize as q
-
-    if not isinstance(net, q.QuantizedNetwork):
+    if not isinstance(net, quantize.QuantizedNetwork):
         if getattr(net, "kind", None) != "snn":
             kind = getattr(net, "kind", net)
             raise UserError(f"fixed point is defined for SNNs only, not {kind!r} networks; "
                             "use --backend cpu or cpu-f32")
-        net = q.quantize(net)
+        net = quantize.quantize(net)
     f = net.flat()
-    return native.Kernel.snn_fixed(f["edges"], f["w_q"], f["hidden"], f["a_q"], f["traces"],
-                                   f["w_out_q"], f["shift"], f["lut"], f["u_max"])
+    return native.Kernel.snn_fixed(f.edges, f.w_q, f.hidden, f.a_q, f.traces, f.w_out_q,
+                                   f.shift, f.lut, f.u_max)
 
 
-def evaluate_population(kind: str, genomes: Any, plant: Any, references: Any, noise_std: float,
-                        seed: int, *, per_episode: bool = False, parallel: bool = True,
-                        u_max: float = 3.3, edges: Any = None, hidden: Any = None,
-                        dt: float | None = None) -> np.ndarray:
+def evaluate_population(layout: Any, genomes: Any, scenario: Any, *, per_episode: bool = False,
+                        parallel: bool = True) -> np.ndarray:
     """Fitness of each genome, as `snnir.episode.evaluate_population` computes it (to 1e-9):
-    mean RMSAE over the episodes (N,), or (N, R) with `per_episode`.
+    mean RMSAE over the scenario's episodes (N,), or (N, R) with `per_episode`; +inf where an
+    episode diverged.
 
-    `plant` is a `snnir.episode.LinearPlant` or a (d1, d2, n1, n2) tuple (then `dt` defaults
-    to 0.2 s); `references` (R, T) or (T,); the noise is SPEC's generator for `seed`, computed
-    once per episode. Runs on all cores (rayon, `RAYON_NUM_THREADS`) without the GIL, single
-    threaded with `parallel=False` or in a forked child; the result does not depend on it.
+    `layout` is a `snnir.genome.Layout` (its offsets and sizes go to the kernel), `scenario` a
+    `snnir.episode.Scenario` without training extras; the noise is SPEC's generator for the
+    scenario's seed, computed once per episode. Runs on all cores (rayon,
+    `RAYON_NUM_THREADS`) without the GIL, single threaded with `parallel=False` or in a forked
+    child; the result does not depend on it.
     """
     native = _require()
-    from snnir.episode import as_references
-    from snnir.nodes import PAPER_EDGES
+    from snnir.episode import check_dt
 
-    if hasattr(plant, "d1"):
-        coeffs = (float(plant.d1), float(plant.d2), float(plant.n1), float(plant.n2))
-        pdt = float(plant.dt)
-    else:
-        coeffs = tuple(float(c) for c in plant)  # type: ignore[assignment]
-        if len(coeffs) != 4:
-            raise ValueError("plant must be a LinearPlant or (d1, d2, n1, n2)")
-        pdt = 0.2 if dt is None else float(dt)
-    if dt is not None and abs(dt - pdt) > 1e-12:
-        raise ValueError(f"the network's dt ({dt} s) differs from the plant's ({pdt} s)")
+    check_dt(layout.dt, scenario.plant)
+    if scenario.extras:
+        raise ValueError(f"the Rust evaluator has no training extras "
+                         f"({', '.join(sorted(scenario.extras))}); use the numpy engine")
     g = np.atleast_2d(np.asarray(genomes, dtype=np.float64))
     if g.ndim != 2:
         raise ValueError(f"genomes must be (N, P), got shape {g.shape}")
-    refs = np.ascontiguousarray(as_references(references))
-    if kind == "snn":
-        hid = [5 if hidden is None else int(hidden)]
-    elif kind == "ann":
-        hid = [3, 2] if hidden is None else [int(h) for h in hidden]
-    else:
-        hid = []
-    e = [float(x) for x in (PAPER_EDGES if edges is None else edges)]
-    if not (np.isfinite(noise_std) and noise_std >= 0):
-        raise ValueError(f"noise_std must be finite and >= 0, got {noise_std!r}")
-    res = native.evaluate_population(kind, np.ascontiguousarray(g), coeffs, refs,
-                                     float(noise_std), int(seed) % 2**64, e, hid, float(u_max),
-                                     pdt, bool(parallel))
+    res = native.evaluate_population(layout.native(), np.ascontiguousarray(g),
+                                     scenario.plant.coefficients,
+                                     np.ascontiguousarray(scenario.references),
+                                     float(scenario.noise_std), int(scenario.seed) % 2**64,
+                                     bool(parallel))
     return res if per_episode else res.mean(axis=1)

@@ -3,7 +3,7 @@ floating point (`lava`) or bit-accurate fixed point (`lava-fixed`); Loihi 2 hard
 Intel's lava-loihi extension is installed (otherwise one clear error: this is the stub).
 
     compile(net, mode="float" | "fixed", hardware=False) -> LavaController
-    compile_float(net) / compile_fixed(net)           (the BACKENDS registry)
+                                                      (executors lava, lava-fixed)
     lower(net_or_nets, mode) -> GraphPlan             (the passes: no Lava import)
     backends.loihi_stub.export.write_target(net, out) (`neuroblimp compile --target lava`)
 
@@ -24,8 +24,7 @@ MODES = ("float", "fixed")
 #: IR node types this backend compiles.
 SUPPORTED: frozenset[str] = frozenset(("PositionEncoder", "LIF", "Trace", "TanhReadout"))
 
-__all__ = ["MODES", "SUPPORTED", "compile", "compile_fixed", "compile_float", "lower",
-           "quantized"]
+__all__ = ["MODES", "SUPPORTED", "compile", "lower", "quantized"]
 
 
 def quantized(net: Any) -> Any:
@@ -80,14 +79,3 @@ def compile(net: Any, mode: str = "float", *, hardware: bool = False,  # noqa: A
     from backends.loihi_stub.controller import LavaController
 
     return LavaController(plan, net, mode, hardware=hardware)
-
-
-def compile_float(net: Any, **opts: Any) -> Any:
-    """`--backend lava`: Lava's floating_pt models; equals the reference to 1e-9."""
-    return compile(net, "float", **opts)
-
-
-def compile_fixed(net: Any, **opts: Any) -> Any:
-    """`--backend lava-fixed`: Lava's bit-accurate fixed_pt models on the quantized IR; equals
-    `snnir.fixed` and the CPU `fixed` kernel bit for bit."""
-    return compile(net, "fixed", **opts)

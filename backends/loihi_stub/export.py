@@ -36,8 +36,11 @@ def _lava_version() -> str | None:
 
 
 def write_target(net: Any, out_path: str | os.PathLike[str], *, modes: Any = None,
-                 spikes: bool = True, **_: Any) -> dict[str, Any]:
-    """Write DIR/graph.json and DIR/resources.json; returns a summary (the CLI's `--json`)."""
+                 plant: Any = None) -> dict[str, Any]:
+    """Write DIR/graph.json and DIR/resources.json; returns a summary (the CLI's `--json`).
+
+    With `plant` (a `snnir.episode.LinearPlant`) the resource report adds the spikes per
+    step that the network fires flying the evaluation schedule against it."""
     from backends.loihi_stub import lower
     from backends.loihi_stub.resources import report
     from nbcore.fileio import write_json
@@ -60,7 +63,7 @@ def write_target(net: Any, out_path: str | os.PathLike[str], *, modes: Any = Non
         if lava_version is not None:
             _check_builds(plan)
         graphs[mode] = plan.to_dict()
-        reports[mode] = report(plan, net if spikes else None)
+        reports[mode] = report(plan, net, plant=plant) if plant is not None else report(plan)
     prov = provenance(lava_nc=lava_version)
     write_json(out / "graph.json", {"format": GRAPH_FORMAT, "version": VERSION,
                                     "graphs": graphs, "provenance": prov})

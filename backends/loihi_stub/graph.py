@@ -130,7 +130,7 @@ def build(plan: GraphPlan, n_hist: int, *, source: str = "ring",
     from lava.proc.io.source import PySendModelFloat, RingBuffer
     from lava.proc.lif.process import LIF
 
-    from backends.loihi_stub.procs import processes as P
+    from backends.loihi_stub.procs import processes
 
     t0 = time.perf_counter()
     mode = plan.mode
@@ -140,9 +140,9 @@ def build(plan: GraphPlan, n_hist: int, *, source: str = "ring",
         if p.role == "input":
             continue
         if p.lava_type == "PositionEncoder":
-            obj = P.PositionEncoder(edges=p.params["edges"], networks=plan.n_networks,
+            obj = processes.PositionEncoder(edges=p.params["edges"], networks=plan.n_networks,
                                     host_input=(source == "host"), name=p.name)
-            exceptions[obj] = P.PyPositionEncoderModel
+            exceptions[obj] = processes.PyPositionEncoderModel
         elif p.lava_type == "Dense":
             kw = dict(p.params)
             w = kw.pop("weights")
@@ -159,10 +159,10 @@ def build(plan: GraphPlan, n_hist: int, *, source: str = "ring",
         elif p.lava_type == "TanhReadout":
             x_shapes = [p.ports[f"x_{t}"] for t in range(len(plan.by_role("trace")))]
             z_shapes = [p.ports[f"z_{g}"] for g in range(len(plan.by_role("hidden")))]
-            obj = P.TanhReadout(x_shapes=x_shapes, z_shapes=z_shapes,
+            obj = processes.TanhReadout(x_shapes=x_shapes, z_shapes=z_shapes,
                                 networks=plan.n_networks, hidden=plan.n_hidden,
                                 n_hist=n_hist, params=p.params, name=p.name)
-            exceptions[obj] = P.readout_model(mode, len(x_shapes), len(z_shapes))
+            exceptions[obj] = processes.readout_model(mode, len(x_shapes), len(z_shapes))
         else:  # pragma: no cover - the passes make no other type
             raise ValueError(f"unknown process type {p.lava_type!r}")
         procs[p.name] = obj
@@ -175,10 +175,10 @@ def build(plan: GraphPlan, n_hist: int, *, source: str = "ring",
         procs["input"] = ring
     elif source == "plant":
         refs = np.asarray(references, dtype=np.float64).ravel()
-        obj = P.BlimpPlant(d1=plant.d1, d2=plant.d2, n1=plant.n1, n2=plant.n2,
+        obj = processes.BlimpPlant(d1=plant.d1, d2=plant.d2, n1=plant.n1, n2=plant.n2,
                            references=refs, noise=np.asarray(noise, dtype=np.float64).ravel(),
                            networks=plan.n_networks, name="plant")
-        exceptions[obj] = P.PyBlimpPlantModel
+        exceptions[obj] = processes.PyBlimpPlantModel
         procs["plant"] = obj
     elif source != "host":
         raise ValueError(f"unknown source {source!r}")

@@ -314,7 +314,7 @@ def lower_fixed(qnets: Sequence[Any]) -> GraphPlan:
     n_b, h, n_in = len(qnets), qnets[0].n_hidden, int(qnets[0].edges.shape[0]) + 1
     w = np.zeros((n_b, h, n_in), dtype=np.int64)
     for b, q in enumerate(qnets):
-        w[b] = q.flat()["w_q"]
+        w[b] = q.flat().w_q
     hidden = []
     for members, lif_p, denses in fixed_hidden_groups(qnets):
         ds = []

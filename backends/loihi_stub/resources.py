@@ -12,7 +12,7 @@ not public). Rules, stated so that the figures can be checked by hand:
   the float graph is reported with the same 8-bit synapses it would be quantized to) and, as
   an upper bound, the dense matrices' entries x 8 bits.
 - spikes per step: 1 encoder spike per network, plus the hidden spikes of a workload (the
-  numpy reference, float or fixed, on SPEC's evaluation schedule with the default plant).
+  numpy reference, float or fixed, on SPEC's evaluation schedule with the caller's plant).
 """
 
 from __future__ import annotations
@@ -59,16 +59,13 @@ def static_report(plan: GraphPlan) -> dict[str, Any]:
     }
 
 
-def workload_spikes(net: Any, mode: str, plant: Any = None,
-                    references: Any = None) -> dict[str, float]:
-    """Hidden spikes per step of one network on the evaluation schedule (reference loop)."""
+def workload_spikes(net: Any, mode: str, plant: Any, references: Any = None
+                    ) -> dict[str, float]:
+    """Hidden spikes per step of one network on the evaluation schedule (reference loop)
+    against `plant` (a `snnir.episode.LinearPlant`, the caller's)."""
     from backends.loihi_stub.closed_loop import reference_episode
     from snnir.episode import waypoint_references
 
-    if plant is None:
-        from blimp.model import default_plant
-
-        plant = default_plant()
     refs = waypoint_references(dt=net.dt)[0] if references is None else references
     if mode == "float":
         from snnir.reference import compile as ref_compile

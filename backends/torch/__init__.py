@@ -2,7 +2,7 @@
 
 - `compile(net)`: one network behind the controller protocol (reset / step / run /
   run_record / counters / step_counters), for `neuroblimp infer --backend torch`.
-- `evaluate_population(kind, genomes, plant, references, noise_std, seed, device=...)`:
+- `evaluate_population(layout, genomes, scenario, device=...)`:
   `snnir.episode.evaluate_population` as tensor operations, a whole population x all
   episodes at once, on CUDA when present (the CPU otherwise).
 - `backends.torch.modules`: the IR's SNN, ANN and PID as batched `nn.Module`s with SPEC's
@@ -37,7 +37,7 @@ def compile(net: Any, *, device: Any = None, dtype: Any = None,  # noqa: A001 - 
     """`net` as a `TorchController` (float64 on the CPU unless told otherwise)."""
     _torch()
     from backends.torch.controller import TorchController
-    from backends.torch.episode import _dtype
+    from backends.torch.episode import torch_dtype
 
     unsupported = [n.TYPE for n in getattr(net, "nodes", ()) if n.TYPE not in SUPPORTED]
     if unsupported or getattr(net, "FORMAT", "snnir") != "snnir":
@@ -45,21 +45,17 @@ def compile(net: Any, *, device: Any = None, dtype: Any = None,  # noqa: A001 - 
 
         raise UserError(f"the torch backend runs float snnir networks; got "
                         f"{unsupported[0] if unsupported else getattr(net, 'FORMAT', '?')}")
-    return TorchController(net, device=device, dtype=_dtype(dtype or "float64"))
+    return TorchController(net, device=device, dtype=torch_dtype(dtype or "float64"))
 
 
-def evaluate_population(kind: str, genomes: Any, plant: Any, references: Any,
-                        noise_std: float, seed: int, *, per_episode: bool = False,
-                        device: Any = None, delay: int = 0, dropout: Any = None,
-                        **net_opts: Any) -> np.ndarray:
-    """`snnir.episode.evaluate_population` on torch; see `backends.torch.episode`.
-
-    Also takes `evolve.engines`' training extras `delay` and `dropout`."""
+def evaluate_population(layout: Any, genomes: Any, scenario: Any, *, per_episode: bool = False,
+                        **options: Any) -> np.ndarray:
+    """`snnir.episode.evaluate_population` on torch (the `torch` evolution engine; training
+    extras included); `options`: `device`, `dtype`, `chunk` of `backends.torch.episode`."""
     _torch()
     from backends.torch.episode import evaluate_population as ev
 
-    return ev(kind, genomes, plant, references, noise_std, seed, per_episode=per_episode,
-              device=device, delay=delay, dropout=dropout, **net_opts)
+    return ev(layout, genomes, scenario, per_episode=per_episode, **options)
 
 
 __all__ = ["SUPPORTED", "compile", "evaluate_population"]

@@ -112,12 +112,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     controller = args.controller
     if controller is None and args.init:
         import snnir
-        from snnir.errors import IRError
 
-        try:
-            controller = snnir.load(args.init).kind
-        except IRError as exc:
-            raise UserError(exc.message, where=f"{args.init}: {exc.path}") from None
+        controller = snnir.load(args.init).kind
     controller = controller or "snn"
     restarts = args.restarts if args.restarts is not None else (1 if args.init else 8)
     lr = args.lr if args.lr is not None else (0.002 if args.init else 0.02)
@@ -138,8 +134,10 @@ def cmd_train(args: argparse.Namespace) -> int:
               f"fitness {rec['fitness_min']:.4f}  best {rec['best']:.4f}  "
               f"{rec['wall_s']:.1f} s", file=sys.stderr)
 
+    from blimp.model import load_plant
+
     try:
-        res = train(cfg, on_epoch=progress)
+        res = train(cfg, plant=load_plant(cfg.plant).linear(), on_epoch=progress)
     except ValueError as exc:
         raise UserError(str(exc)) from None
     write_run(res, args.out, cfg)

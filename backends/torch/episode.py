@@ -24,8 +24,6 @@ import torch
 from torch import Tensor
 
 from backends.torch.modules import Population, check_valid, from_genomes, sqrt
-from snnir.episode import as_references
-from snnir.noise import episode_noise
 
 
 def default_device() -> torch.device:
@@ -127,43 +125,40 @@ def _detach(state: Any) -> Any:
     return type(state)(*(t.detach() if isinstance(t, Tensor) else t for t in state))
 
 
-def evaluate_population(kind: str, genomes: Any, plant: Any, references: Any,
-                        noise_std: float, seed: int, *, per_episode: bool = False,
-                        device: Any = None, dtype: Any = None, chunk: int | None = None,
-                        delay: int = 0, dropout: Any = None, **net_opts: Any) -> np.ndarray:
-    """Fitness of each genome: mean RMSAE over the episodes (or (N, R) with `per_episode`).
+def evaluate_population(layout: Any, genomes: Any, scenario: Any, *, per_episode: bool = False,
+                        device: Any = None, dtype: Any = None, chunk: int | None = None
+                        ) -> np.ndarray:
+    """Fitness of each genome: mean RMSAE over the episodes (or (N, R) with `per_episode`);
+    +inf where an episode diverged (SPEC section 5).
 
-    Same signature and values as `snnir.episode.evaluate_population` (float64 on the CPU
-    agrees to 1e-9), plus `device` (default: CUDA when present, else the CPU), `dtype`
-    (torch.float64 by default; torch.float32 is faster and approximate) and `chunk` (genomes
-    per batch; default: about 2^21 genome-episodes per batch), and the training extras of
-    `evolve.engines` (`delay`, `dropout`; see `closed_loop`). Returns float64 numpy."""
+    Same arguments and values as `snnir.episode.evaluate_population` (float64 on the CPU
+    agrees to 1e-9; the scenario's training extras included), plus `device` (default: CUDA
+    when present, else the CPU), `dtype` (torch.float64 by default; torch.float32 is faster
+    and approximate) and `chunk` (genomes per batch; default: about 2^21 genome-episodes per
+    batch). Returns float64 numpy."""
+    from snnir.episode import check_dt
+
+    check_dt(layout.dt, scenario.plant)
     dev = torch.device(device) if device is not None else default_device()
-    dt_ = torch.float64 if dtype is None else _dtype(dtype)
+    dt_ = torch.float64 if dtype is None else torch_dtype(dtype)
     g = np.atleast_2d(np.asarray(genomes, dtype=np.float64))
-    refs = as_references(references)
-    _check_dt(plant, net_opts)
-    n_ep, n_steps = refs.shape
-    noise = episode_noise(seed, n_ep, n_steps, noise_std)
+    n_ep = scenario.n_episodes
     size = chunk or max(1, (1 << 21) // n_ep)
     out = np.empty((g.shape[0], n_ep))
-    opts = {"dt": float(plant.dt), **net_opts}
     with torch.no_grad():
-        refs_d = torch.as_tensor(refs, dtype=dt_, device=dev)
-        noise_d = torch.as_tensor(noise, dtype=dt_, device=dev)
+        refs_d = torch.as_tensor(scenario.references, dtype=dt_, device=dev)
+        noise_d = torch.as_tensor(scenario.noise(), dtype=dt_, device=dev)
         for start in range(0, g.shape[0], size):
-            pop = from_genomes(kind, g[start:start + size], dtype=dt_, device=dev, **opts)
-            check_valid(kind, pop)
-            rmsae = closed_loop(pop, plant, refs_d, noise_d, delay=delay,
-                                dropout=dropout)["rmsae"]
+            pop = from_genomes(layout, g[start:start + size], dtype=dt_, device=dev)
+            check_valid(layout.kind, pop)
+            rmsae = closed_loop(pop, scenario.plant, refs_d, noise_d, delay=scenario.delay,
+                                dropout=scenario.dropout)["rmsae"]
             out[start:start + size] = rmsae.to("cpu", torch.float64).numpy()
-    if not np.all(np.isfinite(out)):
-        i = int(np.flatnonzero(~np.all(np.isfinite(out), axis=1))[0])
-        raise ValueError(f"error must be finite: the episode of genome {i} diverged")
+    out = np.where(np.isfinite(out), out, np.inf)
     return out if per_episode else out.mean(axis=1)
 
 
-def _dtype(d: Any) -> torch.dtype:
+def torch_dtype(d: Any) -> torch.dtype:
     if isinstance(d, torch.dtype):
         return d
     names = {"float64": torch.float64, "f64": torch.float64, "float32": torch.float32,
@@ -171,9 +166,3 @@ def _dtype(d: Any) -> torch.dtype:
     if str(d) not in names:
         raise ValueError(f"unknown dtype {d!r} (expected float64 or float32)")
     return names[str(d)]
-
-
-def _check_dt(plant: Any, net_opts: dict[str, Any]) -> None:
-    dt = net_opts.get("dt")
-    if dt is not None and abs(float(dt) - float(plant.dt)) > 1e-12:
-        raise ValueError(f"the network's dt ({dt} s) differs from the plant's ({plant.dt} s)")

@@ -34,8 +34,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from snnir import nodes as N
-from snnir.genome import Layout, ann_layout, pid_layout, snn_layout, to_genome
+from snnir.genome import Layout, layout_of, to_genome
 from snnir.network import Network
 
 SPIKE_SURROGATES = ("fast-sigmoid", "straight-through")
@@ -139,13 +138,15 @@ class Population(nn.Module):
 
     kind: str = ""
 
-    def __init__(self, genomes: Any, lay: Layout, *, u_max: float = 3.3, dt: float = 0.2,
-                 dtype: torch.dtype = torch.float64, device: Any = None,
-                 surrogate: Surrogate | None = None) -> None:
+    def __init__(self, genomes: Any, lay: Layout, *, dtype: torch.dtype = torch.float64,
+                 device: Any = None, surrogate: Surrogate | None = None) -> None:
         super().__init__()
+        if lay.kind != self.kind:
+            raise ValueError(f"a {self.kind} population needs a {self.kind} layout, got "
+                             f"{lay.kind}")
         self.layout = lay
-        self.u_max = float(u_max)
-        self.dt = float(dt)
+        self.u_max = float(lay.u_max)
+        self.dt = float(lay.dt)
         self.surrogate = surrogate
         self.genome = nn.Parameter(_as_genomes(genomes, lay, dtype, device),
                                    requires_grad=surrogate is not None)
@@ -204,12 +205,10 @@ class SNN(Population):
 
     kind = "snn"
 
-    def __init__(self, genomes: Any, *, edges: Any = N.PAPER_EDGES, n_hidden: int = 5,
-                 **kw: Any) -> None:
-        edges_np = np.asarray(edges, dtype=np.float64)
-        super().__init__(genomes, snn_layout(edges_np.shape[0] + 1, int(n_hidden)), **kw)
-        self.n_hidden = int(n_hidden)
-        self.edges_np = edges_np.copy()
+    def __init__(self, genomes: Any, lay: Layout, **kw: Any) -> None:
+        super().__init__(genomes, lay, **kw)
+        self.n_hidden = int(lay.hidden[0])
+        self.edges_np = np.asarray(lay.edges, dtype=np.float64)
         self.register_buffer("edges", torch.as_tensor(self.edges_np, dtype=self.genome.dtype,
                                                       device=self.genome.device))
         #: spikes (B, R, H) of the last step, for recording and op counts
@@ -266,9 +265,9 @@ class ANN(Population):
 
     kind = "ann"
 
-    def __init__(self, genomes: Any, *, hidden: tuple[int, ...] = (3, 2), **kw: Any) -> None:
-        super().__init__(genomes, ann_layout(tuple(int(h) for h in hidden)), **kw)
-        self.hidden = tuple(int(h) for h in hidden)
+    def __init__(self, genomes: Any, lay: Layout, **kw: Any) -> None:
+        super().__init__(genomes, lay, **kw)
+        self.hidden = tuple(lay.hidden)
         self.n_layers = len(self.hidden) + 1
 
     def prepare(self) -> list[tuple[Tensor, Tensor]]:
@@ -304,8 +303,8 @@ class PID(Population):
 
     kind = "pid"
 
-    def __init__(self, genomes: Any, **kw: Any) -> None:
-        super().__init__(genomes, pid_layout(), **kw)
+    def __init__(self, genomes: Any, lay: Layout, **kw: Any) -> None:
+        super().__init__(genomes, lay, **kw)
 
     def prepare(self) -> tuple[Tensor, Tensor, Tensor]:
         g = self.genome
@@ -332,50 +331,22 @@ class PID(Population):
 KINDS: dict[str, type[Population]] = {"snn": SNN, "ann": ANN, "pid": PID}
 
 
-def from_genomes(kind: str, genomes: Any, *, dtype: torch.dtype = torch.float64,
-                 device: Any = None, surrogate: Surrogate | None = None, dt: float = 0.2,
-                 u_max: float = 3.3, edges: Any = N.PAPER_EDGES, hidden: Any = None,
-                 meta: Any = None) -> Population:
-    """A population module from genomes (B, G), with `snnir.from_genome`'s options."""
-    del meta  # accepted for signature parity with snnir.from_genome
-    kw: dict[str, Any] = {"u_max": u_max, "dt": dt, "dtype": dtype, "device": device,
-                          "surrogate": surrogate}
-    if kind == "snn":
-        return SNN(genomes, edges=edges, n_hidden=int(hidden) if hidden is not None else 5,
-                   **kw)
-    if kind == "ann":
-        return ANN(genomes, hidden=tuple(hidden) if hidden is not None else (3, 2), **kw)
-    if kind == "pid":
-        return PID(genomes, **kw)
-    raise ValueError(f"unknown kind {kind!r} (expected snn, ann or pid)")
-
-
-def net_options_of(net: Network) -> dict[str, Any]:
-    """`from_genomes` options that rebuild `net` from its genome."""
-    opts: dict[str, Any] = {"dt": net.dt, "u_max": net.u_max}
-    if net.kind == "snn":
-        opts["edges"] = np.asarray(net.nodes[0].edges)
-        opts["hidden"] = net.nodes[1].n_out
-    elif net.kind == "ann":
-        opts["hidden"] = tuple(layer.n_out for layer in net.nodes[:-1])
-    return opts
+def from_genomes(lay: Layout, genomes: Any, *, dtype: torch.dtype = torch.float64,
+                 device: Any = None, surrogate: Surrogate | None = None) -> Population:
+    """A population module of genomes (B, G) of layout `lay` (`snnir.genome.layout`)."""
+    if lay.kind not in KINDS:
+        raise ValueError(f"unknown kind {lay.kind!r} (expected snn, ann or pid)")
+    return KINDS[lay.kind](genomes, lay, dtype=dtype, device=device, surrogate=surrogate)
 
 
 def from_networks(nets: list[Network], **kw: Any) -> Population:
     """A population module of IR networks of one kind and one shape."""
     if not nets:
         raise ValueError("need at least one network")
-    kinds = {n.kind for n in nets}
-    if len(kinds) != 1:
-        raise ValueError(f"a batch must hold one kind, got {sorted(kinds)}")
-    opts = net_options_of(nets[0])
-    for n in nets[1:]:
-        o = net_options_of(n)
-        same = all(np.array_equal(np.asarray(o[k]), np.asarray(v)) for k, v in opts.items())
-        if not same:
-            raise ValueError("a batch of networks must share dt, u_max, edges and sizes")
-    genomes = np.stack([to_genome(n) for n in nets])
-    return from_genomes(nets[0].kind, genomes, **opts, **kw)
+    lay = layout_of(nets[0])
+    if any(layout_of(n) != lay for n in nets[1:]):
+        raise ValueError("a batch of networks must share kind, dt, u_max, edges and sizes")
+    return from_genomes(lay, np.stack([to_genome(n) for n in nets]), **kw)
 
 
 def check_valid(kind: str, module: Population) -> None:

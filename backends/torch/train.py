@@ -31,8 +31,8 @@ import torch
 
 from backends.torch.episode import closed_loop, plant_coefficients
 from backends.torch.modules import Surrogate, from_genomes
-from snnir.episode import training_references, waypoint_references
-from snnir.genome import layout, random_genomes
+from snnir.episode import Scenario, training_references, waypoint_references
+from snnir.genome import random_genomes
 from snnir.noise import episode_noise
 
 EPISODE, POPULATION, FINAL, ROBUST = 1, 2, 5, 6
@@ -120,38 +120,22 @@ class TrainResult:
 def _load_init(cfg: TrainConfig) -> Any:
     import snnir
     from nbcore.errors import UserError
-    from snnir.errors import IRError
 
-    try:
-        net = snnir.load(cfg.init)  # type: ignore[arg-type]
-    except IRError as exc:
-        raise UserError(exc.message, where=f"{cfg.init}: {exc.path}") from None
+    net = snnir.load(cfg.init)  # type: ignore[arg-type]
     if net.kind != cfg.controller:
         raise UserError(f"--init is a {net.kind} network but --controller is "
                         f"{cfg.controller}", where=str(cfg.init))
     return net
 
 
-def _sizes(cfg: TrainConfig, net: Any) -> dict[str, Any]:
+def _layout(cfg: TrainConfig, net: Any, dt: float) -> Any:
+    """The genome layout of the run: `--init`'s network's, else the config's sizes."""
+    from snnir.genome import layout, layout_of
+
     if net is not None:
-        from backends.torch.modules import net_options_of
-
-        return net_options_of(net)
-    if cfg.controller == "snn":
-        return {"hidden": int(cfg.hidden) if cfg.hidden is not None else 5}
-    if cfg.controller == "ann":
-        return {"hidden": tuple(cfg.hidden) if cfg.hidden is not None else (3, 2)}
-    return {}
-
-
-def _layout(kind: str, opts: dict[str, Any]) -> Any:
-    if kind == "snn":
-        edges = opts.get("edges")
-        n_in = len(edges) + 1 if edges is not None else 10
-        return layout("snn", n_inputs=n_in, n_hidden=int(opts.get("hidden", 5)))
-    if kind == "ann":
-        return layout("ann", hidden=tuple(opts.get("hidden", (3, 2))))
-    return layout("pid")
+        return layout_of(net)
+    hidden = None if cfg.controller == "pid" else cfg.hidden
+    return layout(cfg.controller, hidden=hidden, dt=dt)
 
 
 def _initial_genomes(cfg: TrainConfig, lay: Any, net: Any) -> tuple[np.ndarray, bool]:
@@ -191,18 +175,16 @@ class _Adam:
         param.sub_(self.step * m_hat / (v_hat.sqrt() + self.eps))
 
 
-def train(cfg: TrainConfig, *, plant: Any = None,
+def train(cfg: TrainConfig, *, plant: Any,
           on_epoch: Callable[[dict[str, Any]], None] | None = None) -> TrainResult:
     """Train `cfg.controller` by BPTT through the closed loop; see the module docstring.
 
-    `plant`: a `snnir.episode.LinearPlant` (default: `cfg.plant` loaded, or blimp.model's
-    default plant). `on_epoch(record)` gets each logbook record."""
+    `plant`: the `snnir.episode.LinearPlant` to train on (the caller resolves `cfg.plant`:
+    the backend knows no blimp). `on_epoch(record)` gets each logbook record."""
     from backends.torch.episode import default_device
-    from snnir.genome import from_genome
 
     cfg.check()
     t0 = time.perf_counter()
-    plant = plant if plant is not None else load_plant(cfg.plant)
     d1, d2, n1, n2, dt = plant_coefficients(plant)
     device = torch.device(cfg.device) if cfg.device else default_device()
     dtype = torch.float64 if cfg.dtype == "float64" else torch.float32
@@ -212,13 +194,10 @@ def train(cfg: TrainConfig, *, plant: Any = None,
 
         raise UserError(f"the network's dt ({net0.dt} s) differs from the plant's ({dt} s)",
                         where=str(cfg.init))
-    opts = _sizes(cfg, net0)
-    opts.pop("dt", None)
-    lay = _layout(cfg.controller, opts)
+    lay = _layout(cfg, net0, dt)
     genomes, clipped = _initial_genomes(cfg, lay, net0)
     sg = Surrogate(cfg.surrogate, cfg.slope, cfg.encoder_width)
-    pop = from_genomes(cfg.controller, genomes, dtype=dtype, device=device, surrogate=sg,
-                       dt=dt, **opts)
+    pop = from_genomes(lay, genomes, dtype=dtype, device=device, surrogate=sg)
     low, high = pop.low_high()
     span = high - low
     adam = _Adam(pop.genome.shape, cfg.lr * span)
@@ -287,12 +266,11 @@ def train(cfg: TrainConfig, *, plant: Any = None,
         log(epoch, loss, f, float(norm.mean()))
 
     fit, best_epoch, restart, genome = best
-    wp = waypoint_references(dt=dt)
     from backends.torch.episode import evaluate_population
 
-    wp_rmsae = float(evaluate_population(cfg.controller, genome[None, :], plant, wp, cfg.noise,
-                                         derived_seed(cfg.seed, ROBUST, 0), device=device,
-                                         **opts)[0])
+    wp = Scenario(plant, waypoint_references(dt=dt), cfg.noise,
+                  derived_seed(cfg.seed, ROBUST, 0))
+    wp_rmsae = float(evaluate_population(lay, genome[None, :], wp, device=device)[0])
     meta = {"name": f"trained-{cfg.controller}", "fitness": fit,
             "fitness_kind": f"mean RMSAE [m] over {cfg.final_episodes} final episodes",
             "epoch": best_epoch, "restart": restart, "seed": cfg.seed, "epochs": cfg.epochs,
@@ -302,28 +280,11 @@ def train(cfg: TrainConfig, *, plant: Any = None,
     if cfg.init:
         meta["init"] = str(cfg.init)
         meta["init_clipped_to_domain"] = clipped
-    net = from_genome(cfg.controller, genome, dt=dt, meta=meta, **opts)
+    net = lay.network(genome, meta=meta)
     settings = asdict(cfg)
     settings["plant_coefficients"] = {"d1": d1, "d2": d2, "n1": n1, "n2": n2, "dt": dt}
     return TrainResult(net, fit, genome, best_epoch, restart, initial, wp_rmsae, logbook,
                        settings, time.perf_counter() - t0, str(device))
-
-
-def load_plant(spec: Any) -> Any:
-    """The plant of a run: None (blimp.model's default), a plant.json path, or a plant."""
-    from snnir.episode import LinearPlant
-
-    if isinstance(spec, LinearPlant):
-        return spec
-    if spec is not None and hasattr(spec, "linear"):
-        return spec.linear()
-    try:
-        from blimp import model
-    except ImportError:
-        if spec is None:
-            return LinearPlant(-1.942617, 0.943260, -0.014989, 0.020243, 0.2)
-        raise
-    return model.load_plant(spec).linear()
 
 
 def versions() -> dict[str, Any]:

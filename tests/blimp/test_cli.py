@@ -80,8 +80,9 @@ def test_simulate(tmp_path: Path) -> None:
     assert traj["t"].size == 200 and traj["h_ref"][0] == 2.0
     # the file reproduces the in-process simulation (and so SPEC's episode) exactly
     from blimp.sim import simulate, waypoint_schedule
+    from snnir.reference import compile as ref_compile
 
-    res = simulate(net, default_plant(), waypoint_schedule([2, 1], 20), 0.1, 4)
+    res = simulate(ref_compile(net), default_plant(), waypoint_schedule([2, 1], 20), 0.1, 4)
     assert np.array_equal(traj["h_true"], res["h"][0])
     assert m["rmsae"] == pytest.approx(res["rmsae"][0], rel=1e-12)
     assert (tmp_path / "out" / "simulate.png").exists()
@@ -103,4 +104,4 @@ def test_simulate_refusals(tmp_path: Path) -> None:
     r = run("simulate", "pid.json", "--plant", "p.json", "-o", "out", cwd=tmp_path)
     assert r.returncode == 2 and "$.d1" in r.stderr and r.stderr.count("\n") == 1
     r = run("simulate", "pid.json", "--backend", "nope", "-o", "out", cwd=tmp_path)
-    assert r.returncode == 2 and "unknown backend" in r.stderr
+    assert r.returncode == 2 and "invalid choice: 'nope'" in r.stderr

@@ -13,6 +13,7 @@ from blimp.model import Plant, authors_30hz, default_plant
 from blimp.sensor import SensorConfig
 from blimp.sim import (
     BlimpSimulator,
+    check_dt,
     parse_waypoints,
     simulate,
     training_schedule,
@@ -33,26 +34,25 @@ def test_reproduces_spec_episode_exactly(kind: str, seed: int, noise: float) -> 
     plant = default_plant()
     refs = training_references(seed, n_episodes=2, n_setpoints=3)
     want = run_episodes(net, plant.linear(), refs, noise, seed)
-    got = simulate(net, plant, refs, noise, seed)
+    got = simulate(ref_compile(net), plant, refs, noise, seed)
     for k in ("rmsae", "h", "altitude", "u"):
         assert np.array_equal(got[k], want[k]), k
     assert np.array_equal(got["u_applied"], got["u"])
-    # a compiled controller object behaves the same as the network
-    again = simulate(ref_compile(net), plant, refs, noise, seed)
-    assert np.array_equal(again["h"], want["h"])
 
 
 def test_double_integrator_plant_matches_too() -> None:
     net = snnir.from_genome("pid", [2.0, 0.1, 5.0])
     p = Plant.double_integrator(0.01, 0.01)
     refs = training_references(1)
-    assert np.array_equal(simulate(net, p, refs, 0.1, 2)["h"],
+    assert np.array_equal(simulate(ref_compile(net), p, refs, 0.1, 2)["h"],
                           run_episodes(net, p.linear(), refs, 0.1, 2)["h"])
 
 
 def test_dt_mismatch_is_refused() -> None:
     net = snnir.from_genome("pid", [1.0, 0.1, 2.0], dt=0.1)
     with pytest.raises(UserError, match="differs from the plant"):
+        check_dt(net, default_plant())
+    with pytest.raises(TypeError, match="compile the network first"):
         simulate(net, default_plant(), np.ones((1, 10)))
 
 
@@ -68,17 +68,17 @@ def test_schedules() -> None:
 
 
 def test_extras_change_the_run_but_not_the_noise() -> None:
-    net = snnir.from_genome("pid", [2.0, 0.05, 6.0])
+    ctl = ref_compile(snnir.from_genome("pid", [2.0, 0.05, 6.0]))
     plant = default_plant()
     refs = waypoint_schedule([2.0, 1.0], 30.0)
-    base = simulate(net, plant, refs, 0.1, 3)
-    act = simulate(net, plant, refs, 0.1, 3, actuator=ActuatorConfig())
+    base = simulate(ctl, plant, refs, 0.1, 3)
+    act = simulate(ctl, plant, refs, 0.1, 3, actuator=ActuatorConfig())
     assert not np.array_equal(act["h"], base["h"])
     assert np.all(np.abs(act["u_applied"]) <= 3.3 + 1e-12)
     # with dropouts the controller sees held readings, yet the first step is SPEC's
-    sens = simulate(net, plant, refs, seed=3, sensor=SensorConfig(0.1, dropout_p=0.3))
+    sens = simulate(ctl, plant, refs, seed=3, sensor=SensorConfig(0.1, dropout_p=0.3))
     assert sens["altitude"][0, 0] == base["altitude"][0, 0]
-    delayed = simulate(net, plant, refs, seed=3, sensor=SensorConfig(0.0, delay_steps=5))
+    delayed = simulate(ctl, plant, refs, seed=3, sensor=SensorConfig(0.0, delay_steps=5))
     assert delayed["rmsae"][0] > 0
 
 

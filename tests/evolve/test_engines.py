@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from evolve.engines import ENGINES, get_engine, is_available, numpy_evaluate, resolve_name
+from evolve.engines import ENGINES, get_engine, is_available, resolve_name
 from evolve.plants import randomized, resolve_plant
 from nbcore.errors import UserError
-from snnir.episode import evaluate_population, training_references
+from snnir.episode import LinearPlant, Scenario, evaluate_population, training_references
 from snnir.genome import layout, random_genomes
 
 
@@ -33,9 +33,10 @@ def test_extras_off_equal_the_reference(kind):
     plant = resolve_plant(None)
     refs = training_references(3, n_episodes=2)
     g = _genomes(kind)
-    ref = evaluate_population(kind, g, plant, refs, 0.1, 9)
-    none_dropped = numpy_evaluate(kind, g, plant, refs, 0.1, 9,
-                                  dropout=np.zeros(refs.shape, bool))
+    ref = evaluate_population(layout(kind), g, Scenario(plant, refs, 0.1, 9))
+    none_dropped = evaluate_population(layout(kind), g,
+                                       Scenario(plant, refs, 0.1, 9,
+                                       dropout=np.zeros(refs.shape, bool)))
     assert np.array_equal(ref, none_dropped)
 
 
@@ -44,10 +45,10 @@ def test_delay_and_dropout_change_the_episode(kind):
     plant = resolve_plant(None)
     refs = training_references(3)
     g = _genomes(kind, 4)
-    base = numpy_evaluate(kind, g, plant, refs, 0.1, 1)
-    delayed = numpy_evaluate(kind, g, plant, refs, 0.1, 1, delay=2)
+    base = evaluate_population(layout(kind), g, Scenario(plant, refs, 0.1, 1))
+    delayed = evaluate_population(layout(kind), g, Scenario(plant, refs, 0.1, 1, delay=2))
     mask = np.random.default_rng(0).random(refs.shape) < 0.3
-    dropped = numpy_evaluate(kind, g, plant, refs, 0.1, 1, dropout=mask)
+    dropped = evaluate_population(layout(kind), g, Scenario(plant, refs, 0.1, 1, dropout=mask))
     assert not np.array_equal(base, delayed) and not np.array_equal(base, dropped)
     assert np.all(np.isfinite(delayed)) and np.all(np.isfinite(dropped))
 
@@ -60,8 +61,8 @@ def test_delay_semantics_on_one_network():
     refs = np.ones((1, 6))
     out = {}
     for d in (0, 1):
-        out[d] = numpy_evaluate("pid", [[1.0, 0.0, 0.0]], plant, refs, 0.0, 0, delay=d,
-                                per_episode=True)[0, 0]
+        out[d] = evaluate_population(layout("pid"), [[1.0, 0.0, 0.0]],
+                                     Scenario(plant, refs, 0.0, 0, delay=d), per_episode=True)[0, 0]
     # d = 0: h = 0, .5, .75, .875, ...; d = 1: h = 0, .5, 1, 1.25, 1.25, 1.125
     h0 = np.array([0, .5, .75, .875, .9375, .96875])
     h1 = np.array([0, .5, 1.0, 1.25, 1.25, 1.125])
@@ -76,9 +77,26 @@ def test_rust_engine_matches_numpy():
     refs = training_references(4)
     for kind in ("snn", "ann", "pid"):
         g = _genomes(kind, 20)
-        a = get_engine("rust")(kind, g, plant, refs, 0.1, 2)
-        b = get_engine("numpy")(kind, g, plant, refs, 0.1, 2)
+        a = get_engine("rust")(layout(kind), g, Scenario(plant, refs, 0.1, 2))
+        b = get_engine("numpy")(layout(kind), g, Scenario(plant, refs, 0.1, 2))
         np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)
+
+
+def test_every_engine_scores_a_diverging_episode_infinite():
+    """SPEC section 5's divergence rule, the same in every engine: an unstable plant drives
+    the altitude out of float64 for some genomes; they score +inf, the others stay finite."""
+    unstable = LinearPlant(-1.5, 0.0, 1.0, 0.0)       # h_{k+1} = 1.5 h_k + u_k
+    refs = np.ones((2, 4000))
+    g = np.array([[0.1, 0.0, 0.0], [0.2, 0.0, 0.0], [0.3, 0.0, 0.0],   # too weak: diverge
+                  [1.0, 0.0, 0.0], [1.2, 0.0, 0.0], [0.9, 0.0, 0.0]])  # hold h near 1
+    want = get_engine("numpy")(layout("pid"), g, Scenario(unstable, refs))
+    assert np.isinf(want[:3]).all()
+    names = ["rust"] if is_available("rust") else []
+    names += ["torch"] if is_available("torch") else []
+    for name in names:
+        got = get_engine(name)(layout("pid"), g, Scenario(unstable, refs))
+        np.testing.assert_array_equal(np.isinf(got), np.isinf(want))
+        np.testing.assert_allclose(got[~np.isinf(want)], want[~np.isinf(want)], rtol=1e-9)
 
 
 def test_randomized_plants_are_seeded_and_stable():

@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 
 from evolve import run
-from evolve.engines import numpy_evaluate, register_engine
+from evolve.engines import register_engine
 from evolve.ga import Evolver, derived_seed
+from snnir.episode import Scenario, evaluate_population
+from snnir.genome import layout
 
 
 class Recorder:
@@ -16,9 +18,9 @@ class Recorder:
     def __init__(self) -> None:
         self.calls: list[tuple[int, np.ndarray, np.ndarray]] = []
 
-    def __call__(self, kind, genomes, plant, refs, noise_std, seed, **kw):
-        f = numpy_evaluate(kind, genomes, plant, refs, noise_std, seed, **kw)
-        self.calls.append((seed, np.array(genomes), f))
+    def __call__(self, lay, genomes, scenario):
+        f = evaluate_population(lay, genomes, scenario)
+        self.calls.append((scenario.seed, np.array(genomes), f))
         return f
 
 
@@ -39,8 +41,7 @@ def test_every_individual_is_re_evaluated_every_generation(make_config):
         for old, st in zip(before, states):
             assert st.generation == gen and st.genomes.shape == (cfg.population, 3)
             # every individual, mutated or not, has its score on THIS generation's episode
-            fresh = numpy_evaluate("pid", st.genomes, ev.plant, ev.episode(gen)[0], cfg.noise,
-                                   ev.episode(gen)[1])
+            fresh = evaluate_population(layout("pid"), st.genomes, ev.scenario(gen))
             assert np.array_equal(st.fitness, fresh)
             for i, row in enumerate(st.genomes):
                 same = np.flatnonzero((old.genomes == row).all(axis=1))
@@ -101,7 +102,8 @@ def test_result_is_the_lowest_final_mean_across_populations(make_config):
     assert refs.shape[0] == 5
     assert set(map(tuple, refs[:, ::75].round(9))) .isdisjoint(
         tuple(ev.episode(g)[0][0, ::75].round(9)) for g in range(cfg.generations + 1))
-    again = numpy_evaluate("pid", res.genome[None], ev.plant, refs, cfg.noise, noise_seed)
+    again = evaluate_population(layout("pid"), res.genome[None],
+                                Scenario(ev.plant, refs, cfg.noise, noise_seed))
     assert again[0] == res.fitness
 
 

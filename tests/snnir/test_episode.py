@@ -8,6 +8,8 @@ from conftest import PLANT_5HZ, make_genome, make_net
 
 import snnir
 from snnir import episode as E
+from snnir.episode import Scenario
+from snnir.genome import layout
 from snnir.noise import episode_noise
 
 
@@ -47,8 +49,9 @@ def test_first_step_sees_zero_altitude_and_plant_delay() -> None:
 def test_population_is_mean_over_episodes() -> None:
     g = np.stack([make_genome("snn", s) for s in range(4)])
     refs = E.training_references(3, n_episodes=3)
-    per = E.evaluate_population("snn", g, PLANT_5HZ, refs, 0.1, 4, per_episode=True)
-    mean = E.evaluate_population("snn", g, PLANT_5HZ, refs, 0.1, 4)
+    per = E.evaluate_population(layout("snn"), g,
+                                Scenario(PLANT_5HZ, refs, 0.1, 4), per_episode=True)
+    mean = E.evaluate_population(layout("snn"), g, Scenario(PLANT_5HZ, refs, 0.1, 4))
     assert per.shape == (4, 3)
     np.testing.assert_array_equal(mean, per.mean(axis=1))
     for i in range(4):

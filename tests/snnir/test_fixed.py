@@ -93,8 +93,8 @@ def test_cpu_fixed_is_bit_exact(g: np.ndarray, seed: int) -> None:
 def test_compile_fixed_takes_a_quantized_network() -> None:
     q = quantize.quantize(snnir.load("examples/snn.json"))
     e = np.linspace(-1, 1, 500)
-    np.testing.assert_array_equal(cpu.compile_fixed(q).run(e), fixed.compile(q).run(e))
+    np.testing.assert_array_equal(cpu.compile(q, mode="fixed").run(e), fixed.compile(q).run(e))
     from nbcore.errors import UserError
 
     with pytest.raises(UserError, match="SNNs only"):
-        cpu.compile_fixed(snnir.load("examples/ann.json"))
+        cpu.compile(snnir.load("examples/ann.json"), mode="fixed")

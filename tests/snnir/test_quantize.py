@@ -60,8 +60,8 @@ def test_every_trace_driven_to_its_bound_never_spikes() -> None:
     stops changing: no trace spikes, and each ends exactly at its computed bound."""
     qs = [quantize.quantize(n) for n in nets()]
     flats = [q.flat() for q in qs]
-    g = np.concatenate([f["traces"] for f in flats])
-    a = fixed.weight_shift(np.concatenate([f["a_q"] for f in flats]), g[:, 4])
+    g = np.concatenate([f.traces for f in flats])
+    a = fixed.weight_shift(np.concatenate([f.a_q for f in flats]), g[:, 4])
     bound = np.array([next(gr.bound for gr in q.traces if i in gr.neurons)
                       for q in qs for i in range(5)])
     u = np.zeros(len(a), dtype=np.int64)
@@ -95,12 +95,11 @@ def test_json_round_trip_and_files(tmp_path) -> None:
     assert d["format"] == "snnir-fixed" and d["version"] == 1 and "provenance" not in d
     quantize.save(q, p, provenance={"seed": 3})
     assert json.loads(p.read_text())["provenance"] == {"seed": 3}
-    assert quantize.load(p) == q
-    from snnir.loader import load_any
-
-    assert load_any(p) == q
+    assert snnir.load(p, fixed=True) == q
+    with pytest.raises(IRError, match="quantized"):
+        snnir.load(p)
     with pytest.raises(IRError, match="file not found"):
-        quantize.load(tmp_path / "missing.json")
+        snnir.load(tmp_path / "missing.json", fixed=True)
 
 
 @pytest.mark.parametrize("edit,path", [

@@ -260,9 +260,9 @@ def _quantize():
 def int_model(qnet, errors: np.ndarray) -> np.ndarray:
     """The quantized step in Python integers (Lava's rules; snnir/quantize.py)."""
     f = qnet.flat()
-    edges, w_q, hid, a_q, trs = f["edges"], f["w_q"], f["hidden"], f["a_q"], f["traces"]
-    w_out, shift, lut = [int(v) for v in f["w_out_q"]], int(f["shift"]), f["lut"]
-    scale = float(f["u_max"]) / 32767.0
+    edges, w_q, hid, a_q, trs = f.edges, f.w_q, f.hidden, f.a_q, f.traces
+    w_out, shift, lut = [int(v) for v in f.w_out_q], int(f.shift), f.lut
+    scale = float(f.u_max) / 32767.0
     big = 2**23
 
     def decay(x: int, d: int) -> int:

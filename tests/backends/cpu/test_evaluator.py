@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from snnir import episode, noise
+from snnir.episode import Scenario
 from snnir.genome import layout, random_genomes
 
 cpu = pytest.importorskip("backends.cpu")
@@ -34,18 +35,21 @@ def test_equals_reference_evaluator(kind: str, n: int) -> None:
     g[0] = layout(kind).high   # domain corners
     g[1] = layout(kind).low + (layout(kind).low == 0.001) * 0
     refs = episode.training_references(3, n_episodes=2)
-    want = episode.evaluate_population(kind, g, PLANT, refs, 0.05, 11, per_episode=True)
-    got = cpu.evaluate_population(kind, g, PLANT, refs, 0.05, 11, per_episode=True)
+    want = episode.evaluate_population(layout(kind), g,
+                                       Scenario(PLANT, refs, 0.05, 11), per_episode=True)
+    got = cpu.evaluate_population(layout(kind), g,
+                                  Scenario(PLANT, refs, 0.05, 11), per_episode=True)
     assert got.shape == (n, 2)
     close(got, want)
-    close(cpu.evaluate_population(kind, g, PLANT, refs, 0.05, 11), want.mean(axis=1))
+    close(cpu.evaluate_population(layout(kind), g,
+                                  Scenario(PLANT, refs, 0.05, 11)), want.mean(axis=1))
 
 
 def test_no_noise_and_one_episode() -> None:
     g = random_genomes(layout("snn"), 9, np.random.default_rng(5))
     refs = episode.waypoint_references(hold_s=20.0)
-    close(cpu.evaluate_population("snn", g, PLANT, refs[0], 0.0, 0),
-          episode.evaluate_population("snn", g, PLANT, refs[0], 0.0, 0))
+    close(cpu.evaluate_population(layout("snn"), g, Scenario(PLANT, refs[0], 0.0, 0)),
+          episode.evaluate_population(layout("snn"), g, Scenario(PLANT, refs[0], 0.0, 0)))
 
 
 def test_noise_port_equals_numpy() -> None:
@@ -64,19 +68,19 @@ def test_bad_input() -> None:
     g = random_genomes(layout("snn"), 3, np.random.default_rng(0))
     refs = episode.training_references(0)
     with pytest.raises(ValueError, match="80 numbers, got 79"):
-        cpu.evaluate_population("snn", g[:, :79], PLANT, refs, 0.0, 0)
+        cpu.evaluate_population(layout("snn"), g[:, :79], Scenario(PLANT, refs, 0.0, 0))
     bad = g.copy()
     bad[2, 50] = 0.0
     with pytest.raises(ValueError, match="genome 2: theta"):
-        cpu.evaluate_population("snn", bad, PLANT, refs, 0.0, 0)
+        cpu.evaluate_population(layout("snn"), bad, Scenario(PLANT, refs, 0.0, 0))
     with pytest.raises(ValueError, match="finite"):
-        cpu.evaluate_population("snn", g, PLANT, refs * np.nan, 0.0, 0)
+        cpu.evaluate_population(layout("snn"), g, Scenario(PLANT, refs * np.nan, 0.0, 0))
     with pytest.raises(ValueError, match="unknown kind"):
-        cpu.evaluate_population("cnn", g, PLANT, refs, 0.0, 0)
+        cpu.evaluate_population(layout("cnn"), g, Scenario(PLANT, refs, 0.0, 0))
     with pytest.raises(ValueError, match="dt"):
-        cpu.evaluate_population("snn", g, PLANT, refs, 0.0, 0, dt=0.1)
+        cpu.evaluate_population(layout("snn", dt=0.1), g, Scenario(PLANT, refs, 0.0, 0))
     with pytest.raises(ValueError, match="noise_std"):
-        cpu.evaluate_population("snn", g, PLANT, refs, -1.0, 0)
+        cpu.evaluate_population(layout("snn"), g, Scenario(PLANT, refs, -1.0, 0))
 
 
 SCRIPT = """
@@ -85,8 +89,10 @@ import backends.cpu as cpu
 from snnir import episode
 from snnir.genome import layout, random_genomes
 g = random_genomes(layout("snn"), 45, np.random.default_rng(1))
-r = cpu.evaluate_population("snn", g, episode.LinearPlant(-2.0, 1.0, 0.01, 0.01),
-                            episode.training_references(2, n_episodes=2), 0.1, 5, per_episode=True)
+plant = episode.LinearPlant(-2.0, 1.0, 0.01, 0.01)
+refs = episode.training_references(2, n_episodes=2)
+r = cpu.evaluate_population(layout("snn"), g, episode.Scenario(plant, refs, 0.1, 5),
+                            per_episode=True)
 sys.stdout.write(r.tobytes().hex())
 """
 
@@ -103,12 +109,14 @@ def test_deterministic_whatever_the_thread_count() -> None:
 
 def _child(q: multiprocessing.Queue) -> None:
     g = random_genomes(layout("snn"), 20, np.random.default_rng(0))
-    q.put(cpu.evaluate_population("snn", g, PLANT, episode.training_references(0), 0.0, 0))
+    q.put(cpu.evaluate_population(layout("snn"), g,
+                                  Scenario(PLANT, episode.training_references(0), 0.0, 0)))
 
 
 def test_forked_child_does_not_deadlock() -> None:
     g = random_genomes(layout("snn"), 20, np.random.default_rng(0))
-    want = cpu.evaluate_population("snn", g, PLANT, episode.training_references(0), 0.0, 0)
+    want = cpu.evaluate_population(layout("snn"), g,
+                                   Scenario(PLANT, episode.training_references(0), 0.0, 0))
     ctx = multiprocessing.get_context("fork")
     q = ctx.Queue()
     p = ctx.Process(target=_child, args=(q,))

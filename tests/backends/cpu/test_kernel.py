@@ -121,7 +121,7 @@ def test_protocol_attributes_state_and_reset() -> None:
     net = snnir.load("examples/snn.json")
     k = cpu.compile(net)
     assert (k.latency, k.backend, k.kind, k.mode) == (0, "cpu", "snn", "f64")
-    assert cpu.compile_f32(net).backend == "cpu-f32"
+    assert cpu.compile(net, mode="f32").backend == "cpu-f32"
     e = errors(1, 300)
     u1 = k.run(e[:150])
     state = k.get_state()

@@ -19,7 +19,7 @@ from snnir.genome import layout, random_genomes
 
 
 def tied_genomes(n: int, seed: int, n_hidden: int = 5, n_inputs: int = 10) -> np.ndarray:
-    lay = layout("snn", n_inputs=n_inputs, n_hidden=n_hidden)
+    lay = layout("snn", edges=np.linspace(-0.4, 0.4, n_inputs - 1), hidden=n_hidden)
     rng = np.random.default_rng(seed)
     g = random_genomes(lay, n, rng)
     sl = lay.slices()

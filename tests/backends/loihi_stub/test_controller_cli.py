@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import snnir
-from backends import BACKENDS, TARGETS, resolve
+from backends import registry
 from backends.loihi_stub import compile as lava_compile
 from backends.loihi_stub.export import write_target
 from backends.loihi_stub.graph import LOIHI_NOT_INSTALLED, lava_loihi_available
@@ -30,15 +30,17 @@ def run_cli(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
 
 
 def test_registry_points_here():
-    assert resolve(BACKENDS["lava"]).__module__ == "backends.loihi_stub"
-    assert resolve(BACKENDS["lava-fixed"]).__module__ == "backends.loihi_stub"
-    assert resolve(TARGETS["lava"]) is write_target
+    for name, mode in (("lava", "float"), ("lava-fixed", "fixed")):
+        entry = registry.get(registry.EXECUTOR, name)
+        assert entry.resolve().__module__ == "backends.loihi_stub"
+        assert dict(entry.options) == {"mode": mode}
+    assert registry.get(registry.TARGET, "lava").resolve() is write_target
 
 
 def test_run_record_is_aligned_and_step_lags_by_latency(make_nets, make_errors):
     (net,) = make_nets(1, 40)
     e = make_errors(1, 25, 40)[0]
-    c = resolve(BACKENDS["lava"])(net)
+    c = registry.compile(net, "lava")
     assert c.latency == 2 and c.backend == "lava"
     rec = c.run_record(e)
     ref = ref_compile(net).run_record(e)
@@ -62,7 +64,7 @@ def test_fixed_controller_takes_a_quantized_network(make_nets, make_errors):
     (net,) = make_nets(1, 41)
     e = make_errors(1, 30, 41)[0]
     q = quantize(net)
-    u = resolve(BACKENDS["lava-fixed"])(q).run(e)
+    u = registry.compile(q, "lava-fixed").run(e)
     np.testing.assert_array_equal(u, fixed_compile(q).run(e))
 
 

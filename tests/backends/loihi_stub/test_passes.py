@@ -120,7 +120,7 @@ def test_lower_float_refuses_mixed_batches(make_nets):
     from snnir.genome import layout, random_genomes
 
     a = make_nets(1, 0)[0]
-    g = random_genomes(layout("snn", n_inputs=4), 1, np.random.default_rng(0))[0]
+    g = random_genomes(layout("snn", edges=(-0.4, 0.0, 0.4)), 1, np.random.default_rng(0))[0]
     b = snnir.from_genome("snn", g, edges=(-0.4, 0.0, 0.4))
     with pytest.raises(ValueError, match="encoder edges"):
         lower_float([a, b])

@@ -62,7 +62,7 @@ def test_nonfinite_error_raises() -> None:
 def test_batch_lanes_are_independent() -> None:
     """B genomes x R lanes step like B x R separate controllers."""
     g = np.stack([snnir.to_genome(make_net("snn", s)) for s in range(3)])
-    pop = from_genomes("snn", g)
+    pop = from_genomes(layout("snn"), g)
     rng = np.random.default_rng(0)
     e = rng.normal(0, 0.5, (20, 3, 4))
     p, s = pop.prepare(), pop.initial_state(4)
@@ -81,7 +81,8 @@ def test_batch_lanes_are_independent() -> None:
 @pytest.mark.parametrize("spike", ["fast-sigmoid", "straight-through"])
 def test_surrogate_keeps_forward_values(spike: str) -> None:
     g = np.stack([snnir.to_genome(make_net("snn", s)) for s in range(4)])
-    plain, sur = from_genomes("snn", g), from_genomes("snn", g, surrogate=Surrogate(spike))
+    lay = layout("snn")
+    plain, sur = from_genomes(lay, g), from_genomes(lay, g, surrogate=Surrogate(spike))
     e = torch.as_tensor(np.random.default_rng(1).normal(0, 0.6, (30, 4, 2)))
     p1, s1 = plain.prepare(), plain.initial_state(2)
     p2, s2 = sur.prepare(), sur.initial_state(2)

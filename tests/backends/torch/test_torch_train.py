@@ -8,6 +8,7 @@ from conftest import PLANT_5HZ, make_genome, make_net
 
 import snnir
 from snnir import episode as E
+from snnir.episode import Scenario
 from snnir.genome import layout
 
 torch = pytest.importorskip("torch")
@@ -69,7 +70,8 @@ def test_training_reduces_the_loss(kind: str) -> None:
 
     fin = derived_seed(1, FINAL)
     refs = E.training_references(fin, n_setpoints=3, hold_s=8.0, n_episodes=2)
-    ref = E.evaluate_population(kind, g, PLANT_5HZ, refs, 0.1, derived_seed(fin, 0))[0]
+    ref = E.evaluate_population(layout(kind), g,
+                                Scenario(PLANT_5HZ, refs, 0.1, derived_seed(fin, 0)))[0]
     assert res.fitness == pytest.approx(ref, abs=1e-9)
 
 

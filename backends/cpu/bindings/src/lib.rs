@@ -7,7 +7,8 @@
 mod error;
 
 use error::{to_py, value_error};
-use neuroblimp_kernel::episode::{self, Episodes, Plant, Population};
+use neuroblimp_kernel::episode::{self, Episodes, Plant};
+use neuroblimp_kernel::genome::{GenomeLayout, Span};
 use neuroblimp_kernel::kernel::fixedpt::LifGroup;
 use neuroblimp_kernel::{FixedSnnParams, Kernel, SnnParams, StateValue, COUNTER_NAMES};
 use numpy::ndarray::Array2;
@@ -368,48 +369,54 @@ impl PyKernel {
     }
 }
 
-/// Closed-loop RMSAE of each genome on each episode: (N, R). See `backends.cpu.evaluate_population`.
+/// `snnir.genome.Layout.native()`: the genome layout the evaluator reads.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct NativeLayout {
+    kind: String,
+    size: usize,
+    fields: std::collections::HashMap<String, (usize, usize)>,
+    edges: Vec<f64>,
+    hidden: Vec<usize>,
+    u_max: f64,
+    dt: f64,
+}
+
+/// RMSAE (N, R) of each genome on each episode (SPEC section 5; +inf where it diverged).
 #[pyfunction]
-#[pyo3(signature = (kind, genomes, plant, references, noise_std, seed, edges, hidden, u_max, dt, parallel = true))]
+#[pyo3(signature = (layout, genomes, plant, references, noise_std, seed, parallel=true))]
 #[allow(clippy::too_many_arguments)]
 fn evaluate_population<'py>(
     py: Python<'py>,
-    kind: &str,
+    layout: NativeLayout,
     genomes: &Bound<'py, PyAny>,
     plant: (f64, f64, f64, f64),
     references: &Bound<'py, PyAny>,
     noise_std: f64,
     seed: u64,
-    edges: Vec<f64>,
-    hidden: Vec<usize>,
-    u_max: f64,
-    dt: f64,
     parallel: bool,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let (g, n, p) = matrix(genomes, "genomes")?;
     let (refs, r, t) = matrix(references, "references")?;
-    let pop = match kind {
-        "snn" => {
-            if hidden.len() != 1 || hidden[0] == 0 {
-                return Err(value_error("an SNN needs hidden = [H] with H >= 1"));
-            }
-            Population::Snn {
-                edges: &edges,
-                h: hidden[0],
-            }
-        }
-        "ann" => Population::Ann { hidden: &hidden },
-        "pid" => Population::Pid { dt },
-        _ => {
-            return Err(value_error(format!(
-                "unknown kind {kind:?} (expected snn, ann or pid)"
-            )))
-        }
-    };
-    if p != pop.genome_size() {
+    let fields: Vec<(&str, Span)> = layout
+        .fields
+        .iter()
+        .map(|(k, &(offset, len))| (k.as_str(), Span { offset, len }))
+        .collect();
+    let lay = GenomeLayout::new(
+        &layout.kind,
+        layout.size,
+        &fields,
+        &layout.edges,
+        &layout.hidden,
+        layout.u_max,
+        layout.dt,
+    )
+    .map_err(to_py)?;
+    if p != lay.size {
         return Err(value_error(format!(
-            "a {kind} genome has {} numbers, got {p}",
-            pop.genome_size()
+            "a {} genome has {} numbers, got {p}",
+            layout.kind, lay.size
         )));
     }
     let plant = Plant {
@@ -427,7 +434,7 @@ fn evaluate_population<'py>(
                 noise_std,
                 seed,
             };
-            episode::evaluate_population(&pop, &g, u_max, plant, &ep, parallel)
+            episode::evaluate_population(&lay, &g, plant, &ep, parallel)
         })
         .map_err(to_py)?;
     let a = Array2::from_shape_vec((n, r), out).map_err(|e| value_error(e.to_string()))?;

@@ -3,7 +3,8 @@
 //! 8 genomes (one lane group) for N closed-loop steps. bench/kernel.py takes the difference of
 //! two N to remove the fixed cost.
 
-use neuroblimp_kernel::episode::{evaluate_population, Episodes, Plant, Population};
+use neuroblimp_kernel::episode::{evaluate_population, Episodes, Plant};
+use neuroblimp_kernel::genome::{contiguous, GenomeLayout};
 use neuroblimp_kernel::{Kernel, SnnParams};
 
 const EDGES: [f64; 9] = [-0.4, -0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3, 0.4];
@@ -64,11 +65,17 @@ fn main() {
             n1: 0.01,
             n2: 0.01,
         };
-        let pop = Population::Snn {
-            edges: &EDGES,
-            h: 5,
-        };
-        let r = evaluate_population(&pop, &g, 3.3, plant, &ep, false).unwrap();
+        let fields = contiguous(&[
+            ("w_in", 50),
+            ("theta", 5),
+            ("tau_v", 5),
+            ("alpha_v", 5),
+            ("tau_t", 5),
+            ("alpha_t", 5),
+            ("w_out", 5),
+        ]);
+        let pop = GenomeLayout::new("snn", 80, &fields, &EDGES, &[5], 3.3, 0.2).unwrap();
+        let r = evaluate_population(&pop, &g, plant, &ep, false).unwrap();
         println!("{}", r.iter().sum::<f64>());
     }
 }

@@ -1,7 +1,8 @@
 //! Closed-loop throughput of the population evaluator (paper SNN, 100 genomes x 750 steps).
 //! `cargo run --release --example throughput [threads]`; bench/kernel.py is the full benchmark.
 
-use neuroblimp_kernel::episode::{evaluate_population, Episodes, Plant, Population};
+use neuroblimp_kernel::episode::{evaluate_population, Episodes, Plant};
+use neuroblimp_kernel::genome::{contiguous, GenomeLayout};
 use neuroblimp_kernel::noise::mix64;
 use std::time::Instant;
 
@@ -35,15 +36,21 @@ fn main() {
         n1: 0.01,
         n2: 0.01,
     };
-    let pop = Population::Snn {
-        edges: &edges,
-        h: 5,
-    };
+    let fields = contiguous(&[
+        ("w_in", 50),
+        ("theta", 5),
+        ("tau_v", 5),
+        ("alpha_v", 5),
+        ("tau_t", 5),
+        ("alpha_t", 5),
+        ("w_out", 5),
+    ]);
+    let pop = GenomeLayout::new("snn", 80, &fields, &edges, &[5], 3.3, 0.2).unwrap();
     let parallel = std::env::args().nth(1).map(|a| a != "1").unwrap_or(true);
     let reps = 200;
     let t = Instant::now();
     for _ in 0..reps {
-        std::hint::black_box(evaluate_population(&pop, &g, 3.3, plant, &ep, parallel).unwrap());
+        std::hint::black_box(evaluate_population(&pop, &g, plant, &ep, parallel).unwrap());
     }
     let dt = t.elapsed().as_secs_f64();
     println!(

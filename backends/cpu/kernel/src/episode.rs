@@ -4,8 +4,13 @@
 //! h_0 = h_{-1} = 0, u_{-1} = 0, controller reset;  for k in 0..T:
 //!     e_k = h_ref[k] - (h_k + n_k);  u_k = controller(e_k)
 //!     h_{k+1} = ((-d1) * h_k - d2 * h_{k-1}) + n1 * u_k + n2 * u_{k-1}
-//! RMSAE = sqrt(sum_k (h_ref[k] - h_k)^2 / T)
+//! RMSAE = sqrt(sum_k (h_ref[k] - h_k)^2 / T),  +inf when that sum is not finite
 //! ```
+//!
+//! The divergence rule (SPEC section 5): a non-finite altitude makes every later squared
+//! error non-finite, so an episode whose sum is not finite has diverged and scores +inf, as
+//! in numpy and torch. Lanes never fail on it (an encoder compare with NaN is false), so a
+//! diverging individual does not stop its neighbours.
 //!
 //! The noise of an episode is computed once and shared by every individual (common random
 //! numbers). SNN individuals run in lane groups of `LANES`: structure-of-arrays state
@@ -16,6 +21,7 @@
 //! process is a fork of the one that started the pool: then it runs on the calling thread).
 
 use crate::error::{invalid, KernelError, Result};
+use crate::genome::{Genes, GenomeLayout, SnnGenes, Span};
 use crate::kernel::pid::{Pid, PidState};
 use crate::kernel::{Ann, Snn, SnnParams};
 use crate::noise::episode_noise;
@@ -42,33 +48,6 @@ impl Plant {
     }
 }
 
-/// What the genomes encode (layouts of `snnir/genome.py`).
-#[derive(Debug, Clone)]
-pub enum Population<'a> {
-    /// `edges` of the encoder, `h` hidden neurons.
-    Snn { edges: &'a [f64], h: usize },
-    /// Hidden widths (the paper: [3, 2]).
-    Ann { hidden: &'a [usize] },
-    /// The PID's step `dt`.
-    Pid { dt: f64 },
-}
-
-impl Population<'_> {
-    /// Number of genes per genome.
-    pub fn genome_size(&self) -> usize {
-        match self {
-            Population::Snn { edges, h } => h * (edges.len() + 1) + 6 * h,
-            Population::Ann { hidden } => {
-                let mut widths = vec![1];
-                widths.extend_from_slice(hidden);
-                widths.push(1);
-                widths.windows(2).map(|w| w[1] * w[0] + w[1]).sum()
-            }
-            Population::Pid { .. } => 3,
-        }
-    }
-}
-
 /// The episodes: `refs` is (R, T) row-major; noise `std * gaussian(seed, r, k)`.
 #[derive(Debug, Clone)]
 pub struct Episodes<'a> {
@@ -91,23 +70,107 @@ pub fn parallel_allowed() -> bool {
     }
 }
 
-/// RMSAE of each genome on each episode: (N, R) row-major. `genomes` is (N, P) row-major.
+/// RMSAE of each genome on each episode: (N, R) row-major, +inf where an episode diverged.
+/// `genomes` is (N, P) row-major with P = `layout.size`.
 pub fn evaluate_population(
-    pop: &Population,
+    layout: &GenomeLayout,
     genomes: &[f64],
-    u_max: f64,
     plant: Plant,
     ep: &Episodes,
     parallel: bool,
 ) -> Result<Vec<f64>> {
-    let p = pop.genome_size();
+    let p = layout.size;
     if genomes.is_empty() || genomes.len() % p != 0 {
         return invalid(format!(
             "genomes: expected (N, {p}) for this layout, got {} numbers",
             genomes.len()
         ));
     }
-    let n = genomes.len() / p;
+    check_episodes(ep, plant)?;
+    let (r, t) = (ep.n_episodes, ep.n_steps);
+    let mut noise = vec![0.0; r * t];
+    for (e, row) in noise.chunks_mut(t).enumerate() {
+        episode_noise(ep.seed, e as u64, ep.noise_std, row);
+    }
+    let ctx = Ctx {
+        refs: ep.refs,
+        noise: &noise,
+        t,
+        r,
+        plant,
+    };
+    let mut out = vec![0.0; (genomes.len() / p) * r];
+    let parallel = parallel && parallel_allowed();
+    let u_max = layout.u_max;
+    match &layout.genes {
+        Genes::Snn { edges, h, genes } => {
+            let lanes: Vec<LaneSnn> = genomes
+                .chunks(p * LANES)
+                .enumerate()
+                .map(|(g, chunk)| LaneSnn::new(edges, *h, genes, p, chunk, u_max, g * LANES))
+                .collect::<Result<_>>()?;
+            for_each_chunk(&lanes, &mut out, r * LANES, parallel, |lane, o| {
+                lane.run(&ctx, o)
+            });
+        }
+        Genes::Ann { widths, layers } => {
+            let nets: Vec<Ann<f64>> = genomes
+                .chunks(p)
+                .enumerate()
+                .map(|(i, g)| {
+                    ann_from_genome(widths, layers, g, u_max).map_err(|e| at_genome(i, e))
+                })
+                .collect::<Result<_>>()?;
+            for_each_chunk(&nets, &mut out, r, parallel, |net, o| {
+                let mut net = net.clone();
+                scalar_episodes(&ctx, o, |e| net.step(e), || {});
+            });
+        }
+        Genes::Pid { dt, kp, ki, kd } => {
+            let pids: Vec<Pid<f64>> = genomes
+                .chunks(p)
+                .enumerate()
+                .map(|(i, g)| {
+                    Pid::new(g[*kp], g[*ki], g[*kd], *dt, u_max).map_err(|e| at_genome(i, e))
+                })
+                .collect::<Result<_>>()?;
+            for_each_chunk(&pids, &mut out, r, parallel, |pid, o| {
+                let st = std::cell::Cell::new(PidState::default());
+                let step = |e| {
+                    let mut s = st.get();
+                    let u = pid.step(&mut s, e);
+                    st.set(s);
+                    u
+                };
+                scalar_episodes(&ctx, o, step, || st.set(PidState::default()));
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// `f(item, out_chunk)` for each item and its chunk of `out`, on the rayon pool or here.
+fn for_each_chunk<T: Sync>(
+    items: &[T],
+    out: &mut [f64],
+    chunk: usize,
+    parallel: bool,
+    f: impl Fn(&T, &mut [f64]) + Sync,
+) {
+    if parallel {
+        items
+            .par_iter()
+            .zip(out.par_chunks_mut(chunk))
+            .for_each(|(item, o)| f(item, o));
+    } else {
+        items
+            .iter()
+            .zip(out.chunks_mut(chunk))
+            .for_each(|(item, o)| f(item, o));
+    }
+}
+
+fn check_episodes(ep: &Episodes, plant: Plant) -> Result<()> {
     let (r, t) = (ep.n_episodes, ep.n_steps);
     if r == 0 || t == 0 || ep.refs.len() != r * t {
         return invalid(format!(
@@ -134,88 +197,17 @@ pub fn evaluate_population(
             return invalid(format!("plant coefficient {name} must be finite, got {v}"));
         }
     }
-    let mut noise = vec![0.0; r * t];
-    for (e, row) in noise.chunks_mut(t).enumerate() {
-        episode_noise(ep.seed, e as u64, ep.noise_std, row);
+    Ok(())
+}
+
+/// SPEC's score of one episode: the root mean square, or +inf when the sum diverged.
+#[inline(always)]
+fn rmsae(sq: f64, t: usize) -> f64 {
+    if sq.is_finite() {
+        (sq / t as f64).sqrt()
+    } else {
+        f64::INFINITY
     }
-    let ctx = Ctx {
-        refs: ep.refs,
-        noise: &noise,
-        t,
-        r,
-        plant,
-    };
-    let mut out = vec![0.0; n * r];
-    let parallel = parallel && parallel_allowed();
-    match pop {
-        Population::Snn { edges, h } => {
-            let groups: Vec<&[f64]> = genomes.chunks(p * LANES).collect();
-            let lanes: Vec<LaneSnn> = groups
-                .iter()
-                .enumerate()
-                .map(|(g, chunk)| LaneSnn::new(edges, *h, chunk, u_max, g * LANES))
-                .collect::<Result<_>>()?;
-            let work = |(lane, out): (&LaneSnn, &mut [f64])| lane.run(&ctx, out);
-            if parallel {
-                lanes
-                    .par_iter()
-                    .zip(out.par_chunks_mut(r * LANES))
-                    .for_each(work);
-            } else {
-                lanes.iter().zip(out.chunks_mut(r * LANES)).for_each(work);
-            }
-        }
-        Population::Ann { hidden } => {
-            let nets: Vec<Ann<f64>> = genomes
-                .chunks(p)
-                .enumerate()
-                .map(|(i, g)| ann_from_genome(hidden, g, u_max).map_err(|e| at_genome(i, e)))
-                .collect::<Result<_>>()?;
-            let work = |(net, out): (&Ann<f64>, &mut [f64])| {
-                let mut net = net.clone();
-                scalar_episodes(&ctx, out, |e| net.step(e), || {});
-            };
-            if parallel {
-                nets.par_iter().zip(out.par_chunks_mut(r)).for_each(work);
-            } else {
-                nets.iter().zip(out.chunks_mut(r)).for_each(work);
-            }
-        }
-        Population::Pid { dt } => {
-            let pids: Vec<Pid<f64>> = genomes
-                .chunks(p)
-                .enumerate()
-                .map(|(i, g)| Pid::new(g[0], g[1], g[2], *dt, u_max).map_err(|e| at_genome(i, e)))
-                .collect::<Result<_>>()?;
-            let work = |(pid, out): (&Pid<f64>, &mut [f64])| {
-                let st = std::cell::Cell::new(PidState::default());
-                scalar_episodes(
-                    &ctx,
-                    out,
-                    |e| {
-                        let mut s = st.get();
-                        let u = pid.step(&mut s, e);
-                        st.set(s);
-                        u
-                    },
-                    || st.set(PidState::default()),
-                );
-            };
-            if parallel {
-                pids.par_iter().zip(out.par_chunks_mut(r)).for_each(work);
-            } else {
-                pids.iter().zip(out.chunks_mut(r)).for_each(work);
-            }
-        }
-    }
-    if let Some(k) = out.iter().position(|v| !v.is_finite()) {
-        return invalid(format!(
-            "the closed loop diverged (altitude not finite) for genome {}, episode {}",
-            k / r,
-            k % r
-        ));
-    }
-    Ok(out)
 }
 
 fn at_genome(i: usize, e: KernelError) -> KernelError {
@@ -246,23 +238,21 @@ fn scalar_episodes(ctx: &Ctx, out: &mut [f64], mut step: impl FnMut(f64) -> f64,
             h = hn;
             u_prev = u;
         }
-        out[e] = (sq / ctx.t as f64).sqrt();
+        out[e] = rmsae(sq, ctx.t);
     }
 }
 
-fn ann_from_genome(hidden: &[usize], g: &[f64], u_max: f64) -> Result<Ann<f64>> {
-    let mut widths = vec![1];
-    widths.extend_from_slice(hidden);
-    widths.push(1);
-    let mut layers = Vec::new();
-    let mut off = 0;
-    for w in widths.windows(2) {
-        let (n_in, m) = (w[0], w[1]);
-        let wm = &g[off..off + m * n_in];
-        let b = &g[off + m * n_in..off + m * n_in + m];
-        off += m * n_in + m;
-        layers.push((wm, m, n_in, b));
-    }
+fn ann_from_genome(
+    widths: &[usize],
+    layers: &[(Span, Span)],
+    g: &[f64],
+    u_max: f64,
+) -> Result<Ann<f64>> {
+    let layers: Vec<_> = widths
+        .windows(2)
+        .zip(layers)
+        .map(|(w, (wm, b))| (wm.of(g), w[1], w[0], b.of(g)))
+        .collect();
     Ann::new(&layers, u_max)
 }
 
@@ -282,10 +272,18 @@ struct LaneSnn {
 }
 
 impl LaneSnn {
-    /// `chunk`: up to LANES genomes; missing lanes repeat the last genome (results dropped).
-    fn new(edges: &[f64], h: usize, chunk: &[f64], u_max: f64, first: usize) -> Result<Self> {
+    /// `chunk`: up to LANES genomes of `p` genes; missing lanes repeat the last genome
+    /// (results dropped).
+    fn new(
+        edges: &[f64],
+        h: usize,
+        genes: &SnnGenes,
+        p: usize,
+        chunk: &[f64],
+        u_max: f64,
+        first: usize,
+    ) -> Result<Self> {
         let n = edges.len() + 1;
-        let p = h * n + 6 * h;
         let used = chunk.len() / p;
         let z = [0.0; LANES];
         let mut s = LaneSnn {
@@ -302,17 +300,16 @@ impl LaneSnn {
         };
         for l in 0..LANES {
             let g = &chunk[l.min(used - 1) * p..(l.min(used - 1) + 1) * p];
-            let (w, rest) = g.split_at(h * n);
-            let f = |k: usize| &rest[k * h..(k + 1) * h];
+            let w = genes.w_in.of(g);
             let params = SnnParams {
                 edges,
                 w_in: w,
-                theta: f(0),
-                tau_v: f(1),
-                alpha_v: f(2),
-                tau_t: f(3),
-                alpha_t: f(4),
-                w_out: f(5),
+                theta: genes.theta.of(g),
+                tau_v: genes.tau_v.of(g),
+                alpha_v: genes.alpha_v.of(g),
+                tau_t: genes.tau_t.of(g),
+                alpha_t: genes.alpha_t.of(g),
+                w_out: genes.w_out.of(g),
                 u_max,
             };
             // Validate exactly as a single kernel would, with the genome's index.
@@ -340,7 +337,7 @@ impl LaneSnn {
             let noise = &ctx.noise[e * ctx.t..(e + 1) * ctx.t];
             let sq = run_lanes(self, ctx.plant, refs, noise, &mut v, &mut x);
             for l in 0..LANES {
-                rms[l] = (sq[l] / ctx.t as f64).sqrt();
+                rms[l] = rmsae(sq[l], ctx.t);
             }
             for l in 0..self.used {
                 out[l * ctx.r + e] = rms[l];
@@ -490,9 +487,24 @@ fn lanes_generic(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::genome::contiguous;
     use crate::kernel::Kernel;
 
     const EDGES: [f64; 9] = [-0.4, -0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3, 0.4];
+
+    /// The paper's 10-5-1 layout, as `snnir.genome.layout("snn").native()` gives it.
+    fn paper_snn() -> GenomeLayout<'static> {
+        let f = contiguous(&[
+            ("w_in", 50),
+            ("theta", 5),
+            ("tau_v", 5),
+            ("alpha_v", 5),
+            ("tau_t", 5),
+            ("alpha_t", 5),
+            ("w_out", 5),
+        ]);
+        GenomeLayout::new("snn", 80, &f, &EDGES, &[5], 3.3, 0.2).unwrap()
+    }
 
     fn genomes(n: usize) -> Vec<f64> {
         let mut s = 12345u64;
@@ -530,12 +542,9 @@ mod tests {
             noise_std: 0.02,
             seed: 3,
         };
-        let pop = Population::Snn {
-            edges: &EDGES,
-            h: 5,
-        };
-        let got = evaluate_population(&pop, &g, 3.3, plant, &ep, false).unwrap();
-        let par = evaluate_population(&pop, &g, 3.3, plant, &ep, true).unwrap();
+        let pop = paper_snn();
+        let got = evaluate_population(&pop, &g, plant, &ep, false).unwrap();
+        let par = evaluate_population(&pop, &g, plant, &ep, true).unwrap();
         assert_eq!(got, par);
         for (i, gi) in g.chunks(80).enumerate() {
             let p = SnnParams {
@@ -601,31 +610,39 @@ mod tests {
             n1: 0.01,
             n2: 0.01,
         };
-        let err = evaluate_population(
-            &Population::Snn {
-                edges: &EDGES,
-                h: 5,
-            },
-            &g,
-            3.3,
-            plant,
-            &ep,
-            false,
-        )
-        .unwrap_err();
+        let err = evaluate_population(&paper_snn(), &g, plant, &ep, false).unwrap_err();
         assert!(err.to_string().starts_with("genome 1: theta[0]"), "{err}");
-        let err = evaluate_population(
-            &Population::Snn {
-                edges: &EDGES,
-                h: 5,
-            },
-            &g[..79],
-            3.3,
-            plant,
-            &ep,
-            false,
-        )
-        .unwrap_err();
+        let err = evaluate_population(&paper_snn(), &g[..79], plant, &ep, false).unwrap_err();
         assert!(err.to_string().contains("expected (N, 80)"), "{err}");
+    }
+
+    #[test]
+    fn a_diverging_episode_scores_infinity_beside_finite_ones() {
+        // An unstable plant (pole at 1.5): every individual's altitude grows without bound.
+        let g = genomes(3);
+        let refs = [1.0; 3000];
+        let ep = Episodes {
+            refs: &refs,
+            n_episodes: 1,
+            n_steps: 3000,
+            noise_std: 0.0,
+            seed: 0,
+        };
+        let unstable = Plant {
+            d1: -1.5,
+            d2: 0.0,
+            n1: 1.0,
+            n2: 0.0,
+        };
+        let got = evaluate_population(&paper_snn(), &g, unstable, &ep, true).unwrap();
+        assert!(got.iter().all(|v| *v == f64::INFINITY), "{got:?}");
+        let stable = Plant {
+            d1: -0.5,
+            d2: 0.0,
+            n1: 0.1,
+            n2: 0.0,
+        };
+        let got = evaluate_population(&paper_snn(), &g, stable, &ep, true).unwrap();
+        assert!(got.iter().all(|v| v.is_finite()), "{got:?}");
     }
 }

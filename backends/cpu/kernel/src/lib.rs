@@ -3,7 +3,8 @@
 //! Pure Rust: no Python here, so the crate also builds natively on a Raspberry Pi.
 //! The step semantics are those of `snnir/SPEC.md`; fixed point follows its "Fixed point"
 //! section (Lava 0.10's bit-accurate LIF and Dense). `kernel` holds one module per IR
-//! primitive, `episode` the batched closed-loop evaluator, `noise` SPEC's generator.
+//! primitive, `episode` the batched closed-loop evaluator, `genome` the genome layouts it
+//! reads, `noise` SPEC's generator.
 
 // Index loops mirror SPEC's left-to-right sums and keep the lane loops vectorizable.
 #![allow(clippy::needless_range_loop)]
@@ -11,6 +12,7 @@
 pub mod counters;
 pub mod episode;
 pub mod error;
+pub mod genome;
 pub mod kernel;
 pub mod noise;
 pub mod real;

@@ -1,4 +1,8 @@
-"""`neuroblimp ir ...`: create, check, inspect and convert networks in IR form."""
+"""`neuroblimp ir ...`: create, check, inspect, quantize and convert networks in IR form.
+
+The commands of the `snnir` library (which has no command line of its own: it is a library
+on numpy and `nbcore`), and the `ir` subcommands the backends add (`from-nir`, `from-torch`).
+"""
 
 from __future__ import annotations
 
@@ -7,6 +11,10 @@ import json
 from typing import Any
 
 from nbcore.errors import UserError
+
+#: Backends that add `ir` subcommands through a `register_ir(irs)` function: `ir from-nir`,
+#: `ir from-torch`.
+IR_COMMAND_MODULES = ("backends.nir.cli", "backends.torch.cli")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -53,9 +61,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print a JSON list")
     p.set_defaults(func=cmd_to_genome)
 
-    # Other packages add `ir` subcommands through a `register_ir(irs)` function in these
-    # modules: `ir quantize` (snnir/cli_quantize.py), `ir from-nir`, `ir from-torch`.
-    for extra in ("snnir.cli_quantize", "backends.nir.cli", "backends.torch.cli"):
+    _register_quantize(irs)
+    for extra in IR_COMMAND_MODULES:
         _register_optional(extra, irs)
 
 
@@ -129,14 +136,14 @@ def cmd_from_genome(args: argparse.Namespace) -> int:
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
+    import snnir
     from nbcore.console import print_json
     from snnir.errors import IRError
-    from snnir.loader import load_any
 
     results = []
     for path in args.network:
         try:
-            net = load_any(path)
+            net = snnir.load(path, fixed=True)
             results.append({"file": path, "valid": True, "format": _format_of(net),
                             "kind": net.kind})
         except IRError as exc:
@@ -187,10 +194,10 @@ def summary(net: Any) -> dict[str, Any]:
 
 
 def cmd_show(args: argparse.Namespace) -> int:
+    import snnir
     from nbcore.console import print_json
-    from snnir.loader import load_any
 
-    net = load_any(args.network)
+    net = snnir.load(args.network, fixed=True)
     if not hasattr(net, "to_dict") or _format_of(net) != "snnir":
         info = net.summary() if hasattr(net, "summary") else {"format": _format_of(net)}
         print_json(info) if args.json else print(json.dumps(info, indent=2))
@@ -232,4 +239,42 @@ def cmd_to_genome(args: argparse.Namespace) -> int:
         print(json.dumps([float(x) for x in g]))
     else:
         print("\n".join(repr(float(x)) for x in g))
+    return 0
+
+
+def _register_quantize(irs: argparse._SubParsersAction) -> None:
+    p = irs.add_parser("quantize", help="quantize a float SNN to the fixed-point IR (snnir-fixed)",
+                       description="Quantize a float SNN into the fixed-point IR read by "
+                       "--backend cpu-fixed, reference-fixed and lava-fixed (Lava's integer "
+                       "arithmetic; SPEC.md, 'Fixed point'; FORMATS.md, 'Quantized networks').")
+    p.add_argument("network", help="float SNN file (snnir JSON)")
+    p.add_argument("-o", "--output", required=True, help="quantized network file to write")
+    p.add_argument("--json", action="store_true",
+                   help="print a JSON summary (groups, shifts, quantization error of u)")
+    p.set_defaults(func=cmd_quantize)
+
+
+def cmd_quantize(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    import snnir
+    from snnir import fixed, quantize, reference
+
+    net = snnir.load(args.network)
+    qnet = quantize.quantize(net)
+    # Quantization error of u against float64 on a fixed error sequence (seeded, 5000 steps).
+    errors = np.random.default_rng(0).normal(0.0, 0.4, 5000)
+    du = fixed.compile(qnet).run(errors) - reference.compile(net).run(errors)
+    err = {"rms": float(np.sqrt(np.mean(du**2))), "max": float(np.max(np.abs(du)))}
+    qnet.meta["quantization_error_u"] = {**err, "steps": 5000, "errors": "N(0, 0.4), seed 0"}
+    from nbcore.provenance import provenance
+
+    quantize.save(qnet, args.output, provenance=provenance(quantized_from=args.network))
+    if args.json:
+        from nbcore.console import print_json
+
+        print_json({"output": args.output, **qnet.summary(), "u_error": err})
+    else:
+        print(f"wrote {args.output} ({len(qnet.hidden)} hidden groups, {len(qnet.traces)} trace "
+              f"groups; u error rms {err['rms']:.3g} V, max {err['max']:.3g} V)")
     return 0
