@@ -31,6 +31,26 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--target", required=True, choices=sorted(TARGETS))
     p.add_argument("-o", "--output", required=True, help="file or folder to write")
     p.add_argument("--json", action="store_true", help="print a summary as JSON")
+    nir = p.add_argument_group("target nir (snnir/SPEC.md section 11; docs/NIR_PEERS.md)")
+    nir.add_argument("--nir-dt", type=float, default=None, metavar="DT",
+                     help="graph step [s] the time constants are written for, recorded as "
+                     "metadata dt (default: the network's dt; snnTorch 1.0 needs 1e-4)")
+    nir.add_argument("--nir-r", choices=("1", "tau/dt"), default=None,
+                     help="1 (default): the Euler input gain in the weights (Norse ignores r); "
+                     "tau/dt: gain 1 (snnTorch needs r dt/tau equal across a layer)")
+    nir.add_argument("--nir-decay-one", choices=("finite", "split"), default=None,
+                     help="a decay of exactly 1: finite (default; tau = dt * 2^60 in one "
+                     "LIF/LI) or split (IF/I nodes, one branch per decay class)")
+    nir.add_argument("--normalize-thresholds", action="store_true", default=False,
+                     help="weights W_i / theta_i and threshold 1 (for one threshold per layer)")
+    nir.add_argument("--nir-core", action="store_true", default=False,
+                     help="write the spiking core only: Input(N) -> Linear -> LIF -> "
+                     "Output(H), the hidden spikes (for peers without LI)")
+    nir.add_argument("--with-encoder", action="store_true", default=False,
+                     help="the full version-1 graph from the error e (Threshold encoder, Scale)")
+    nir.add_argument("--ann-affine-metadata", action="store_true", default=False,
+                     help="write an ANN anyway: Affine layers with the tanh in node metadata "
+                     "(NIR has no tanh node)")
     p.set_defaults(func=cmd_compile)
 
 
@@ -95,18 +115,35 @@ def cmd_infer(args: argparse.Namespace) -> int:
     return 0
 
 
+#: compile option -> write_target keyword, for `--target nir` only.
+NIR_OPTIONS = {"nir_dt": "nir_dt", "nir_r": "nir_r", "nir_decay_one": "decay_one",
+               "normalize_thresholds": "normalize_thresholds", "nir_core": "core",
+               "with_encoder": "with_encoder", "ann_affine_metadata": "ann_affine_metadata"}
+
+
+def target_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The target's options given on the command line (refused for another target)."""
+    given = {k: getattr(args, k) for k in NIR_OPTIONS
+             if getattr(args, k, None) not in (None, False)}
+    if given and args.target != "nir":
+        flag = "--" + next(iter(given)).replace("_", "-")
+        raise UserError(f"{flag} is an option of --target nir, not of --target {args.target}")
+    return {NIR_OPTIONS[k]: v for k, v in given.items()}
+
+
 def cmd_compile(args: argparse.Namespace) -> int:
     from backends import TARGETS, resolve
     from nbcore.console import print_json
     from snnir.loader import load_any
 
+    opts = target_options(args)
     net = load_any(args.network)
     try:
         writer = resolve(TARGETS[args.target])
     except ModuleNotFoundError as exc:
         raise UserError(f"target {args.target!r} is not available in this install "
                         f"(missing module {exc.name})") from None
-    info = writer(net, args.output) or {}
+    info = writer(net, args.output, **opts) or {}
     if args.json:
         print_json({"target": args.target, "output": args.output, **info})
     else:

@@ -4,12 +4,14 @@ Each node is read as the forward-Euler step of its ODE over one step `dt` (snnir
 mapping), every edge is an identity with no delay, and a node with several incoming edges sums
 them. Nodes run in topological order, so an input of step t reaches the output of step t:
 
-    Input      y = e
+    Input      y = e, or the one-hot input spikes of e (`input_spikes`, metadata encoder_edges)
     Linear     y = W x                 Affine  y = W x + b          Scale  y = s * x
     Threshold  y = [x > threshold]     (Heaviside, strict, as NIR defines it)
     LI         v += dt/tau * ((v_leak - v) + r x);  y = v
+    I          v += dt * r x;  y = v
     LIF        v += dt/tau * ((v_leak - v) + r x);  z = [v > v_threshold];  v = v_reset where z;
                y = z
+    IF         v += dt * r x;  z = [v > v_threshold];  v = v_reset where z;  y = z
     Output     y = x
 
 Two things NIR 1.0.8 cannot state travel as metadata and are applied here too: an Affine node
@@ -23,12 +25,13 @@ from typing import Any
 
 import numpy as np
 
+from backends.nir.mapping import input_spikes
 from nbcore.errors import UserError
 from snnir.protocol import StepController, check_error
 
 #: NIR node types this simulator steps.
 SUPPORTED: frozenset[str] = frozenset(
-    {"Input", "Output", "Linear", "Affine", "Scale", "Threshold", "LI", "LIF"})
+    {"Input", "Output", "Linear", "Affine", "Scale", "Threshold", "LI", "LIF", "I", "IF"})
 
 
 def _order(graph: Any) -> list[str]:
@@ -75,6 +78,17 @@ class NIRSimulator(StepController):
         self.outputs = [k for k in self.order if type(graph.nodes[k]).__name__ == "Output"]
         if len(self.inputs) != 1 or len(self.outputs) != 1:
             raise UserError("expected a NIR graph with one Input and one Output")
+        self.edges = np.asarray(meta["encoder_edges"], dtype=np.float64) \
+            if "encoder_edges" in meta else None
+        size = np.asarray(graph.nodes[self.inputs[0]].input_type["input"]).ravel()
+        self.one_hot = int(np.prod(size)) != 1
+        if self.one_hot and self.edges is None:
+            raise UserError("the graph's input is not e and it has no encoder_edges")
+        #: hidden node -> its neurons' snnir indices (split graphs), in node order otherwise
+        order = meta.get("neuroblimp_neurons") or {}
+        self.hidden = [k for k in self.order if type(graph.nodes[k]).__name__ in ("LIF", "IF")]
+        self.neurons = {k: np.asarray(order[k], dtype=int) for k in self.hidden if k in order} \
+            if all(k in order for k in self.hidden) else {}
         nl = str(np.asarray(meta.get("output_nonlinearity", "")).astype(str))
         self.u_max = float(np.asarray(meta.get("u_max", np.inf)))
         self.readout = "tanh" if "tanh" in nl else "clip" if "clip" in nl else "identity"
@@ -83,8 +97,8 @@ class NIRSimulator(StepController):
     def reset(self) -> None:
         self.v: dict[str, np.ndarray] = {}
         for k, n in self.graph.nodes.items():
-            if type(n).__name__ in ("LI", "LIF"):
-                self.v[k] = np.zeros(np.asarray(n.tau).shape)
+            if type(n).__name__ in ("LI", "LIF", "I", "IF"):
+                self.v[k] = np.zeros(np.asarray(n.r).shape)
         self.reset_counters()
 
     def _node(self, name: str, n: Any, x: np.ndarray) -> np.ndarray:
@@ -102,32 +116,53 @@ class NIRSimulator(StepController):
             return np.asarray(n.scale, dtype=np.float64) * x
         if t == "Threshold":
             return (x > np.asarray(n.threshold, dtype=np.float64)).astype(np.float64)
-        tau = np.asarray(n.tau, dtype=np.float64)
         r = np.asarray(n.r, dtype=np.float64)
         v = self.v[name]
-        v = v + self.dt / tau * ((np.asarray(n.v_leak, dtype=np.float64) - v) + r * x)
-        if t == "LI":
+        if t in ("I", "IF"):
+            v = v + self.dt * r * x
+        else:
+            tau = np.asarray(n.tau, dtype=np.float64)
+            v = v + self.dt / tau * ((np.asarray(n.v_leak, dtype=np.float64) - v) + r * x)
+        if t in ("LI", "I"):
             self.v[name] = v
             return v
         z = v > np.asarray(n.v_threshold, dtype=np.float64)
         self.v[name] = np.where(z, np.asarray(n.v_reset, dtype=np.float64), v)
-        self.last_spikes = z.copy()
+        self.spikes[name] = z.copy()
         return z.astype(np.float64)
 
-    def step(self, error: float) -> float:
-        e = check_error(error)
-        self.count({"steps": 1})
+    def step_input(self, x_in: np.ndarray) -> np.ndarray:
+        """One step from the graph's input vector; the Output's vector."""
         vals: dict[str, np.ndarray] = {}
+        self.spikes: dict[str, np.ndarray] = {}
         for k in self.order:
             n = self.graph.nodes[k]
             if k == self.inputs[0]:
-                x = np.array([e])
+                x = np.asarray(x_in, dtype=np.float64)
             else:
                 x = vals[self.preds[k][0]]
                 for p in self.preds[k][1:]:
                     x = x + vals[p]
             vals[k] = self._node(k, n, x)
-        y = float(vals[self.outputs[0]][0])
+        parts = [self.spikes[k] for k in self.hidden]
+        if self.neurons:
+            z = np.zeros(sum(p.shape[0] for p in parts), dtype=bool)
+            for k, p in zip(self.hidden, parts):
+                z[self.neurons[k]] = p
+            self.last_spikes = z
+        elif parts:
+            self.last_spikes = np.concatenate(parts)
+        return vals[self.outputs[0]]
+
+    def step(self, error: float) -> float:
+        e = check_error(error)
+        self.count({"steps": 1})
+        x = input_spikes([e], self.edges, dtype=np.float64)[0] if self.one_hot else np.array([e])
+        out = self.step_input(x)
+        if out.shape != (1,):
+            raise UserError(f"this graph's output has {out.size} values (a spiking core?), not "
+                            "a controller's one")
+        y = float(out[0])
         if self.readout == "tanh":
             return self.u_max * float(np.tanh(y))
         if self.readout == "clip":
