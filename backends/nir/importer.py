@@ -33,6 +33,8 @@ from backends.nir.mapping import (FORMAT, FORMAT_KEY, VERSION, VERSION_KEY, Expo
 from nbcore.errors import UserError
 from snnir.network import Network, ann, snn
 
+#: tau within this relative distance below dt is tau = dt rounded to float32 (decay 0).
+F32_EPS = 2.0**-23
 #: NIR array parameters compared by the exact-metadata check.
 PARAMS = ("weight", "bias", "tau", "r", "v_leak", "v_threshold", "v_reset", "scale",
           "threshold")
@@ -180,11 +182,13 @@ class _Parser:
             raise self.refuse(name, "v_leak != 0; snnir's neurons leak to 0")
         if not np.all(np.isfinite(tau)) or np.any(tau <= 0):
             raise self.refuse(name, "tau must be finite and > 0")
-        bad = np.flatnonzero(tau < self.dt)
+        bad = np.flatnonzero(tau < self.dt * (1.0 - F32_EPS))
         if bad.size:
             raise self.refuse(name, f"tau = {tau[bad[0]]!r} < dt = {self.dt!r}: unstable Euler "
                               "step (decay 1 - dt/tau < 0); write it for a smaller dt")
-        return tau_to_decay(tau, r, self.dt)
+        decay, gain = tau_to_decay(tau, r, self.dt)
+        # tau = dt stored in float32 (snnTorch's beta = 0) may round below dt: that is decay 0
+        return np.where(tau < self.dt, 0.0, decay), gain
 
     def hidden(self, name: str, h: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(theta, decay, gain) of the spiking node."""
