@@ -276,7 +276,7 @@ class _Parser:
             raise self.refuse(end, "the branches from the Input end in different nodes")
         if self.type(end) != "Output":
             w = self.linear(end, 1, "the join of the branches")
-            if not np.array_equal(w, np.ones((1, 1))) or len(parts) == 1:
+            if not np.array_equal(w, np.ones((1, 1))):
                 raise self.refuse(end, "after the readout the Output is expected")
             end = self.next(end)
             if self.type(end) != "Output":

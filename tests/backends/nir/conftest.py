@@ -4,4 +4,4 @@ with --import-mode=importlib, so this folder is put on sys.path for it."""
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.append(str(Path(__file__).resolve().parent))
