@@ -25,8 +25,16 @@ from typing import Any
 
 import numpy as np
 
-from backends.nir.mapping import (FORMAT, FORMAT_KEY, VERSION, VERSION_KEY, ExportOptions,
-                                  below_f32, integrator_node, leaky_node)
+from backends.nir.mapping import (
+    FORMAT,
+    FORMAT_KEY,
+    VERSION,
+    VERSION_KEY,
+    ExportOptions,
+    below_f32,
+    integrator_node,
+    leaky_node,
+)
 from nbcore.errors import UserError
 from snnir.network import Network
 

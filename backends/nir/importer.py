@@ -28,8 +28,15 @@ from typing import Any
 
 import numpy as np
 
-from backends.nir.mapping import (FORMAT, FORMAT_KEY, VERSION, VERSION_KEY, ExportOptions,
-                                  as_str, tau_to_decay)
+from backends.nir.mapping import (
+    FORMAT,
+    FORMAT_KEY,
+    VERSION,
+    VERSION_KEY,
+    ExportOptions,
+    as_str,
+    tau_to_decay,
+)
 from nbcore.errors import UserError
 from snnir.network import Network, ann, snn
 

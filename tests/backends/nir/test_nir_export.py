@@ -21,8 +21,7 @@ nir = pytest.importorskip("nir")
 pytest.importorskip("h5py")
 
 from backends import nir as bnir  # noqa: E402
-from backends.nir.mapping import (NO_LEAK, below_f32, input_spikes, leaky_node,  # noqa: E402
-                                  tau_to_decay)
+from backends.nir.mapping import NO_LEAK, below_f32, input_spikes, leaky_node, tau_to_decay  # noqa: E402
 from backends.nir.simulate import NIRSimulator  # noqa: E402
 
 DATA = Path(__file__).parent / "data"

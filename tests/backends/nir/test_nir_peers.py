@@ -12,8 +12,7 @@ import warnings
 
 import numpy as np
 import pytest
-from peer_util import (check_readout, check_spikes, errors_pm2, forced_reference, peer, stack,
-                       stacked_input)
+from peer_util import check_readout, check_spikes, errors_pm2, peer
 
 import snnir
 from snnir.genome import layout, random_genomes
@@ -23,6 +22,7 @@ pytest.importorskip("nir")
 pytest.importorskip("h5py")
 
 from backends import nir as bnir  # noqa: E402
+from backends.nir.peers import forced_reference, stack, stacked_input  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings("ignore")
 STEPS = 1000
