@@ -34,6 +34,7 @@ from backends.nir.mapping import (
     below_f32,
     integrator_node,
     leaky_node,
+    onehot_code,
 )
 from nbcore.errors import UserError
 from snnir.network import Network
@@ -77,11 +78,7 @@ def _graph_meta(net: Network, opts: ExportOptions, dt: float) -> dict[str, Any]:
 def _encoder(nir: Any, b: np.ndarray) -> dict[str, Any]:
     """The version-1 encoder: e copied to N-1 comparators, a threshold bank, a one-hot Affine."""
     n = b.shape[0] + 1
-    onehot = np.zeros((n, n - 1))
-    onehot[np.arange(1, n), np.arange(n - 1)] = 1.0
-    onehot[np.arange(n - 1), np.arange(n - 1)] = -1.0
-    bias = np.zeros(n)
-    bias[0] = 1.0
+    onehot, bias = onehot_code(n)
     return {
         "input": nir.Input(input_type={"input": np.array([1])}),
         "enc_fanout": nir.Linear(weight=np.ones((n - 1, 1))),

@@ -35,6 +35,7 @@ from backends.nir.mapping import (
     VERSION_KEY,
     ExportOptions,
     as_str,
+    onehot_code,
     tau_to_decay,
 )
 from nbcore.errors import UserError
@@ -240,11 +241,7 @@ class _Parser:
         edges = np.nextafter(_arr(self.g.nodes[thr].threshold), np.inf)
         oh = self.next(thr)
         n = edges.shape[0] + 1
-        want = np.zeros((n, n - 1))
-        want[np.arange(1, n), np.arange(n - 1)] = 1.0
-        want[np.arange(n - 1), np.arange(n - 1)] = -1.0
-        bias = np.zeros(n)
-        bias[0] = 1.0
+        want, bias = onehot_code(n)
         node = self.g.nodes[oh]
         if self.type(oh) != "Affine" or not (np.array_equal(_arr(node.weight), want)
                                              and np.array_equal(_arr(node.bias), bias)):

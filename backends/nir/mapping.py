@@ -96,6 +96,16 @@ def tau_to_decay(tau: np.ndarray, r: np.ndarray, dt: float) -> tuple[np.ndarray,
     return 1.0 - dt / tau, dt * r / tau
 
 
+def onehot_code(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(W, b) of the version-1 encoder's Affine: s_j = c_{j-1} - c_j from N-1 comparators."""
+    w = np.zeros((n, n - 1))
+    w[np.arange(1, n), np.arange(n - 1)] = 1.0
+    w[np.arange(n - 1), np.arange(n - 1)] = -1.0
+    bias = np.zeros(n)
+    bias[0] = 1.0
+    return w, bias
+
+
 def below_f32(x: Any) -> np.ndarray:
     """The largest float32 strictly below x (as float64): `v > t` is `v >= x` for float32 v."""
     x = np.asarray(x, dtype=np.float64)

@@ -174,6 +174,22 @@ def test_nir_simulation_matches_reference(form: int, data: st.DataObject, seed: 
     check_against_reference(net, errors_for(seed, 400), **FORMS[form])
 
 
+@pytest.mark.parametrize("opts", [{"core": True}, {"core": True, "decay_one": "split"}])
+def test_core_graph_steps_the_hidden_spikes(opts) -> None:
+    net = snnir.snn(make_net("snn", 6).nodes[1].weights, [0.3] * 5, [1.0, 0.2, 1.0, 0.0, 0.5],
+                    [1.0] * 5, [0.5] * 5, [1.0] * 5, [1.0] * 5)
+    e = errors_for(6, 300)
+    sim = bnir.compile(net, **opts)
+    z = []
+    for s in input_spikes(e, PAPER_EDGES, dtype=np.float64):
+        out = sim.step_input(s)
+        assert np.array_equal(out.astype(bool), sim.last_spikes)
+        z.append(sim.last_spikes)
+    np.testing.assert_array_equal(np.array(z), reference.compile(net).run_record(e)["spikes"])
+    with pytest.raises(UserError, match="spiking core"):
+        sim.step(0.0)
+
+
 def test_ann_simulation_matches_reference() -> None:
     check_against_reference(make_net("ann", seed=2), errors_for(2))
 

@@ -18,8 +18,8 @@ import snnir
 from snnir.genome import layout, random_genomes
 from snnir.nodes import PAPER_EDGES
 
-pytest.importorskip("nir")
-pytest.importorskip("h5py")
+peer("nir")
+peer("h5py")
 
 from backends import nir as bnir  # noqa: E402
 from backends.nir.peers import forced_reference, stack, stacked_input  # noqa: E402
@@ -66,7 +66,7 @@ def mixed_net() -> snnir.Network:
 def one_thread():
     """One torch thread: a step is a few small ops, and on a loaded machine idle OpenMP
     threads cost milliseconds per op (measured: 10.7 s against 1.5 s for 1000 steps)."""
-    torch = pytest.importorskip("torch")
+    torch = peer("torch")
     n = torch.get_num_threads()
     torch.set_num_threads(1)
     yield
