@@ -87,7 +87,7 @@ def rows(nets: list[snnir.Network], e: np.ndarray) -> list[dict[str, Any]]:
     import nirtorch
     import norse.torch as nt
     import torch
-    from rockpool.nn.modules.torch.nir import from_nir as rockpool_from_nir
+    from rockpool.nn.modules.torch import from_nir as rockpool_from_nir
     from snntorch.import_nir import import_from_nir
 
     from backends.nir.torch_nodes import node_map

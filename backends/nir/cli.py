@@ -15,7 +15,8 @@ def register_ir(irs: argparse._SubParsersAction) -> None:
     p.add_argument("nir_file", metavar="NET.nir", help="NIR file (nir.write HDF5)")
     p.add_argument("-o", "--output", required=True, help="network file to write (snnir JSON)")
     p.add_argument("--dt", type=float, default=None,
-                   help="control period [s], for a graph without dt in its metadata")
+                   help="the graph step [s] its time constants are read with (and the "
+                   "network's dt), for a graph without dt in its metadata: a peer's")
     p.add_argument("--u-max", type=float, default=None,
                    help="output limit [V], for a graph without u_max in its metadata")
     p.add_argument("--edges", default=None, metavar="B1,B2,...",

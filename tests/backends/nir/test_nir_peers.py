@@ -195,7 +195,7 @@ def test_peers_refuse_what_they_cannot_map() -> None:
 
     with pytest.raises(ValueError, match="LI"):
         import_from_nir(bnir.export(net, **{**SNNTORCH, "core": False}))
-    rockpool = peer("rockpool.nn.modules.torch.nir")
+    rockpool = peer("rockpool.nn.modules.torch")
     with pytest.raises(AttributeError, match="tau_mem"):
         rockpool.from_nir(bnir.export(net, core=True))
     nirtorch = peer("nirtorch")
