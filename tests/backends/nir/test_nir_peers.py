@@ -8,7 +8,6 @@ counted ties, the readout y within the stated tolerance (snnir/SPEC.md, section 
 from __future__ import annotations
 
 import logging
-import warnings
 
 import numpy as np
 import pytest
@@ -63,14 +62,18 @@ def mixed_net() -> snnir.Network:
 
 
 @pytest.fixture(scope="module", autouse=True)
-def one_thread():
+def peer_env():
     """One torch thread: a step is a few small ops, and on a loaded machine idle OpenMP
-    threads cost milliseconds per op (measured: 10.7 s against 1.5 s for 1000 steps)."""
+    threads cost milliseconds per op (measured: 10.7 s against 1.5 s for 1000 steps). The
+    peers log warnings on every import of a graph: the root logger is quieted meanwhile."""
     torch = peer("torch")
-    n = torch.get_num_threads()
+    n, root = torch.get_num_threads(), logging.getLogger()
+    level = root.level
     torch.set_num_threads(1)
+    root.setLevel(logging.ERROR)
     yield
     torch.set_num_threads(n)
+    root.setLevel(level)
 
 
 @pytest.fixture(scope="module")
@@ -95,15 +98,8 @@ def step_all(module, x, *, state: bool = True, probe=None) -> tuple[np.ndarray, 
     return np.array(outs), np.array(probes)
 
 
-def quiet():
-    """Peers print and log on import of a graph; keep the test output readable."""
-    logging.getLogger().setLevel(logging.ERROR)
-    warnings.simplefilter("ignore")
-
-
 def test_norse_runs_the_spiking_core(case) -> None:
     torch, norse = peer("torch"), peer("norse.torch")
-    quiet()
     nets, e = case
     graph = stack([bnir.export(n, **NORSE) for n in nets])
     module = norse.from_nir(graph, dt=float(graph.metadata["dt"]))
@@ -116,7 +112,6 @@ def test_snntorch_runs_the_spiking_core(case) -> None:
     torch, _ = peer("torch"), peer("snntorch")
     from snntorch.import_nir import import_from_nir
 
-    quiet()
     nets, e = case
     graph = stack([bnir.export(n, **SNNTORCH) for n in nets])
     module = import_from_nir(graph)
@@ -174,7 +169,6 @@ def _run_split(name: str, net: snnir.Network, e: np.ndarray):
 def test_split_decay_one_in_each_peer() -> None:
     """IF/I branches (`--nir-decay-one split`): nirtorch runs them; Norse's from_nir keeps one
     input of a node with two (a branch is lost); snnTorch refuses IF with r != 1."""
-    quiet()
     net, e = mixed_net(), errors_pm2(2, 300)
     z, y = _run_split("nirtorch", net, e)
     check_readout(check_spikes([net], e, z), y, 1e-9)
@@ -188,7 +182,6 @@ def test_peers_refuse_what_they_cannot_map() -> None:
     """Measured limits the docs state: snnTorch has no LI, rockpool reads a LIF field nir.LIF
     lacks (`tau_mem`), nirtorch's own Affine leaves the bias unset."""
     torch = peer("torch")
-    quiet()
     net = mixed_net()
     peer("snntorch")
     from snntorch.import_nir import import_from_nir
@@ -226,7 +219,6 @@ def _norse_net(h: int, n: int, dt: float):
 
 def test_norse_built_network_imports_and_runs_here() -> None:
     torch, nt = peer("torch"), peer("norse.torch")
-    quiet()
     dt, e = 0.005, errors_pm2(3, STEPS)
     model, (lin, lif, li, ro) = _norse_net(5, 10, dt)
     graph = nt.to_nir(model, torch.zeros(1, 10), dt=1.0)   # dt=1: tau = 1/tau_mem_inv
@@ -277,7 +269,6 @@ def test_snntorch_built_network_imports_and_runs_here(reset: str) -> None:
     """reset "zero" is what snnTorch's NIR LIF states (v_reset = 0); its default "subtract"
     exports the same graph but runs differently."""
     torch = peer("torch")
-    quiet()
     from nbcore.errors import UserError
 
     graph, lin, leaky = _snntorch_graph(reset)
