@@ -19,7 +19,11 @@ and `g = dt r / tau` (`dt r` for IF, I). What the peers were measured to do with
 - **Decay 1**: `finite` (default) keeps one LIF/LI per layer with `tau = dt * 2^60`
   (`1 - 2^-60` rounds to 1.0 in float64 and float32); `split` writes the neurons of decay 1 as
   `IF` / `I` nodes with `r = 1/dt` (so `dt r = 1`, which is what Norse's IAFCell steps), one
-  branch per decay class.
+  branch per decay class. Measured: Norse 1.1 and snnTorch 1.0 run only the finite form
+  (Norse's executor keeps one input of a node with two; snnTorch asserts IF's r == 1), nirtorch
+  with `backends.nir.torch_nodes.node_map` both.
+- **alpha_t** is folded into the readout weights (`w_out alpha_t / g_t`): no peer maps `Scale`.
+  Norse 1.1 and snnTorch 1.0 map no LI either: `--nir-core` writes the graph up to the LIF.
 - **Thresholds**: NIR spikes on `>`, snnir on `>=`. `v_threshold` is the largest float32 below
   theta, so `v > v_threshold` is `v >= theta` for every float32 v (every torch peer's default);
   for a float64 v the two differ in the one-float32-ulp band `(v_threshold, theta)`. The
