@@ -18,10 +18,12 @@ import io
 import os
 from typing import TYPE_CHECKING, Any
 
-from backends.nir.mapping import DECAY_ONE, R_MODES, ExportOptions, input_spikes
 from nbcore.errors import UserError, require
 
 if TYPE_CHECKING:  # imported lazily: `neuroblimp --help` must not import numpy
+    import numpy as np
+
+    from backends.nir.mapping import ExportOptions
     from snnir.network import Network
 
 #: The snnir kinds NIR can express (an ANN only with `ann_affine_metadata`).
@@ -38,6 +40,7 @@ def options(*, nir_dt: float | None = None, nir_r: str | None = None,
             with_encoder: bool = False, core: bool = False,
             ann_affine_metadata: bool = False) -> ExportOptions:
     """Checked export options (None: the default)."""
+    from backends.nir.mapping import DECAY_ONE, R_MODES, ExportOptions
     if nir_dt is not None and not (nir_dt > 0 and nir_dt < float("inf")):
         raise UserError(f"--nir-dt must be a positive number of seconds, got {nir_dt!r}")
     if nir_r is not None and nir_r not in R_MODES:
@@ -49,6 +52,14 @@ def options(*, nir_dt: float | None = None, nir_r: str | None = None,
                          normalize_thresholds=bool(normalize_thresholds),
                          with_encoder=bool(with_encoder), core=bool(core),
                          ann_affine_metadata=bool(ann_affine_metadata))
+
+
+def input_spikes(errors: Any, edges: Any, *, dtype: Any = None) -> np.ndarray:
+    """The default graph's input: one row per error, a 1 at `j = #{i : edges[i] <= e}`
+    (`edges`: the graph's `metadata["encoder_edges"]`, or the graph); float32 by default."""
+    from backends.nir.mapping import input_spikes as spikes
+
+    return spikes(errors, edges) if dtype is None else spikes(errors, edges, dtype=dtype)
 
 
 def export(net: Network, *, provenance: dict[str, Any] | None = None, **opts: Any) -> Any:
@@ -120,5 +131,5 @@ def _check_float(net: Any) -> None:
                         f"{getattr(net, 'FORMAT', '?')}: export the float network it came from")
 
 
-__all__ = ["SUPPORTED", "ExportOptions", "compile", "export", "import_", "input_spikes",
+__all__ = ["SUPPORTED", "compile", "export", "import_", "input_spikes",
            "options", "read", "write_target"]
