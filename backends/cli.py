@@ -7,17 +7,60 @@ against the blimp model (`blimp.sim`), on any executor.
 from __future__ import annotations
 
 import argparse
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from nbcore.errors import UserError
 
-#: Target options of `neuroblimp compile`: dest -> (flag, help). A target lists the dests it
-#: accepts in its registry entry; any other given option is refused in one line.
-TARGET_OPTIONS: dict[str, tuple[str, str]] = {
-    "plant": ("--plant", "plant.json whose closed loop the lava target's resource report "
-              "measures spikes on (default: the built-in model)"),
-}
+
+@dataclass(frozen=True)
+class TargetOption:
+    """An option of `neuroblimp compile` that only some targets take: the flag, the keyword of
+    the target's `write_target` (what its registry entry lists in `accepts`), argparse's
+    keywords and the group it is listed under in --help."""
+
+    flag: str
+    keyword: str
+    group: str
+    argparse: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def dest(self) -> str:
+        return self.flag.lstrip("-").replace("-", "_")
+
+
+_NIR = "target nir (snnir/SPEC.md section 11; docs/NIR_PEERS.md)"
+_LAVA = "target lava"
+
+#: Every target option; a target lists the keywords it accepts in its registry entry, and an
+#: option given for a target that does not accept it is refused in one line.
+TARGET_OPTIONS: tuple[TargetOption, ...] = (
+    TargetOption("--plant", "plant", _LAVA, {
+        "metavar": "PLANT.json", "help": "the plant whose closed loop the resource report "
+        "measures spikes per step on (default: the built-in model)"}),
+    TargetOption("--nir-dt", "nir_dt", _NIR, {
+        "type": float, "metavar": "DT", "help": "graph step [s] the time constants are written "
+        "for, recorded as metadata dt (default: the network's dt; snnTorch 1.0 needs 1e-4)"}),
+    TargetOption("--nir-r", "nir_r", _NIR, {
+        "choices": ("1", "tau/dt"), "help": "1 (default): the Euler input gain in the weights "
+        "(Norse ignores r); tau/dt: gain 1 (snnTorch needs r dt/tau equal across a layer)"}),
+    TargetOption("--nir-decay-one", "decay_one", _NIR, {
+        "choices": ("finite", "split"), "help": "a decay of exactly 1: finite (default; tau = "
+        "dt * 2^60 in one LIF/LI) or split (IF/I nodes, one branch per decay class)"}),
+    TargetOption("--normalize-thresholds", "normalize_thresholds", _NIR, {
+        "action": "store_true", "help": "weights W_i / theta_i and threshold 1 (for one "
+        "threshold per layer)"}),
+    TargetOption("--nir-core", "core", _NIR, {
+        "action": "store_true", "help": "write the spiking core only: Input(N) -> Linear -> "
+        "LIF -> Output(H), the hidden spikes (for peers without LI)"}),
+    TargetOption("--with-encoder", "with_encoder", _NIR, {
+        "action": "store_true", "help": "the full version-1 graph from the error e (Threshold "
+        "encoder, Scale)"}),
+    TargetOption("--ann-affine-metadata", "ann_affine_metadata", _NIR, {
+        "action": "store_true", "help": "write an ANN anyway: Affine layers with the tanh in "
+        "node metadata (NIR has no tanh node)"}),
+)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -42,9 +85,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("network", help="network file (snnir JSON)")
     p.add_argument("--target", required=True, choices=registry.names(registry.TARGET))
     p.add_argument("-o", "--output", required=True, help="file or folder to write")
-    for dest, (flag, text) in TARGET_OPTIONS.items():
-        p.add_argument(flag, dest=dest, help=text)
     p.add_argument("--json", action="store_true", help="print a summary as JSON")
+    groups: dict[str, Any] = {}
+    for opt in TARGET_OPTIONS:
+        group = groups.get(opt.group) or groups.setdefault(opt.group,
+                                                           p.add_argument_group(opt.group))
+        group.add_argument(opt.flag, dest=opt.dest, **opt.argparse)
     p.set_defaults(func=cmd_compile)
 
     p = sub.add_parser(
@@ -130,12 +176,21 @@ def cmd_compile(args: argparse.Namespace) -> int:
     from backends import registry
     from nbcore.console import print_json
 
-    net = snnir.load(args.network, fixed=True)
-    options = {dest: getattr(args, dest) for dest in TARGET_OPTIONS}
-    if "plant" in registry.get(registry.TARGET, args.target).accepts:
+    accepts = registry.get(registry.TARGET, args.target).accepts
+    options = {}
+    for opt in TARGET_OPTIONS:
+        value = getattr(args, opt.dest)
+        if value in (None, False):
+            continue
+        if opt.keyword not in accepts:
+            raise UserError(f"{opt.flag} is not an option of --target {args.target} "
+                            f"(it belongs to {opt.group})")
+        options[opt.keyword] = value
+    if "plant" in accepts:
         from blimp.model import load_plant
 
-        options["plant"] = load_plant(options["plant"]).linear()
+        options["plant"] = load_plant(options.get("plant")).linear()
+    net = snnir.load(args.network, fixed=True)
     info = registry.write(net, args.target, args.output, **options)
     if args.json:
         print_json({"target": args.target, "output": args.output, **info})

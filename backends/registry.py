@@ -100,7 +100,10 @@ _ENTRIES = (
     Entry("lava", TARGET, "backends.loihi_stub.export:write_target",
           formats=frozenset({FLOAT, FIXED}), accepts=frozenset({"plant"}),
           summary="a lava-nc 0.10 process graph description and its resource report"),
-    Entry("nir", TARGET, "backends.nir:write_target", summary="a NIR graph (HDF5)"),
+    Entry("nir", TARGET, "backends.nir:write_target",
+          accepts=frozenset({"nir_dt", "nir_r", "decay_one", "normalize_thresholds", "core",
+                             "with_encoder", "ann_affine_metadata"}),
+          summary="a NIR graph (HDF5) that snnTorch, Norse and nirtorch run"),
     Entry("c", TARGET, "backends.c:write_target", formats=frozenset({FLOAT, FIXED}),
           summary="a freestanding C99 kernel with a driver"),
 )
