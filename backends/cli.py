@@ -183,8 +183,7 @@ def cmd_compile(args: argparse.Namespace) -> int:
         if value in (None, False):
             continue
         if opt.keyword not in accepts:
-            raise UserError(f"{opt.flag} is not an option of --target {args.target} "
-                            f"(it belongs to {opt.group})")
+            raise UserError(f"{opt.flag} is not an option of --target {args.target}")
         options[opt.keyword] = value
     if "plant" in accepts:
         from blimp.model import load_plant

@@ -104,7 +104,15 @@ def test_snn_f32_within_bound(g: np.ndarray, seed: int) -> None:
     b = cpu.compile(net, "f32").run_record(e)
     differ = np.flatnonzero(np.any(a["spikes"] != b["spikes"], axis=1))
     same = differ[0] if differ.size else len(e)   # a near-threshold v may flip a spike
-    assert np.max(np.abs(a["u"][:same] - b["u"][:same]), initial=0) <= F32_BOUND
+    # float32 rounds each trace update and the readout sum: relative 2^-24 per operation, so
+    # an accumulating trace (tau_t = 1) of step k carries up to k roundings of its size.
+    _, _, tr, out = net.nodes
+    x = np.zeros(tr.tau_t.shape[0])
+    bound = np.empty(same)
+    for k in range(same):
+        x = tr.tau_t * x + tr.alpha_t * a["spikes"][k]
+        bound[k] = F32_BOUND + out.u_max * 2.0**-23 * (k + 2) * np.sum(np.abs(out.weights * x))
+    assert np.all(np.abs(a["u"][:same] - b["u"][:same]) <= bound)
 
 
 @pytest.mark.parametrize("kind", ["ann", "pid"])
