@@ -60,3 +60,26 @@ def episode_noise(seed: int, n_episodes: int, n_steps: int, std: float) -> np.nd
     if std == 0:
         return np.zeros((n_episodes, n_steps))
     return std * gaussian(seed, np.arange(n_episodes), np.arange(n_steps))
+
+
+def stream_seed(seed: int, stream: int) -> int:
+    """The seed of an independent stream of a run: mix(mix(seed) ^ stream) (integers mod 2**64).
+
+    Other draws of an episode than the measurement noise (radar errors, dropouts, plant
+    parameters: `snnir.flight`) each use their own stream number, so turning one on never moves
+    another's values; stream 0 is not used (the measurement noise keys on `seed` itself)."""
+    return mix64(mix64(seed) ^ (int(stream) % 2**64))
+
+
+def uniform(seed: int, episode: int | np.ndarray, steps: int | np.ndarray) -> np.ndarray:
+    """Uniform values in [0, 1) for (seed, episode, k): (mix(base + k) >> 11) * 2**-53, with
+    `base = mix(mix(seed) + episode)` as for `gaussian`; broadcasts episode against steps."""
+    s = np.asarray(seed % 2**64, dtype=np.uint64)
+    ep = np.asarray(episode, dtype=np.int64).astype(np.uint64)
+    k = np.asarray(steps, dtype=np.int64).astype(np.uint64)
+    with np.errstate(over="ignore"):
+        base = _mix(_mix(s) + ep)
+        if base.ndim:
+            base = base[..., None]
+        b = _mix(base + k)
+    return (b >> np.uint64(11)).astype(np.float64) * _TWO53
