@@ -422,7 +422,6 @@ class _World:
         self.x = np.zeros(lanes)
         self.x_prev = np.zeros(lanes)
         self.v_prev = np.zeros(lanes)
-        self.u = np.zeros(lanes)
         self.act = _Actuator(model.actuator, lanes, model.dt / model.fine_steps)
         self.j = 0                                   # fine steps done in this tick
 
@@ -432,7 +431,7 @@ class _World:
 
     def advance_to(self, j: int) -> None:
         for _ in range(self.j, j):
-            v = self.act.step(self.u)
+            v = self.act.step()
             x_new = -self.d1 * self.x - self.d2 * self.x_prev + self.n1 * v + self.n2 * self.v_prev
             self.x_prev = self.x
             self.x = x_new
@@ -451,7 +450,7 @@ class _World:
         self.j = 0
 
     def set_u(self, u: np.ndarray) -> None:
-        self.u = u
+        self.act.set_u(u)
 
 
 class _Mapping:
@@ -486,7 +485,11 @@ class _Mapping:
 
 
 class _Actuator:
-    """`blimp.actuator.ActuatorModel` per lane: the mapping, the thrust, the servo's travel."""
+    """`blimp.actuator.ActuatorModel` per lane: the mapping, the thrust, the servo's travel.
+
+    The simulator calls its mapping at every fine step; for a held u the result changes only
+    after a reset (a floor contact), so it is recomputed at the first fine step after `set_u`
+    or a reset (the same values, fewer operations)."""
 
     def __init__(self, spec: ActuatorSpec, lanes: int, dt: float) -> None:
         self.s = spec
@@ -494,28 +497,45 @@ class _Actuator:
         self.angle = np.full(lanes, spec.up_deg)
         self.dt = dt
         self.n_sub = max(1, math.ceil(dt / spec.substep - 1e-9))
+        self.u = np.zeros(lanes)
+        self.dirty = True
+        self.volts = np.zeros(lanes)
+        self.target = self.angle.copy()
+
+    def set_u(self, u: np.ndarray) -> None:
+        self.u = u
+        self.dirty = True
 
     def reset(self, mask: np.ndarray) -> None:
         self.map.reset(mask)
         self.angle = np.where(mask, self.s.up_deg, self.angle)
+        self.dirty = True
 
-    def step(self, u: np.ndarray) -> np.ndarray:
+    def _command(self) -> None:
         s = self.s
-        _, duty = self.map.command(u)
-        speed = self.map.speed
+        self.map.command(self.u)
+        duty, speed = self.map.duty, self.map.speed
         if s.duty_levels:
             sp = (45.0 * duty - 6.375) / 3.625
             speed = np.where((duty <= 0.0) | (sp < s.dead_zone) | (sp <= 0), 0.0,
                              np.minimum(sp, s.speed_max))
-        volts = np.where(duty == 0.0, 0.0, speed) * s.u_max / s.speed_max
-        target = np.where(self.map.direction > 0, s.up_deg, s.down_deg)
+        self.volts = np.where(duty == 0.0, 0.0, speed) * s.u_max / s.speed_max
+        up = self.map.direction > 0
+        self.target = np.where(up, s.up_deg, s.down_deg)
+        self.sign = np.where(up, 1.0, -1.0) if s.down_deg != s.up_deg else np.ones_like(up)
+        self.dirty = False
+
+    def step(self) -> np.ndarray:
+        if self.dirty:
+            self._command()
+        s, target = self.s, self.target
         moving = self.angle != target
         if s.servo_flip_s == 0.0 or not moving.any():
             self.angle = target
-            return volts * self._vertical(target)
+            return self.volts * self.sign
         rate = abs(s.down_deg - s.up_deg) / s.servo_flip_s
         h = self.dt / self.n_sub
-        acc = np.zeros_like(volts)
+        acc = np.zeros_like(self.volts)
         a = self.angle
         for _ in range(self.n_sub):
             a0 = a
@@ -523,7 +543,7 @@ class _Actuator:
             a = np.where(np.abs(d) <= rate * h, target, a0 + np.copysign(rate * h, d))
             acc = acc + self._vertical(0.5 * (a0 + a))
         self.angle = np.where(moving, a, target)
-        return volts * np.where(moving, acc / self.n_sub, self._vertical(target))
+        return self.volts * np.where(moving, acc / self.n_sub, self.sign)
 
     def _vertical(self, angle: np.ndarray) -> np.ndarray:
         span = self.s.down_deg - self.s.up_deg

@@ -77,7 +77,7 @@ class _Log:
 
 
 def loop_flight(net: Any, waypoints: tuple[float, ...], hold: float, seed: int,
-                model: FlightModel) -> dict[str, np.ndarray]:
+                model: FlightModel, duty_levels: int | None = None) -> dict[str, np.ndarray]:
     from hardware.clock import VirtualClock
     from hardware.config import BlimpConfig
     from hardware.loop import FlightLoop, Schedule
@@ -87,7 +87,7 @@ def loop_flight(net: Any, waypoints: tuple[float, ...], hold: float, seed: int,
     from radar.filters import AltitudeFilter
     from snnir.reference import compile as ref_compile
 
-    cfg = BlimpConfig().with_("pins", factory="mock")
+    cfg = BlimpConfig().with_("pins", factory="mock").with_("motors", duty_levels=duty_levels)
     clock = VirtualClock()
     world = SimWorld(clock, h0=model.h0, actuator=cfg.actuator_config(), floor=model.floor)
     src = SimRadar(world, clock)
@@ -136,4 +136,15 @@ def test_loop_equals_flight_model_through_faults():
     out = run_flight(Batch([net]), model, flight_references(wp, hold), 1, record=True)
     modes = set(out["mode"][0, 0].astype(int).tolist())
     assert len(modes) >= 3
+    assert np.allclose(out["h"][0, 0], ref["h"], atol=1e-9, rtol=0)
+
+
+def test_loop_equals_flight_model_with_quantized_pwm():
+    from snnir.flight import ActuatorSpec
+
+    net = snnir.load(ROOT / "examples" / "snn.json")
+    model = FlightModel(actuator=ActuatorSpec(duty_levels=40))
+    wp, hold = (2.2, 0.9), 10.0
+    ref = loop_flight(net, wp, hold, 2, model, duty_levels=40)
+    out = run_flight(Batch([net]), model, flight_references(wp, hold), 2, record=True)
     assert np.allclose(out["h"][0, 0], ref["h"], atol=1e-9, rtol=0)

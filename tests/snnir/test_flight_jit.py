@@ -1,0 +1,49 @@
+"""bench/flight_jit.py (the compiled research twin of snnir.flight) equals the numpy model."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from snnir.flight import FlightModel, evaluate_population, flight_references
+from snnir.genome import random_genomes, snn_layout
+
+pytest.importorskip("numba")
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _jit():
+    sys.path.insert(0, str(ROOT / "bench"))
+    try:
+        spec = importlib.util.spec_from_file_location("flight_jit", ROOT / "bench" /
+                                                      "flight_jit.py")
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        return mod
+    finally:
+        sys.path.pop(0)
+
+
+@pytest.mark.parametrize("model", [
+    FlightModel(),
+    FlightModel(h0=0.3, dropout=0.2, noise_std=0.05, randomize_pct=20),
+    FlightModel(actuator=FlightModel().actuator.__class__(duty_levels=50, servo_flip_s=0.5)),
+])
+def test_jit_equals_numpy(model):
+    jit = _jit()
+    rng = np.random.default_rng(3)
+    wide = (-1.6, -0.8, -0.4, -0.2, 0.0, 0.2, 0.4, 0.8, 1.6)
+    g = random_genomes(snn_layout(10, 7), 6, rng)
+    refs = np.vstack([flight_references((2.5, 0.6, 3.2), 10.0), flight_references((1.0, 3.8,
+                                                                                    0.3), 10.0)])
+    a = evaluate_population("snn", g, model, refs, 5, per_episode=True, hidden=7, edges=wide)
+    b = jit.evaluate("snn", g, model, refs, 5, per_episode=True, hidden=7, edges=wide)
+    assert np.allclose(a, b, rtol=0, atol=1e-9)
+    pid = np.column_stack([rng.uniform(0, 10, 5), rng.uniform(0, 2, 5), rng.uniform(0, 20, 5)])
+    a = evaluate_population("pid", pid, model, refs, 5, per_episode=True)
+    b = jit.evaluate("pid", pid, model, refs, 5, per_episode=True)
+    assert np.allclose(a, b, rtol=0, atol=1e-9)
