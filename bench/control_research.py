@@ -43,6 +43,7 @@ import numpy as np  # noqa: E402
 
 PAPER_EDGES = (-0.4, -0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3, 0.4)
 WIDE_EDGES = (-1.6, -0.8, -0.4, -0.2, 0.0, 0.2, 0.4, 0.8, 1.6)
+FINE_EDGES = (-1.6, -0.8, -0.4, -0.2, -0.1, -0.05, 0.0, 0.05, 0.1, 0.2, 0.4, 0.8, 1.6)
 WAYPOINTS = (3.0, 2.0, 1.0, 2.5, 1.5)
 UNSEEN_SEED = 14
 
@@ -67,6 +68,7 @@ class Recipe:
     flight_noise: float = 0.0         # flight world: extra Gaussian per reading [m]
     randomize: float = 0.0            # flight world: +-% plant randomization while training
     stagnation: int = 40
+    pre: str | None = None            # a recipe trained first; its result is this one's mean
     kp: float = 4.0                   # template gains
     kd_gain: float = 1.0
     slow: float = 0.8
@@ -80,11 +82,20 @@ RECIPES: dict[str, Recipe] = {
     "cma-pd-60": Recipe(init="pd", hold=60.0, setpoints=5),
     "cma-pd-60-wide": Recipe(init="pd", hold=60.0, setpoints=5, edges=WIDE_EDGES),
     "cma-pd-60-wide-h10": Recipe(init="pd", hold=60.0, setpoints=5, edges=WIDE_EDGES, hidden=10),
-    "flight": Recipe(init="pd", world="flight", hold=30.0, setpoints=5, low=0.5, high=3.0,
-                     episodes=2, edges=WIDE_EDGES, hidden=10, budget_steps=60e6, sigma0=0.1),
-    "flight-effort": Recipe(init="pd", world="flight", hold=30.0, setpoints=5, low=0.5,
-                            high=3.0, episodes=2, edges=WIDE_EDGES, hidden=10,
-                            budget_steps=60e6, sigma0=0.1, effort=0.05),
+    "cma-pd-60-fine-h10": Recipe(init="pd", hold=60.0, setpoints=5, edges=FINE_EDGES,
+                                 hidden=10),
+    "flight-ft-fine": Recipe(pre="cma-pd-60-fine-h10", world="flight", hold=30.0, setpoints=5,
+                             low=0.5, high=3.0, episodes=2, edges=FINE_EDGES, hidden=10,
+                             budget_steps=20e6, sigma0=0.05),
+    "flight-pd-fine": Recipe(init="pd", world="flight", hold=30.0, setpoints=5, low=0.5,
+                             high=3.0, episodes=2, edges=FINE_EDGES, hidden=10,
+                             budget_steps=25e6, sigma0=0.1, lam=24),
+    "flight-ft": Recipe(pre="cma-pd-60-wide-h10", world="flight", hold=30.0, setpoints=5,
+                        low=0.5, high=3.0, episodes=2, edges=WIDE_EDGES, hidden=10,
+                        budget_steps=20e6, sigma0=0.05),
+    "flight-ft-effort": Recipe(pre="cma-pd-60-wide-h10", world="flight", hold=30.0,
+                               setpoints=5, low=0.5, high=3.0, episodes=2, edges=WIDE_EDGES,
+                               hidden=10, budget_steps=20e6, sigma0=0.05, effort=0.05),
 }
 
 
@@ -132,13 +143,13 @@ def score(kind: str, genome: np.ndarray, recipe: Recipe, *, fly: bool = False,
 
 
 def sd_last30(kind: str, genome: np.ndarray, recipe: Recipe) -> float:
-    from snnir.flight import FlightModel, flight_references, run_flight
-    from snnir.genome import from_genome
-    from snnir.reference import Batch
+    import flight_jit
 
-    net = from_genome(kind, genome, **_net_opts(kind, recipe))
-    out = run_flight(Batch([net]), FlightModel(), flight_references(WAYPOINTS, 60.0), 0,
-                     record=True)
+    from snnir.flight import FlightModel, flight_references
+
+    out = flight_jit.run(kind, np.atleast_2d(genome), FlightModel(),
+                         flight_references(WAYPOINTS, 60.0), 0, record=True,
+                         **_net_opts(kind, recipe))
     h = out["h"][0, 0]
     # ticks k = 1..1500; hold i covers ticks 300 i .. 300 i + 299 (t = k dt); last 30 s
     return float(np.mean([np.std(h[300 * i + 149: 300 * i + 299]) for i in range(5)]))
@@ -231,6 +242,14 @@ def train(kind: str, r: Recipe, seed: int) -> dict[str, Any]:
     cfg = CMAConfig(sigma0=sigma0, lam=r.lam, budget=budget, restarts="ipop",
                     stagnation=r.stagnation, tolx=1e-4, tolfun=1e-5, seed=seed)
     x0 = _x0(kind, r, lay)
+    pre_steps = 0
+    if r.pre is not None:
+        from evolve.cmaes import from_domain
+
+        base = replace(RECIPES[r.pre], edges=r.edges, hidden=r.hidden)
+        tr0 = train(kind, base, seed)
+        x0, pre_steps = from_domain(tr0["genome"], low, high), tr0["steps"]
+        sigma0 = r.sigma0
     model = FlightModel(noise_std=r.flight_noise, randomize_pct=r.randomize)
 
     def evaluate(x: np.ndarray, evals: int) -> np.ndarray:
@@ -261,7 +280,7 @@ def train(kind: str, r: Recipe, seed: int) -> dict[str, Any]:
         fin = (res["rmsae"] + r.effort * res["tv"] / refs.shape[1]).mean(axis=1)
     best = int(np.argmin(fin))
     return {"genome": cands[best], "wall_s": time.perf_counter() - t0,
-            "steps": opt.evals * ep_steps + 2 * 5 * refs.shape[1], "log": opt.log,
+            "steps": pre_steps + opt.evals * ep_steps + 2 * 5 * refs.shape[1], "log": opt.log,
             "evals": opt.evals, "restarts": opt.restart, "final_fitness": float(fin[best])}
 
 
@@ -289,7 +308,16 @@ def cmd_recipe(args: argparse.Namespace) -> dict[str, Any]:
                    "restarts": tr.get("restarts"), "genome": tr["genome"].tolist()}
             print(json.dumps({k: v for k, v in row.items() if k != "genome"}), flush=True)
             rows.append(row)
+            if args.out:                       # after every row: a crash loses nothing
+                _write(args.out, {"recipe": args.name, "settings": asdict(r), "rows": rows})
     return {"recipe": args.name, "settings": asdict(r), "rows": rows}
+
+
+def _write(path: Path, res: dict[str, Any]) -> None:
+    from nbcore.fileio import write_json
+    from nbcore.provenance import provenance
+
+    write_json(path, {"provenance": provenance(), **res})
 
 
 def _parse(v: str) -> Any:
@@ -325,6 +353,38 @@ def cmd_gap(args: argparse.Namespace) -> dict[str, Any]:
     return {"rows": rows}
 
 
+METRICS = ("spec_wp", "flight_wp", "flight_unseen", "flight_rand20", "sd_last30", "fly_wp",
+           "wall_s", "steps")
+
+
+def cmd_table(args: argparse.Namespace) -> dict[str, Any]:
+    """Mean +- sd (sample) per recipe and kind of result files, as a markdown table."""
+    rows: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for path in args.files:
+        for row in json.loads(Path(path).read_text())["rows"]:
+            rows.setdefault((row["recipe"], row["kind"]), []).append(row)
+    cols = [m for m in METRICS if any(m in r for v in rows.values() for r in v)]
+    print("| recipe | kind | seeds | " + " | ".join(cols) + " |")
+    print("|---" * (len(cols) + 3) + "|")
+    out = {}
+    for (name, kind), rs in rows.items():
+        cells = []
+        for m in cols:
+            v = np.array([r[m] for r in rs if m in r and r[m] is not None], dtype=float)
+            if not v.size:
+                cells.append("")
+            elif m == "steps":
+                cells.append(f"{v.mean() / 1e6:.0f} M")
+            elif m == "wall_s":
+                cells.append(f"{v.mean():.0f}")
+            else:
+                sd = v.std(ddof=1) if v.size > 1 else 0.0
+                cells.append(f"{v.mean():.3f} +- {sd:.3f}")
+            out[f"{name}/{kind}/{m}"] = v.tolist()
+        print(f"| {name} | {kind} | {len(rs)} | " + " | ".join(cells) + " |")
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -341,17 +401,19 @@ def main(argv: list[str] | None = None) -> int:
     g.add_argument("--unseen", type=int, default=0, help="also N unseen schedules")
     g.add_argument("--out", type=Path)
     sub.add_parser("list", help="the recipes")
+    t = sub.add_parser("table", help="mean +- sd of result files (markdown)")
+    t.add_argument("files", nargs="+")
     args = ap.parse_args(argv)
     if args.cmd == "list":
         for k, v in RECIPES.items():
             print(k, json.dumps(asdict(v)))
         return 0
+    if args.cmd == "table":
+        cmd_table(args)
+        return 0
     res = cmd_recipe(args) if args.cmd == "recipe" else cmd_gap(args)
     if args.out:
-        from nbcore.fileio import write_json
-        from nbcore.provenance import provenance
-
-        write_json(args.out, {"provenance": provenance(), **res})
+        _write(args.out, res)
     return 0
 
 

@@ -57,7 +57,8 @@ def evaluate(kind: str, genomes: Any, model: fl.FlightModel, references: Any, se
 
 
 def run(kind: str, genomes: Any, model: fl.FlightModel, references: Any, seed: int, *,
-        h0: Any = None, **net_opts: Any) -> dict[str, np.ndarray]:
+        h0: Any = None, record: bool = False, **net_opts: Any) -> dict[str, np.ndarray]:
+    """`rmsae` and `tv` (B, R); with `record`, `h` (B, R, K): the true altitude at the ticks."""
     g = np.atleast_2d(np.asarray(genomes, dtype=np.float64))
     refs = np.ascontiguousarray(np.atleast_2d(np.asarray(references, dtype=np.float64)))
     if numba is None:
@@ -65,7 +66,7 @@ def run(kind: str, genomes: Any, model: fl.FlightModel, references: Any, seed: i
         from snnir.reference import Batch
 
         nets = [from_genome(kind, row, dt=model.dt, **net_opts) for row in g]
-        return fl.run_flight(Batch(nets), model, refs, seed, h0=h0)
+        return fl.run_flight(Batch(nets), model, refs, seed, h0=h0, record=record)
     n_ep, n_ticks = refs.shape
     tl = fl._timeline(model, n_ticks)
     f_n = max(tl.n_frames, 1)
@@ -104,6 +105,7 @@ def run(kind: str, genomes: Any, model: fl.FlightModel, references: Any, seed: i
     b = g.shape[0]
     rms = np.zeros((b, n_ep))
     tv = np.zeros((b, n_ep))
+    hrec = np.zeros((b, n_ep, n_ticks) if record else (1, 1, 1))
     if p["code"] == SNN:
         ctrl = (p["edges"], p["w"], p["theta"], p["tau_v"], p["alpha_v"], p["tau_t"],
                 p["alpha_t"], p["w_out"])
@@ -111,16 +113,25 @@ def run(kind: str, genomes: Any, model: fl.FlightModel, references: Any, seed: i
         e0 = np.zeros(1)
         ctrl = (e0, np.stack([p["kp"], p["ki"], p["kd"]], axis=1)[:, :, None], e0[None, :],
                 e0[None, :], e0[None, :], e0[None, :], e0[None, :], e0[None, :])
-    else:
-        raise NotImplementedError("the compiled twin flies SNNs and PIDs")
+    else:       # a 1-n1-n2-1 ANN in the slots: w = W2, theta = W1, tau_v = b1, alpha_v = b2,
+        #         tau_t = W3, alpha_t = b3
+        if len(net_opts.get("hidden") or (3, 2)) != 2:
+            raise NotImplementedError("the compiled twin flies ANNs of two hidden layers")
+        ctrl = (np.zeros(1), np.ascontiguousarray(p["w2"]), np.ascontiguousarray(p["w1"][:, :, 0]),
+                np.ascontiguousarray(p["b1"]), np.ascontiguousarray(p["b2"]),
+                np.ascontiguousarray(p["w3"][:, 0, :]), np.ascontiguousarray(p["b3"]),
+                np.zeros((b, 1)))
     _kernel(p["code"], p["u_max"], model.dt, *ctrl, refs, h0s, plants, err, val, drop, noise,
-            start, ft, fj, *rt, fpar, apar, spar, mpar, rms, tv)
-    return {"rmsae": rms, "tv": tv}
+            start, ft, fj, *rt, fpar, apar, spar, mpar, rms, tv, hrec, record)
+    out = {"rmsae": rms, "tv": tv}
+    if record:
+        out["h"] = hrec
+    return out
 
 
 if numba is not None:  # pragma: no branch
 
-    @njit
+    @njit(cache=True)
     def _interp(x: float, xs: np.ndarray, ys: np.ndarray) -> float:
         n = xs.shape[0]
         if x <= xs[0]:
@@ -138,7 +149,7 @@ if numba is not None:  # pragma: no branch
         slope = (ys[hi] - ys[lo]) / (xs[hi] - xs[lo])
         return slope * (x - xs[lo]) + ys[lo]
 
-    @njit
+    @njit(cache=True)
     def _vertical(angle: float, up: float, down: float) -> float:
         span = down - up
         if span == 0:
@@ -150,7 +161,7 @@ if numba is not None:  # pragma: no branch
             return -1.0
         return math.cos(math.pi * x)
 
-    @njit
+    @njit(cache=True)
     def _duty(u: float, direction: float, apar: np.ndarray) -> tuple[float, float]:
         """(speed, duty) of the mapping for a saturated u and the servo side."""
         u_max, speed_max, dz, levels = apar[0], apar[1], apar[2], apar[4]
@@ -165,7 +176,7 @@ if numba is not None:  # pragma: no branch
             speed = 0.0
         return speed, duty
 
-    @njit
+    @njit(cache=True)
     def _side(u: float, direction: float, hyst: float) -> float:
         if u > hyst:
             return 1.0
@@ -173,10 +184,10 @@ if numba is not None:  # pragma: no branch
             return -1.0
         return direction
 
-    @njit(parallel=True)
+    @njit(cache=True, parallel=True)
     def _kernel(code, u_max, dt, edges, w, theta, tau_v, alpha_v, tau_t, alpha_t, w_out,
                 refs, h0s, plants, err, val, drop, noise, start, ft, fj, r_alt, r_pv, r_bias,
-                r_sd, fpar, apar, spar, mpar, rms, tv):
+                r_sd, fpar, apar, spar, mpar, rms, tv, hrec, record):
         b, n_ep = rms.shape
         n_ticks = refs.shape[1]
         m = int(mpar[1])
@@ -192,6 +203,7 @@ if numba is not None:  # pragma: no branch
         s_stale, zero_s, descent_u, descent_s = spar[0], spar[1], spar[2], spar[3]
         resume_valid, env_lo, env_hi, env_u = int(spar[4]), spar[5], spar[6], spar[7]
         hn = theta.shape[1] if code == 0 else 1
+        _ = hn
         for lane in prange(b * n_ep):
             net, r = lane // n_ep, lane % n_ep
             d1, d2, n1, n2 = plants[r, 0], plants[r, 1], plants[r, 2], plants[r, 3]
@@ -289,7 +301,8 @@ if numba is not None:  # pragma: no branch
                     h = h0 + x
                     hr = max(h, 0.05)
                     pv = _interp(hr, r_alt, r_pv)
-                    reading = hr + _interp(hr, r_alt, r_bias) + _interp(hr, r_alt, r_sd) * err[r, n]
+                    reading = hr + _interp(hr, r_alt, r_bias) + _interp(hr, r_alt, r_sd) * \
+                        err[r, n]
                     if noise_std != 0.0:
                         reading = reading + noise_std * noise[r, n]
                     ok = (val[r, n] < pv) and reading >= g0 and reading <= g1
@@ -346,12 +359,16 @@ if numba is not None:  # pragma: no branch
                     elif cnt < minr:
                         alt = np.nan
                     else:
-                        srt = np.sort(buf[:cnt])
                         if fmeth == 2:
                             val_est = buf[cnt - 1]
+                        elif fmeth == 0 and cnt == 3:      # median of 3 without a sort
+                            b0, b1, b2 = buf[0], buf[1], buf[2]
+                            val_est = max(min(b0, b1), min(max(b0, b1), b2))
                         elif fmeth == 0:
+                            srt = np.sort(buf[:cnt])
                             val_est = 0.5 * (srt[(cnt - 1) // 2] + srt[cnt // 2])
                         else:
+                            srt = np.sort(buf[:cnt])
                             kk = max(1, int(np.round(cnt * keep / win)))
                             lo = (cnt - kk) // 2
                             val_est = srt[lo:lo + kk].sum() / kk
@@ -417,6 +434,22 @@ if numba is not None:  # pragma: no branch
                             else:
                                 acc = acc + w_out[net, i] * xs[i]
                         u = u_max * math.tanh(acc)
+                    elif code == 2:
+                        n1h, n2h = theta.shape[1], alpha_v.shape[1]
+                        h1 = np.empty(n1h)
+                        for i in range(n1h):
+                            h1[i] = math.tanh(theta[net, i] * e + tau_v[net, i])
+                        acc3 = 0.0
+                        for i in range(n2h):
+                            acc2 = w[net, i, 0] * h1[0]
+                            for jj in range(1, n1h):
+                                acc2 = acc2 + w[net, i, jj] * h1[jj]
+                            h2 = math.tanh(acc2 + alpha_v[net, i])
+                            if i == 0:
+                                acc3 = tau_t[net, 0] * h2
+                            else:
+                                acc3 = acc3 + tau_t[net, i] * h2
+                        u = min(max(acc3 + alpha_t[net, 0], -u_max), u_max)
                     else:
                         kp, ki, kd = w[net, 0, 0], w[net, 1, 0], w[net, 2, 0]
                         if resumed:
@@ -440,6 +473,8 @@ if numba is not None:  # pragma: no branch
                 uw = us if du1 > 0.0 else 0.0
                 dirty = True
                 dd = href - (h0 + x)
+                if record:
+                    hrec[net, r, k - 1] = h0 + x
                 sq += dd * dd
                 tvs += abs(us - u_prev)
                 u_prev = us

@@ -21,7 +21,8 @@ with CMA_active=False), with C = B D^2 B^T:
     sigma = sigma exp(min(1, (c_s / d_s) (|p_s| / E|N(0, I)| - 1)))
 
 with lambda = 4 + floor(3 ln n), mu = lambda // 2, w_i ~ ln((lambda + 1) / 2) - ln i,
-c_s = min(1/2, (mu_eff + 2) / (n + mu_eff + 3)), d_s = 1 + c_s + 2 max(0, sqrt((mu_eff - 1) / (n + 1)) - 1),
+c_s = min(1/2, (mu_eff + 2) / (n + mu_eff + 3)),
+d_s = 1 + c_s + 2 max(0, sqrt((mu_eff - 1) / (n + 1)) - 1),
 c_c = (4 + mu_eff / n) / (n + 4 + 2 mu_eff / n), c_1 = 2 / ((n + 1.3)^2 + mu_eff),
 c_mu = min(1 - c_1, 2 (mu_eff - 1.75 + 1 / mu_eff) / ((n + 2)^2 + mu_eff)).
 

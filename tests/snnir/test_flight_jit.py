@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import importlib.util
+import importlib
 import sys
 from pathlib import Path
 
@@ -19,11 +19,7 @@ ROOT = Path(__file__).resolve().parents[2]
 def _jit():
     sys.path.insert(0, str(ROOT / "bench"))
     try:
-        spec = importlib.util.spec_from_file_location("flight_jit", ROOT / "bench" /
-                                                      "flight_jit.py")
-        mod = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(mod)
-        return mod
+        return importlib.import_module("flight_jit")
     finally:
         sys.path.pop(0)
 
@@ -46,4 +42,22 @@ def test_jit_equals_numpy(model):
     pid = np.column_stack([rng.uniform(0, 10, 5), rng.uniform(0, 2, 5), rng.uniform(0, 20, 5)])
     a = evaluate_population("pid", pid, model, refs, 5, per_episode=True)
     b = jit.evaluate("pid", pid, model, refs, 5, per_episode=True)
+    assert np.allclose(a, b, rtol=0, atol=1e-9)
+    ann = rng.uniform(-5, 5, (4, 17))
+    a = evaluate_population("ann", ann, model, refs, 5, per_episode=True)
+    b = jit.evaluate("ann", ann, model, refs, 5, per_episode=True)
+    assert np.allclose(a, b, rtol=0, atol=1e-9)
+
+
+def test_jit_records_the_trajectory():
+    from snnir.flight import run_flight
+    from snnir.genome import from_genome
+    from snnir.reference import Batch
+
+    jit = _jit()
+    g = random_genomes(snn_layout(10, 5), 2, np.random.default_rng(1))
+    refs = flight_references((2.0, 1.0), 8.0)
+    a = run_flight(Batch([from_genome("snn", x) for x in g]), FlightModel(), refs, 2,
+                   record=True)["h"]
+    b = jit.run("snn", g, FlightModel(), refs, 2, record=True)["h"]
     assert np.allclose(a, b, rtol=0, atol=1e-9)
