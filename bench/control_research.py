@@ -69,6 +69,7 @@ class Recipe:
     randomize: float = 0.0            # flight world: +-% plant randomization while training
     stagnation: int = 40
     pre: str | None = None            # a recipe trained first; its result is this one's mean
+    pre_budget_steps: float | None = None   # that recipe's budget (None: its own)
     kp: float = 4.0                   # template gains
     kd_gain: float = 1.0
     slow: float = 0.8
@@ -90,6 +91,17 @@ RECIPES: dict[str, Recipe] = {
     "flight-pd-fine": Recipe(init="pd", world="flight", hold=30.0, setpoints=5, low=0.5,
                              high=3.0, episodes=2, edges=FINE_EDGES, hidden=10,
                              budget_steps=25e6, sigma0=0.1, lam=24),
+    # the recommended recipe: a PD template (one fast/slow pair per edge) tuned in the flight
+    # world by CMA-ES from the template
+    "flight-tmpl": Recipe(init="pd", kp=2.0, kd_gain=3.0, slow=0.7, world="flight", hold=30.0,
+                          setpoints=5, low=0.5, high=3.0, episodes=2, edges=FINE_EDGES,
+                          hidden=24, budget_steps=20e6, sigma0=0.03, lam=24),
+    "flight-tmpl-effort": Recipe(init="pd", kp=2.0, kd_gain=3.0, slow=0.7, world="flight",
+                                 hold=30.0, setpoints=5, low=0.5, high=3.0, episodes=2,
+                                 edges=FINE_EDGES, hidden=24, budget_steps=20e6, sigma0=0.03,
+                                 lam=24, effort=0.02),
+    "tmpl-only": Recipe(init="pd", kp=2.0, kd_gain=3.0, slow=0.7, world="flight",
+                        edges=FINE_EDGES, hidden=24, budget_steps=0),
     "flight-ft": Recipe(pre="cma-pd-60-wide-h10", world="flight", hold=30.0, setpoints=5,
                         low=0.5, high=3.0, episodes=2, edges=WIDE_EDGES, hidden=10,
                         budget_steps=20e6, sigma0=0.05),
@@ -239,7 +251,7 @@ def train(kind: str, r: Recipe, seed: int) -> dict[str, Any]:
     ep_steps = int(round(r.hold / 0.2)) * r.setpoints * r.episodes
     budget = int(r.budget_steps // ep_steps)
     sigma0 = r.sigma0 if (kind == "snn" and r.init != "random") else 0.2
-    cfg = CMAConfig(sigma0=sigma0, lam=r.lam, budget=budget, restarts="ipop",
+    cfg = CMAConfig(sigma0=sigma0, lam=r.lam, budget=max(budget, 1), restarts="ipop",
                     stagnation=r.stagnation, tolx=1e-4, tolfun=1e-5, seed=seed)
     x0 = _x0(kind, r, lay)
     pre_steps = 0
@@ -247,6 +259,8 @@ def train(kind: str, r: Recipe, seed: int) -> dict[str, Any]:
         from evolve.cmaes import from_domain
 
         base = replace(RECIPES[r.pre], edges=r.edges, hidden=r.hidden)
+        if r.pre_budget_steps is not None:
+            base = replace(base, budget_steps=r.pre_budget_steps)
         tr0 = train(kind, base, seed)
         x0, pre_steps = from_domain(tr0["genome"], low, high), tr0["steps"]
         sigma0 = r.sigma0
@@ -264,6 +278,9 @@ def train(kind: str, r: Recipe, seed: int) -> dict[str, Any]:
         res = _flight_run(kind, g, model, refs, derived_seed(s, 0), r)
         return (res["rmsae"] + r.effort * res["tv"] / refs.shape[1]).mean(axis=1)
 
+    if r.budget_steps <= 0:                       # no search: the init itself
+        return {"genome": to_domain(x0, low, high), "wall_s": time.perf_counter() - t0,
+                "steps": 0, "log": [], "evals": 0, "restarts": 0}
     opt = Restarts.start(cfg, x0)
     while opt.step(evaluate):
         pass
@@ -353,6 +370,37 @@ def cmd_gap(args: argparse.Namespace) -> dict[str, Any]:
     return {"rows": rows}
 
 
+def cmd_templates(args: argparse.Namespace) -> dict[str, Any]:
+    """The PD template without any search, per encoder and H: the best of a gain grid on the
+    flight model's paper waypoints (seed 0), then scored like the recipes."""
+    import itertools
+
+    import flight_jit
+
+    from snnir.flight import FlightModel, flight_references
+    from snnir.genome import to_genome
+    from snnir.templates import template
+
+    wp = flight_references(WAYPOINTS, 60.0)
+    grid = list(itertools.product((0.8, 1.0, 1.5, 2.0, 3.0), (0.6, 0.7, 0.78, 0.85),
+                                  (1.0, 2.0, 3.0, 4.0)))
+    rows = []
+    for name, edges in (("paper", PAPER_EDGES), ("wide", WIDE_EDGES), ("fine", FINE_EDGES)):
+        for h in args.hidden:
+            gs = np.array([to_genome(template("pd", edges, h, kp=kp, kd_gain=g, slow=lam))
+                           for kp, lam, g in grid])
+            f = flight_jit.evaluate("snn", gs, FlightModel(), wp, 0, edges=edges, hidden=h)
+            i = int(np.argmin(f))
+            kp, lam, g = grid[i]
+            r = Recipe(edges=edges, hidden=h)
+            row = {"recipe": f"template-{name}-h{h}", "kind": "snn", "seed": 0, "kp": kp,
+                   "slow": lam, "kd_gain": g, **score("snn", gs[i], r, fly=args.fly),
+                   "genome": gs[i].tolist()}
+            print(json.dumps({k: v for k, v in row.items() if k != "genome"}), flush=True)
+            rows.append(row)
+    return {"recipe": "templates", "rows": rows}
+
+
 METRICS = ("spec_wp", "flight_wp", "flight_unseen", "flight_rand20", "sd_last30", "fly_wp",
            "wall_s", "steps")
 
@@ -401,6 +449,10 @@ def main(argv: list[str] | None = None) -> int:
     g.add_argument("--unseen", type=int, default=0, help="also N unseen schedules")
     g.add_argument("--out", type=Path)
     sub.add_parser("list", help="the recipes")
+    tp = sub.add_parser("templates", help="the PD template alone, per encoder and H")
+    tp.add_argument("--hidden", type=int, nargs="+", default=[5, 10, 24])
+    tp.add_argument("--fly", action="store_true")
+    tp.add_argument("--out", type=Path)
     t = sub.add_parser("table", help="mean +- sd of result files (markdown)")
     t.add_argument("files", nargs="+")
     args = ap.parse_args(argv)
@@ -411,7 +463,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd == "table":
         cmd_table(args)
         return 0
-    res = cmd_recipe(args) if args.cmd == "recipe" else cmd_gap(args)
+    res = (cmd_recipe(args) if args.cmd == "recipe" else cmd_templates(args)
+           if args.cmd == "templates" else cmd_gap(args))
     if args.out:
         _write(args.out, res)
     return 0

@@ -68,7 +68,7 @@ def run(kind: str, genomes: Any, model: fl.FlightModel, references: Any, seed: i
         nets = [from_genome(kind, row, dt=model.dt, **net_opts) for row in g]
         return fl.run_flight(Batch(nets), model, refs, seed, h0=h0, record=record)
     n_ep, n_ticks = refs.shape
-    tl = fl._timeline(model, n_ticks)
+    tl = fl.timeline(model, n_ticks)
     f_n = max(tl.n_frames, 1)
     start = np.zeros(n_ticks + 2, dtype=np.int64)
     ft = np.zeros(f_n)
@@ -76,7 +76,7 @@ def run(kind: str, genomes: Any, model: fl.FlightModel, references: Any, seed: i
     i = 0
     for k in range(1, n_ticks + 1):
         start[k] = i
-        for n, t, j in tl.ticks[k]:
+        for _n, t, j in tl.ticks[k]:
             ft[i], fj[i] = t, j
             i += 1
     start[n_ticks + 1] = i
@@ -203,7 +203,6 @@ if numba is not None:  # pragma: no branch
         s_stale, zero_s, descent_u, descent_s = spar[0], spar[1], spar[2], spar[3]
         resume_valid, env_lo, env_hi, env_u = int(spar[4]), spar[5], spar[6], spar[7]
         hn = theta.shape[1] if code == 0 else 1
-        _ = hn
         for lane in prange(b * n_ep):
             net, r = lane // n_ep, lane % n_ep
             d1, d2, n1, n2 = plants[r, 0], plants[r, 1], plants[r, 2], plants[r, 3]

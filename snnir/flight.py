@@ -267,14 +267,17 @@ def flight_references(waypoints: Any, hold: float, dt: float = 0.2,
 
 
 @dataclass(frozen=True)
-class _Timeline:
-    """Frames of each tick: (frame number n, time t_n, fine-step index within the tick)."""
+class Timeline:
+    """Frames of each tick: `ticks[k]` lists (frame number n, time t_n, fine steps of tick k
+    done when the frame is taken) for the frames with t_{k-1} < t_n <= t_k."""
 
     ticks: list[list[tuple[int, float, int]]]
     n_frames: int
 
 
-def _timeline(model: FlightModel, n_ticks: int) -> _Timeline:
+def timeline(model: FlightModel, n_ticks: int) -> Timeline:
+    """The frame schedule of K ticks: t_n = n P and t_k = k dt in the loop's floats (t0 = 0),
+    j_n = floor(n P M / dt) - (k - 1) M in exact rationals (SPEC section 5b)."""
     m = model.fine_steps
     dt_x = Fraction(model.dt).limit_denominator(10**6)
     p_x = Fraction(model.frame_period).limit_denominator(10**6)
@@ -289,7 +292,7 @@ def _timeline(model: FlightModel, n_ticks: int) -> _Timeline:
         j = math.floor(n * p_x * m / dt_x) - (k - 1) * m
         ticks[k].append((n, t, min(max(j, 0), m)))
         n += 1
-    return _Timeline(ticks, n - 1)
+    return Timeline(ticks, n - 1)
 
 
 # ----------------------------------------------------------------------------- the episode
@@ -309,7 +312,7 @@ def run_flight(batch: Batch, model: FlightModel, references: Any, seed: int, *,
     lanes = b * n_ep
     ep = np.tile(np.arange(n_ep), b)                 # lane l = network l // R, episode l % R
     sim = _World(model, seed, n_ep, ep, h0)
-    tl = _timeline(model, n_ticks)
+    tl = timeline(model, n_ticks)
     draws = _Draws(model, seed, n_ep, tl.n_frames)
     flt = _Filter(model.filter, lanes)
     sup = _Supervisor(model.supervisor, lanes)
