@@ -70,6 +70,7 @@ class Recipe:
     stagnation: int = 40
     pre: str | None = None            # a recipe trained first; its result is this one's mean
     pre_budget_steps: float | None = None   # that recipe's budget (None: its own)
+    keep_start: bool = False          # the start competes in the final choice (a guard)
     kp: float = 4.0                   # template gains
     kd_gain: float = 1.0
     slow: float = 0.8
@@ -100,6 +101,11 @@ RECIPES: dict[str, Recipe] = {
                                  hold=30.0, setpoints=5, low=0.5, high=3.0, episodes=2,
                                  edges=FINE_EDGES, hidden=24, budget_steps=20e6, sigma0=0.03,
                                  lam=24, effort=0.02),
+    # proposed default, NOT measured in this session: the template, a search on 60 s holds
+    # with 4 episodes per iteration, and the template kept unless the search beats it
+    "recommended": Recipe(init="pd", kp=2.0, kd_gain=3.0, slow=0.7, world="flight", hold=60.0,
+                          setpoints=5, low=0.5, high=3.0, episodes=4, edges=FINE_EDGES,
+                          hidden=24, budget_steps=40e6, sigma0=0.03, lam=24, keep_start=True),
     "tmpl-only": Recipe(init="pd", kp=2.0, kd_gain=3.0, slow=0.7, world="flight",
                         edges=FINE_EDGES, hidden=24, budget_steps=0),
     "flight-ft": Recipe(pre="cma-pd-60-wide-h10", world="flight", hold=30.0, setpoints=5,
@@ -286,7 +292,8 @@ def train(kind: str, r: Recipe, seed: int) -> dict[str, Any]:
         pass
     # the final choice: the best mean of the last runs is noisy; re-score the run's mean and
     # the best-ever sample on 5 fresh episodes and keep the better
-    cands = np.vstack([to_domain(opt.run.mean, low, high), to_domain(opt.best_x, low, high)])
+    cands = np.vstack([to_domain(opt.run.mean, low, high), to_domain(opt.best_x, low, high)]
+                      + ([to_domain(x0, low, high)] if r.keep_start else []))
     s = derived_seed(seed, 5)
     refs = training_references(s, n_setpoints=r.setpoints, hold_s=r.hold, low=r.low,
                                high=r.high, n_episodes=5)
@@ -297,7 +304,8 @@ def train(kind: str, r: Recipe, seed: int) -> dict[str, Any]:
         fin = (res["rmsae"] + r.effort * res["tv"] / refs.shape[1]).mean(axis=1)
     best = int(np.argmin(fin))
     return {"genome": cands[best], "wall_s": time.perf_counter() - t0,
-            "steps": pre_steps + opt.evals * ep_steps + 2 * 5 * refs.shape[1], "log": opt.log,
+            "steps": pre_steps + opt.evals * ep_steps + len(cands) * 5 * refs.shape[1],
+            "log": opt.log,
             "evals": opt.evals, "restarts": opt.restart, "final_fitness": float(fin[best])}
 
 
