@@ -49,7 +49,8 @@ class EngineSpec:
 
 ENGINES: dict[str, EngineSpec] = {
     "rust": EngineSpec("backends.cpu:evaluate_population", available="backends.cpu:AVAILABLE"),
-    "numpy": EngineSpec("snnir.episode:evaluate_population", frozenset({"delay", "dropout"})),
+    "numpy": EngineSpec("snnir.episode:evaluate_population",
+                        frozenset({"delay", "dropout", "flight", "effort"})),
     "torch": EngineSpec("backends.torch:evaluate_population", frozenset({"delay", "dropout"})),
 }
 

@@ -104,7 +104,7 @@ def evaluate_population(layout: Any, genomes: Any, scenario: Any, *, per_episode
     native = _require()
     from snnir.episode import check_dt
 
-    check_dt(layout.dt, scenario.plant)
+    check_dt(layout.dt, scenario)
     if scenario.extras:
         raise ValueError(f"the Rust evaluator has no training extras "
                          f"({', '.join(sorted(scenario.extras))}); use the numpy engine")

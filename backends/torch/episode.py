@@ -138,7 +138,10 @@ def evaluate_population(layout: Any, genomes: Any, scenario: Any, *, per_episode
     batch). Returns float64 numpy."""
     from snnir.episode import check_dt
 
-    check_dt(layout.dt, scenario.plant)
+    check_dt(layout.dt, scenario)
+    if scenario.extras - {"delay", "dropout"}:
+        raise ValueError(f"the torch evaluator runs SPEC's episode with delay and dropout only, "
+                         f"not {', '.join(sorted(scenario.extras - {'delay', 'dropout'}))}")
     dev = torch.device(device) if device is not None else default_device()
     dt_ = torch.float64 if dtype is None else torch_dtype(dtype)
     g = np.atleast_2d(np.asarray(genomes, dtype=np.float64))

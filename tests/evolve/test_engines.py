@@ -22,7 +22,7 @@ def test_registry():
     with pytest.raises(UserError, match="unknown engine"):
         resolve_name("nope")
     assert {"rust", "numpy", "torch"} <= set(ENGINES)
-    assert get_engine("numpy").features == {"delay", "dropout"}
+    assert get_engine("numpy").features == {"delay", "dropout", "flight", "effort"}
     if not is_available("torch"):
         with pytest.raises(UserError, match="not available"):
             get_engine("torch")
