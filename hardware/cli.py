@@ -60,6 +60,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument("-o", "--output", metavar="CSV", help="write the aligned samples")
     q.add_argument("--json", action="store_true")
     q.set_defaults(func=_cmd_log_compare)
+    q = ls.add_parser("replay", help="serve a recorded flight on the ground-station page",
+                      description="Play a flight log back through the ground station (the "
+                      "page and /telemetry of `fly --live`), at the recorded pace times "
+                      "--speed; read-only. Without --linger it serves until Ctrl-C once the "
+                      "log is over.")
+    q.add_argument("log", metavar="FLIGHT.csv")
+    from hardware.live.station import add_arguments as add_live_arguments
+
+    add_live_arguments(q, required=True)
+    q.add_argument("--speed", type=float, default=1.0,
+                   help="playback speed, times the recorded pace (1)")
+    q.add_argument("--linger", type=float, default=None, metavar="S",
+                   help="seconds to keep serving after the end (default: until Ctrl-C)")
+    q.add_argument("--json", action="store_true", help="print what was replayed as JSON")
+    q.set_defaults(func=_cmd_log_replay)
 
     p = sub.add_parser("motors-off", help="zero the motors and centre the servo (ExecStopPost)",
                        description="Set both motor PWMs to zero and the servo to neutral; "
@@ -82,6 +97,9 @@ def _teleop_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sim", action="store_true", help="simulated blimp and radar, mock pins")
     p.add_argument("--sim-h0", type=float, default=1.0)
     p.add_argument("--seed", type=int, default=0)
+    from hardware.live.station import add_arguments as add_live_arguments
+
+    add_live_arguments(p)
 
 
 def _cmd_teleop(args: argparse.Namespace) -> int:
@@ -94,6 +112,12 @@ def _cmd_log_plot(args: argparse.Namespace) -> int:
     from hardware.analysis import cmd_plot
 
     return cmd_plot(args)
+
+
+def _cmd_log_replay(args: argparse.Namespace) -> int:
+    from hardware.live.replay import run
+
+    return run(args)
 
 
 def _cmd_log_compare(args: argparse.Namespace) -> int:

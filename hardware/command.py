@@ -53,6 +53,35 @@ def parse(line: str) -> Command:
     raise ValueError(f"unknown command {parts[0]!r} (setpoint H, schedule, land, stop, status)")
 
 
+def answer(text: str, handle: Callable[[Command], str]) -> str:
+    """The reply line to one command line: `handle(parse(text))`, or `error ...` when the line
+    is not a command or `handle` refuses it (ValueError). Every command source (this port, the
+    ground station's page) goes through here."""
+    try:
+        cmd = parse(text)
+    except ValueError as exc:
+        return f"error {exc}"
+    try:
+        return handle(cmd)
+    except ValueError as exc:
+        return f"error {exc}"
+
+
+class PortGroup:
+    """Several command sources polled as one (the loop takes one `port`)."""
+
+    def __init__(self, *ports: object) -> None:
+        self.ports = [p for p in ports if p is not None]
+
+    def poll(self, handle: Callable[[Command], str]) -> None:
+        for p in self.ports:
+            p.poll(handle)  # type: ignore[attr-defined]
+
+    def close(self) -> None:
+        for p in self.ports:
+            p.close()  # type: ignore[attr-defined]
+
+
 class CommandPort:
     MAX_LINE = 256
     MAX_CLIENTS = 8
@@ -115,18 +144,8 @@ class CommandPort:
 
     def _answer(self, s: socket.socket, raw: bytes, handle: Callable[[Command], str]) -> None:
         text = raw.decode("utf-8", "replace").strip()
-        if not text:
-            return
-        try:
-            cmd = parse(text)
-        except ValueError as exc:
-            self._send(s, f"error {exc}")
-            return
-        try:
-            reply = handle(cmd)
-        except ValueError as exc:
-            reply = f"error {exc}"
-        self._send(s, reply)
+        if text:
+            self._send(s, answer(text, handle))
 
     def _send(self, s: socket.socket, text: str) -> None:
         try:

@@ -58,6 +58,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--sim-fault-rate", type=float, default=0.0,
                    help="random fault bursts per radar frame (0)")
     g.add_argument("--seed", type=int, default=0, help="simulation seed (0)")
+    from hardware.live.station import add_arguments as add_live_arguments
+
+    add_live_arguments(p)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -66,6 +69,7 @@ def run(args: argparse.Namespace) -> int:
     from hardware.config import load_config
     from hardware.controller import load_network, make_controller
     from hardware.flightlog import FlightLog, default_log_path
+    from hardware.live.station import open_live
     from hardware.loop import FlightLoop, Schedule
     from hardware.radar_input import RadarInput, build_pipeline, open_device
     from hardware.watchdog import Watchdog, sd_notify
@@ -156,6 +160,11 @@ def run(args: argparse.Namespace) -> int:
             log.event(0.0, f"command port {port.host}:{port.port}")
             print(f"neuroblimp: command port {port.host}:{port.port}", file=sys.stderr)
 
+        # before the watchdog: a busy --live port must end the run before anything is armed
+        live = open_live(args, net=net, radar=radar, log=log, port=port,
+                         meta={**meta, "envelope": list(cfg.safety.envelope), "dt": net.dt})
+        opened.append(live)
+
         watchdog = None
         if cfg.watchdog.enabled and not args.no_watchdog:
             wd_spec = _watchdog_spec(cfg, outputs_spec, args.sim)
@@ -168,9 +177,10 @@ def run(args: argparse.Namespace) -> int:
             log.event(0.0, f"watchdog pid {watchdog.pid}, timeout {cfg.watchdog.timeout:g} s, "
                       f"outputs {wd_spec}")
         loop = FlightLoop(cfg=cfg, controller=controller, dt=net.dt, clock=clock, radar=radar,
-                          outputs=outputs, log=log, schedule=schedule, duration=duration,
-                          world=world, port=port, watchdog=watchdog, meta={"backend": backend},
-                          notify=sd_notify)
+                          outputs=outputs, log=live.log, schedule=schedule, duration=duration,
+                          world=world, port=live.port, watchdog=watchdog,
+                          meta={"backend": backend}, notify=sd_notify,
+                          telemetry=live.telemetry)
         opened.remove(log)
         if port is not None:
             opened.remove(port)

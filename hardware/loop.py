@@ -133,7 +133,8 @@ class FlightLoop:
                  radar: Any, outputs: Any, log: Any, schedule: Schedule,
                  duration: float | None = None, world: Any = None, port: Any = None,
                  watchdog: Any = None, meta: dict[str, Any] | None = None,
-                 notify: Any = None, install_signals: bool = True) -> None:
+                 notify: Any = None, install_signals: bool = True,
+                 telemetry: Any = None) -> None:
         from blimp.actuator import ActuatorMapping
 
         self.cfg, self.controller, self.dt = cfg, controller, float(dt)
@@ -144,6 +145,7 @@ class FlightLoop:
         self.meta = dict(meta or {})
         self.notify = notify
         self.install_signals = install_signals
+        self.telemetry = telemetry              # hardware.live: one non-blocking call a tick
         self.mapping = ActuatorMapping(cfg.actuator_config())
         self.supervisor = Supervisor(cfg.safety)
         self.stats = TimingStats(self.dt)
@@ -309,6 +311,9 @@ class FlightLoop:
             h_true = self.world.altitude if self.world is not None else None
             self.log.row(self.t, self.h_ref, h_true, self.altitude, fresh, cmd.u, cmd.servo_deg,
                          cmd.duty[0], dt if period is None else period)
+            if self.telemetry is not None:
+                self.telemetry.step(self, cmd, h_true=h_true, fresh=fresh,
+                                    stepped=override is None, lateness=lateness, period=period)
             if self.watchdog is not None:
                 self.watchdog.beat()
             if self.notify:

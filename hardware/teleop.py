@@ -30,6 +30,7 @@ def run(args: argparse.Namespace) -> int:
     from hardware.config import load_config
     from hardware.flightlog import FlightLog, default_log_path
     from hardware.fly import _outputs, _watchdog_spec
+    from hardware.live.station import open_live
     from hardware.loop import FlightSignal, _raise_signal
     from hardware.radar_input import RadarInput, build_pipeline, open_device
     from hardware.watchdog import Watchdog
@@ -66,6 +67,11 @@ def run(args: argparse.Namespace) -> int:
                         columns=columns, overwrite=args.force,
                         fsync_interval=cfg.loop.fsync_interval)
         opened.append(log)
+        live = open_live(args, net=None, radar=radar, log=log, port=None, source="teleop",
+                         meta={"sim": bool(args.sim), "dt": args.dt, "teleop": True,
+                               "envelope": list(cfg.safety.envelope)})
+        opened.append(live)
+        log = live.log
         watchdog = None
         if cfg.watchdog.enabled and not args.no_watchdog:
             watchdog = Watchdog(outputs=_watchdog_spec(cfg, args.outputs, args.sim),
@@ -77,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
         state = {"rows": 0, "reason": "quit"}
         try:
             curses.wrapper(_ui, args, cfg, clock, radar, outputs, mapping, log, world,
-                           watchdog, state)
+                           watchdog, state, live)
         except FlightSignal as sig:
             code = 128 + sig.signum
             state["reason"] = f"signal {sig}"
@@ -88,6 +94,9 @@ def run(args: argparse.Namespace) -> int:
                 for s, h in old.items():
                     signal.signal(s, h)
                 log.event(state.get("t", 0.0), f"exit {code}: {state['reason']}; motors off")
+                if live.telemetry is not None:
+                    live.telemetry.end({"exit_code": code, "reason": state["reason"],
+                                        "rows": state["rows"]})
                 if watchdog is not None:
                     watchdog.disarm()
     finally:
@@ -102,7 +111,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _ui(scr: Any, args: argparse.Namespace, cfg: Any, clock: Any, radar: Any, outputs: Any,
-        mapping: Any, log: Any, world: Any, watchdog: Any, state: dict[str, Any]) -> None:
+        mapping: Any, log: Any, world: Any, watchdog: Any, state: dict[str, Any],
+        live: Any = None) -> None:
     curses.curs_set(0)
     scr.nodelay(True)
     scr.keypad(True)
@@ -142,6 +152,12 @@ def _ui(scr: Any, args: argparse.Namespace, cfg: Any, clock: Any, radar: Any, ou
                 quit_ = True
             elif ch in (ord("q"), ord("Q")):
                 quit_ = True
+        if live is not None and live.port is not None:
+            live.port.poll(lambda c: _page_command(c, state))
+            if state.get("page_stop"):
+                u = 0.0
+                state["reason"] = "stop from the ground station"
+                quit_ = True
         u = round(min(max(u, -u_max), u_max), 6)
         if quit_:
             outputs.off()
@@ -161,11 +177,24 @@ def _ui(scr: Any, args: argparse.Namespace, cfg: Any, clock: Any, radar: Any, ou
             state["rows"] += 1
         if beat is not None:
             watchdog.beat(force=True)
-        _draw(scr, t, cmd, alt, fresh, log, state, world)
+        if live is not None and live.telemetry is not None:
+            live.telemetry.teleop_step(t, cmd, alt, fresh,
+                                       world.altitude if world is not None else None, now - due)
+        st = live.station if live is not None else None
+        _draw(scr, t, cmd, alt, fresh, log, state, world,
+              f"{st.url}#token={st.token}" if st is not None else None)
+
+
+def _page_command(cmd: Any, state: dict[str, Any]) -> str:
+    """The ground station's commands in teleop: the operator drives, the page can only stop."""
+    if cmd.name == "stop":
+        state["page_stop"] = True
+        return "ok stop"
+    raise ValueError("teleop: the operator drives; the page can only stop")
 
 
 def _draw(scr: Any, t: float, cmd: Any, alt: float | None, fresh: bool, log: Any,
-          state: dict[str, Any], world: Any) -> None:
+          state: dict[str, Any], world: Any, url: str | None = None) -> None:
     side = "up" if cmd.direction > 0 else "down"
     alt_s = f"{alt:.3f} m" if alt is not None and math.isfinite(alt) else "-"
     lines = [
@@ -176,7 +205,7 @@ def _draw(scr: Any, t: float, cmd: Any, alt: float | None, fresh: bool, log: Any
         f"altitude {alt_s}  {'valid' if fresh else 'RADAR STALE'}" +
         (f"   (true {world.altitude:.3f} m)" if world is not None else ""),
         f"log {log.path} ({state['rows']} rows)",
-    ]
+    ] + ([f"ground station {url} (the page can stop)"] if url else [])
     scr.erase()
     h, w = scr.getmaxyx()
     for i, line in enumerate(lines[: max(h - 1, 0)]):

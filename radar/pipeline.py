@@ -144,6 +144,7 @@ class AltitudePipeline:
         self.background = background
         self._nn = np.arange(n)
         self._chirp_t = np.arange(nc) * params.prt
+        self.last_map: np.ndarray | None = None   # power map of the last frame (for display)
         if cfg.refine == "fit":
             self._build_fit_table()
 
@@ -162,7 +163,8 @@ class AltitudePipeline:
             raise UserError(f"frame has shape {iq.shape}, expected "
                             f"({p.n_rx}, {p.n_chirps}, {p.n_samples})")
         pm = self.range_doppler(iq)
-        noise = float(pm[self.train_d, : self.k_noise + 1].mean())
+        self.last_map = pm
+        noise = self.noise_level(pm)
         cut = pm[self.cut_d, self.k_lo: self.k_hi + 1]
         i_d, i_r = np.unravel_index(int(np.argmax(cut)), cut.shape)
         kd, kr = int(self.cut_d[i_d]), int(self.k_lo + i_r)
@@ -190,6 +192,24 @@ class AltitudePipeline:
         if not cfg.gate[0] <= r <= cfg.gate[1]:
             return Detection(math.nan, v, snr_db, False, "outside_gate", kr, kd)
         return Detection(r, v, snr_db, True, "ok", kr, kd)
+
+    def noise_level(self, pm: np.ndarray) -> float:
+        """The CA-CFAR noise estimate of a power map (mean over the training cells)."""
+        return float(pm[self.train_d, : self.k_noise + 1].mean())
+
+    def range_profile(self, pm: np.ndarray | None = None) -> dict[str, object] | None:
+        """What the detector looked at, for display (the ground station): the power per range
+        bin (bins 0..k_keep-1, `bin_m` apart) over the Doppler cells searched, and the CFAR
+        threshold, in dB; of the last frame processed unless `pm` is given."""
+        pm = self.last_map if pm is None else pm
+        if pm is None:
+            return None
+        tiny = np.finfo(np.float64).tiny
+        profile = pm[self.cut_d].max(axis=0)
+        threshold = self.alpha * self.noise_level(pm)
+        return {"power_db": 10.0 * np.log10(np.maximum(profile, tiny)),
+                "threshold_db": 10.0 * math.log10(max(threshold, tiny)),
+                "bin_m": self.bin_m, "gate": tuple(self.config.gate)}
 
     def _build_fit_table(self) -> None:
         """Basis of the fit on a fine frequency grid, so a frame costs two small matmuls."""

@@ -107,11 +107,20 @@ class ANNParams(NamedTuple):
 
 def ann_step(p: ANNParams, e: np.ndarray) -> np.ndarray:
     """u (B,) for errors e (B,): tanh layers, then a linear output clamped to +-u_max."""
-    x = e[:, None]
-    *hidden, (w, b) = p.layers
-    for wh, bh in hidden:
-        x = np.tanh(_matvec(wh, x) + bh)
+    hidden = ann_hidden(p, e)
+    x = hidden[-1] if hidden else e[:, None]
+    w, b = p.layers[-1]
     return np.clip(_matvec(w, x) + b, -p.u_max, p.u_max)[:, 0]
+
+
+def ann_hidden(p: ANNParams, e: np.ndarray) -> list[np.ndarray]:
+    """The tanh layers' activations, (B, m) each from the input side, for errors e (B,)."""
+    x = e[:, None]
+    out = []
+    for wh, bh in p.layers[:-1]:
+        x = np.tanh(_matvec(wh, x) + bh)
+        out.append(x)
+    return out
 
 
 def _matvec(w: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -254,6 +263,17 @@ class ReferenceController(StepController):
         else:
             self.count(dict(self._fixed_counts))  # type: ignore[arg-type]
         return u
+
+    def get_state(self) -> dict[str, Any]:
+        """The state as the CPU kernel's `get_state` gives it (copies): SNN `v`, `x` (H,);
+        PID `integral`, `e_prev` (1,) and `started`; ANN none."""
+        s = self._batch.state
+        if self.net.kind == "snn":
+            return {"v": s.v[0].copy(), "x": s.x[0].copy()}
+        if self.net.kind == "pid":
+            return {"integral": s.integral.copy(), "e_prev": s.e_prev.copy(),
+                    "started": bool(s.started)}
+        return {}
 
 
 def compile(net: Network, **_: Any) -> ReferenceController:  # noqa: A001 - backend entry point

@@ -1,0 +1,503 @@
+"""The ground station without a browser: the hub, the stream, the snapshot, the token, the
+replay, the probes, the packaged assets (stdlib http.client only)."""
+
+from __future__ import annotations
+
+import hashlib
+import http.client
+import json
+import re
+import shutil
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hardware.live.hub import TelemetryHub
+from hardware.live.station import parse_bind
+from nbcore.errors import UserError
+
+ROOT = Path(__file__).resolve().parents[2]
+SNN = str(ROOT / "examples" / "snn.json")
+
+STEP_FIELDS = {"type", "seq", "t", "wall", "h_ref", "h_true", "altitude", "valid", "u",
+               "servo_deg", "duty", "mode", "reference", "lateness_ms", "period_ms", "ticks",
+               "deadline_misses", "skipped", "battery_v", "controller", "radar"}
+URL = re.compile(r"ground station (http://[\d.]+:(\d+)/)(?:#token=(\S+))?")
+
+
+# ---------------------------------------------------------------------------- helpers
+
+
+def wait_for(pred, timeout: float = 20.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        v = pred()
+        if v:
+            return v
+        time.sleep(0.02)
+    return pred()
+
+
+def spawn(*args: str) -> tuple[subprocess.Popen, str, int, str | None]:
+    """Start `neuroblimp ARGS` and read the ground station's address from its stderr."""
+    env_args = [sys.executable, "-m", "neuroblimp.cli", *args]
+    p = subprocess.Popen(env_args, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True)
+    lines = []
+    for _ in range(20):
+        line = p.stderr.readline()
+        lines.append(line)
+        m = URL.search(line)
+        if m:
+            return p, m.group(1), int(m.group(2)), m.group(3)
+        if not line:
+            break
+    p.kill()
+    raise AssertionError("no ground station address: " + "".join(lines) + p.stderr.read())
+
+
+def request(port: int, method: str, path: str, body: str | None = None,
+            token: str | None = None) -> tuple[int, dict, bytes]:
+    c = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+    headers = {"Content-Type": "text/plain"}
+    if token is not None:
+        headers["Authorization"] = f"Bearer {token}"
+    c.request(method, path, body=body, headers=headers)
+    r = c.getresponse()
+    data = r.read()
+    c.close()
+    return r.status, dict(r.getheaders()), data
+
+
+class Stream:
+    """An SSE reader on its own thread: every JSON message, in order."""
+
+    def __init__(self, port: int, path: str = "/telemetry") -> None:
+        self.messages: list[dict] = []
+        self.conn = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
+        self.conn.request("GET", path)
+        self.resp = self.conn.getresponse()
+        assert self.resp.status == 200
+        assert self.resp.getheader("Content-Type").startswith("text/event-stream")
+        self.thread = threading.Thread(target=self._read, daemon=True)
+        self.thread.start()
+
+    def _read(self) -> None:
+        try:
+            for raw in self.resp:
+                line = raw.decode().rstrip("\n")
+                if line.startswith("data: "):
+                    self.messages.append(json.loads(line[6:]))
+        except (OSError, ValueError):
+            pass
+
+    def of(self, kind: str) -> list[dict]:
+        return [m for m in self.messages if m.get("type") == kind]
+
+    def close(self) -> None:
+        self.conn.close()
+
+
+# ---------------------------------------------------------------------------- units
+
+
+def test_parse_bind_defaults_to_loopback_and_needs_a_flag_for_others():
+    assert parse_bind("8766") == ("127.0.0.1", 8766, False)
+    assert parse_bind("127.0.0.1:0") == ("127.0.0.1", 0, False)
+    assert parse_bind("localhost:9000") == ("localhost", 9000, False)
+    assert parse_bind("[::1]:9000") == ("::1", 9000, False)
+    for spec in ("0.0.0.0:8766", "192.168.1.20:8766", "blimp.local:80"):
+        with pytest.raises(UserError, match="--live-public"):
+            parse_bind(spec)
+        assert parse_bind(spec, allow_public=True)[2] is True
+    for bad in ("", "x", "1:2:x", "70000", "[::1]9000", ":80"):
+        with pytest.raises(UserError):
+            parse_bind(bad)
+
+
+def test_public_bind_prints_a_warning(monkeypatch, capsys):
+    import argparse
+
+    from hardware.live import station
+
+    class FakeStation:
+        def __init__(self, host, port, meta, **kw):
+            self.where, self.url, self.token, self.inbox = f"{host}:{port}", "u", "t", None
+
+        def announce(self):
+            pass
+
+    monkeypatch.setattr(station, "Station", FakeStation)
+    args = argparse.Namespace(live="0.0.0.0:8766", live_public=True)
+    station.start_station(args, {}, commands=False)
+    assert "warning: the ground station listens on 0.0.0.0:8766" in capsys.readouterr().err
+    with pytest.raises(UserError):
+        station.start_station(argparse.Namespace(live="0.0.0.0:1", live_public=False), {},
+                              commands=False)
+
+
+class Sink:
+    def __init__(self, fail_after: int | None = None) -> None:
+        self.data = b""
+        self.writes = 0
+        self.fail_after = fail_after
+
+    def __call__(self, b: bytes) -> None:
+        self.writes += 1
+        if self.fail_after is not None and self.writes > self.fail_after:
+            raise BrokenPipeError("gone")
+        self.data += b
+
+    def messages(self) -> list[dict]:
+        return [json.loads(ln[6:]) for ln in self.data.decode().split("\n")
+                if ln.startswith("data: ")]
+
+
+def _stream_thread(hub, sink, **kw):
+    c = hub.attach("test")
+    assert c is not None
+    out = {}
+
+    def go():
+        out["why"] = hub.stream(c, sink, keepalive=0.05, **kw)
+        hub.detach(c)
+
+    th = threading.Thread(target=go, daemon=True)
+    th.start()
+    return th, out
+
+
+def test_hub_orders_encodes_once_resumes_and_stays_bounded():
+    hub = TelemetryHub({"source": "test"}, ring=1000, inbox=1000)
+    hub.start()
+    hub.publish({"type": "step", "t": 0.2, "x": np.array([1.0, np.nan]), "ok": np.bool_(True)})
+    wait_for(lambda: hub.seq == 1)
+    first = Sink()
+    th, out = _stream_thread(hub, first, backlog=True)
+    for i in range(2, 201):
+        hub.publish({"type": "step", "t": 0.2 * i, "v": float("inf")})
+    hub.event(40.0, "mode fly -> zero: test")
+    wait_for(lambda: hub.seq == 201)
+    resumed = Sink()
+    th2, out2 = _stream_thread(hub, resumed, after=190)
+    hub.end({"exit_code": 0})
+    hub.close(timeout=2.0)
+    th.join(5)
+    th2.join(5)
+    msgs = first.messages()
+    assert msgs[0]["type"] == "meta" and msgs[0]["source"] == "test"
+    body = msgs[1:]
+    assert [m["seq"] for m in body] == list(range(1, 203))       # nothing lost, in order
+    assert body[0]["x"] == [1.0, None] and body[0]["ok"] is True  # plain JSON, NaN -> null
+    assert body[1]["v"] is None
+    assert body[-2] == {"type": "event", "t": 40.0, "text": "mode fly -> zero: test",
+                        "seq": 201}
+    assert body[-1]["type"] == "end" and out["why"] == "closed"
+    assert [m["seq"] for m in resumed.messages()[1:]] == list(range(191, 203))
+    st = hub.status()["server"]
+    assert st["ring"] == 202 and st["dropped_records"] == 0 and st["dropped_clients"] == 0
+    assert hub.last["t"] == pytest.approx(40.0) and hub.ended == {"exit_code": 0}
+
+
+def test_publish_never_waits_for_a_stalled_pump():
+    gate = threading.Event()
+
+    def stuck(rec):
+        gate.wait(10)
+        return rec
+
+    hub = TelemetryHub({}, expand=stuck, inbox=100)
+    hub.start()
+    for i in range(10_000):
+        hub.publish({"type": "step", "t": i})
+    assert hub.published == 10_000
+    assert hub.dropped_records >= 10_000 - 100 - 1       # the inbox dropped the oldest
+    gate.set()
+    hub.close(timeout=5.0)
+    assert hub.seq <= 101 and hub.last["t"] == 9999       # the newest survived
+
+
+class SlowSink(Sink):
+    """Takes the meta message, then blocks on the first batch until released."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.release = threading.Event()
+
+    def __call__(self, b: bytes) -> None:
+        super().__call__(b)
+        if self.writes == 2:
+            self.release.wait(10)
+
+
+def test_lagging_and_broken_clients_are_dropped():
+    hub = TelemetryHub({}, ring=20, max_clients=2)
+    hub.start()
+    broken = Sink(fail_after=2)
+    th, out = _stream_thread(hub, broken)
+    slow = SlowSink()
+    th2, out2 = _stream_thread(hub, slow)
+    assert hub.attach("third") is None                    # max_clients streams at once
+    hub.publish({"type": "step", "t": 0})
+    th.join(5)
+    assert out["why"] == "gone"                           # its socket failed
+    assert wait_for(lambda: slow.writes == 2)
+    for i in range(1, 41):                                # the slow one is 40 behind
+        hub.publish({"type": "step", "t": i})
+    assert wait_for(lambda: hub.seq == 41)
+    slow.release.set()
+    th2.join(5)
+    assert out2["why"] == "lagged"
+    st = hub.status()["server"]
+    assert st["dropped_clients"] == 2 and st["ring"] == 20           # bounded
+    hub.close()
+
+
+def test_a_failing_telemetry_never_reaches_the_loop(capsys):
+    from types import SimpleNamespace
+
+    from hardware.live.probe import FlightTelemetry
+
+    class Broken:
+        def publish(self, rec):
+            raise RuntimeError("disk on fire")
+
+    tele = FlightTelemetry(Broken(), None, None)
+    loop = SimpleNamespace(t=0.2, h_ref=1.0, altitude=1.0, landing=None, setpoint=None,
+                           supervisor=SimpleNamespace(mode="fly", resumed=False), ticks=1,
+                           misses=0, skipped=0, controller=None)
+    cmd = SimpleNamespace(u=0.1, servo_deg=0.0, duty=(0.2, 0.2))
+    for _ in range(50):
+        tele.step(loop, cmd, h_true=None, fresh=True, stepped=True, lateness=0.0, period=0.2)
+    assert tele.errors == FlightTelemetry.MAX_ERRORS          # then it stops trying
+    assert capsys.readouterr().err.count("telemetry failed") == 1
+
+
+@pytest.mark.parametrize("kind", ["snn", "ann", "pid"])
+def test_controller_probe_same_on_both_backends(kind):
+    import backends.cpu as cpu
+    import snnir
+    from hardware.live.probe import ControllerProbe
+    from snnir.reference import compile as ref_compile
+
+    if not cpu.AVAILABLE:
+        pytest.skip("the CPU extension is not built")
+    net = snnir.load(ROOT / "examples" / f"{kind}.json")
+    errors = np.random.default_rng(1).uniform(-2, 2, 40)
+    seen = []
+    for ctrl in (ref_compile(net), cpu.compile(net, mode="f64")):
+        probe = ControllerProbe(net)
+        recs = []
+        for i, e in enumerate(errors):
+            ctrl.step(e)
+            recs.append(probe.expand(probe.capture(ctrl, float(e), True, reset=i == 0)))
+        seen.append(recs)
+    keys = {"snn": ("spikes", "trace", "v"), "ann": ("hidden",), "pid": ("p", "i", "d")}[kind]
+    for a, b in zip(*seen):
+        for k in keys:
+            np.testing.assert_allclose(np.asarray(a[k], float), np.asarray(b[k], float),
+                                       atol=1e-9)
+    if kind == "pid":                    # P + I + D is the unclamped command
+        pid = net.nodes[0]
+        last = seen[0][-1]
+        assert last["p"] == pytest.approx(pid.kp * errors[-1])
+        assert last["d"] == pytest.approx(pid.kd * (errors[-1] - errors[-2]) / net.dt)
+    if kind == "ann":
+        assert len(seen[0][0]["hidden"]) == ControllerProbe(net).units
+
+
+def test_range_profile_shows_the_detection():
+    from hardware.clock import VirtualClock
+    from hardware.config import load_config
+    from hardware.live.probe import PipelineTap
+    from hardware.radar_input import build_pipeline
+    from hardware.sim import SimRadar, SimWorld
+
+    clock = VirtualClock()
+    world = SimWorld(clock, h0=1.5)
+    src = SimRadar(world, clock)
+    pipe, _ = build_pipeline(load_config(None), src.params, src.background())
+    tap = PipelineTap(pipe)
+    assert tap.take() is None
+    det = tap.process(src.read_frame(timeout=1.0).iq)
+    r = tap.expand(tap.take())
+    assert r["valid"] and r["range"] == det.range and abs(det.range - 1.5) < 0.1
+    prof = r["profile_db"]
+    assert len(prof) == tap.meta()["bins"]
+    peak = int(np.argmax(prof))
+    assert abs(peak * tap.meta()["bin_m"] - det.range) < 0.3     # the floor is the peak
+    assert prof[peak] > r["threshold_db"]
+    assert "map" not in tap.take() and "profile_db" not in tap.expand(tap.take())  # once
+
+
+# ---------------------------------------------------------------------------- assets
+
+
+def test_assets_are_packaged_and_pinned(tmp_path):
+    from fnmatch import fnmatch
+
+    try:
+        import tomllib
+    except ImportError:
+        import tomli as tomllib
+    from hardware.live.server import static_files
+
+    files = static_files()
+    for name in ("index.html", "app.js", "app.css", "favicon.svg", "vendor/uPlot.iife.min.js",
+                 "vendor/uPlot.min.css", "vendor/uPlot.LICENSE", "vendor/README.md"):
+        assert name in files, name
+    readme = files["vendor/README.md"].read_text()
+    pinned = re.findall(r"([0-9a-f]{64})  (\S+)", readme)
+    assert len(pinned) == 2
+    for digest, name in pinned:
+        assert hashlib.sha256(files["vendor/" + name].read_bytes()).hexdigest() == digest
+    assert "v1.6.32" in files["vendor/uPlot.iife.min.js"].read_text()[:80]
+    assert "MIT License" in files["vendor/uPlot.LICENSE"].read_text()
+    # in the wheel: maturin packs a listed package's files unless excluded or git-ignored
+    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["maturin"]
+    assert "hardware" in cfg["python-packages"]
+    rel = [f"hardware/live/static/{n}" for n in files]
+    assert not [r for r in rel for pat in cfg.get("exclude", []) if fnmatch(r, pat)]
+    if shutil.which("git") and (ROOT / ".git").exists():
+        ignored = subprocess.run(["git", "check-ignore", *rel], cwd=ROOT, capture_output=True,
+                                 text=True)
+        assert ignored.stdout == ""
+    # found from the installed package, wherever the process runs
+    out = subprocess.run([sys.executable, "-c", "from hardware.live.server import static_files;"
+                          "print(sorted(static_files()))"], cwd=tmp_path, capture_output=True,
+                         text=True)
+    assert out.returncode == 0, out.stderr
+    assert "vendor/uPlot.iife.min.js" in out.stdout
+    # the page asks no other host for anything
+    for name in ("index.html", "app.js", "app.css"):
+        assert not re.search(r"https?://", files[name].read_text()), name
+
+
+# ---------------------------------------------------------------------------- end to end
+
+
+def test_fly_live_stream_status_token_and_commands(tmp_path):
+    log = tmp_path / "f.csv"
+    p, url, port, token = spawn("fly", "--sim", "--clock", "real", "--controller", SNN,
+                                "--log", str(log), "--no-watchdog", "--port", "-1",
+                                "--duration", "60", "--waypoints", "1.2", "--live", "0")
+    try:
+        assert token and url.startswith("http://127.0.0.1:")
+        code, headers, body = request(port, "GET", "/")
+        assert code == 200 and b"<title>neuroblimp ground station</title>" in body
+        assert "default-src 'self'" in headers["Content-Security-Policy"]
+        code, headers, js = request(port, "GET", "/static/vendor/uPlot.iife.min.js")
+        assert code == 200 and headers["Content-Type"].startswith("text/javascript")
+        assert request(port, "GET", "/static/../../pyproject.toml")[0] == 404
+        stream = Stream(port)
+        assert wait_for(lambda: len(stream.of("step")) >= 5)
+        meta = stream.messages[0]
+        assert meta["type"] == "meta" and meta["source"] == "fly" and meta["kind"] == "snn"
+        assert meta["controls"] == ["setpoint", "schedule", "land", "stop"]
+        assert meta["radar"]["bins"] > 10 and meta["envelope"] == [0.0, 4.0]
+        steps = stream.of("step")
+        assert STEP_FIELDS <= set(steps[0])
+        seqs = [m["seq"] for m in steps]
+        assert seqs == sorted(seqs) and len(set(seqs)) == len(seqs)
+        assert np.allclose(np.diff([m["t"] for m in steps]), 0.2, atol=0.1)
+        # the snapshot
+        code, _, body = request(port, "GET", "/status")
+        st = json.loads(body)
+        assert code == 200 and st["meta"]["session"] == meta["session"]
+        assert st["last"]["type"] == "step" and st["server"]["clients_total"] >= 1
+        # the token: none, wrong, right
+        assert request(port, "POST", "/command", "setpoint 1.7")[0] == 401
+        assert request(port, "POST", "/command", "stop", token="x" + token)[0] == 403
+        assert request(port, "GET", "/auth")[0] == 401
+        assert request(port, "GET", "/auth", token=token)[0] == 200
+        assert p.poll() is None                                 # refused: still flying
+        code, _, body = request(port, "POST", "/command", "setpoint 1.7", token=token)
+        assert code == 200 and json.loads(body) == {"ok": True, "reply": "ok setpoint 1.7"}
+        code, _, body = request(port, "POST", "/command", "setpoint 9", token=token)
+        assert code == 400 and "outside the envelope" in json.loads(body)["reply"]
+        code, _, body = request(port, "POST", "/command", "dance", token=token)
+        assert code == 400 and "unknown command" in json.loads(body)["reply"]
+        code, _, body = request(port, "POST", "/command", "status", token=token)
+        assert code == 200 and json.loads(json.loads(body)["reply"])["h_ref"] == 1.7
+        assert wait_for(lambda: any(m["h_ref"] == 1.7 for m in stream.of("step")))
+        code, _, body = request(port, "POST", "/command", "stop", token=token)
+        assert code == 200 and json.loads(body)["reply"] == "ok stop"
+        assert p.wait(20) == 4
+        assert wait_for(lambda: stream.of("end"))
+        stream.close()
+    finally:
+        if p.poll() is None:
+            p.kill()
+        p.wait()
+    end = stream.of("end")[0]["summary"]
+    assert end["exit_code"] == 4 and end["reason"] == "stop command"
+    texts = [m["text"] for m in stream.of("event")]
+    assert "command: setpoint 1.7 m" in texts and "command: stop" in texts
+    from hardware.flightlog import read_flight_log
+
+    d = read_flight_log(log)
+    t_cmd = next(t for t, text in d["events"] if text == "command: setpoint 1.7 m")
+    assert np.all(d["h_ref"][d["t"] > t_cmd + 1e-6] == 1.7)
+    assert any(text.startswith("ground station http://127.0.0.1:") for _, text in d["events"])
+    assert token not in log.read_text()                      # the log never holds the token
+
+
+def test_live_port_in_use_is_one_line(tmp_path):
+    import socket
+
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    s.listen(1)
+    busy = s.getsockname()[1]
+    try:
+        from neuroblimp.cli import main
+
+        rc = main(["fly", "--sim", "--controller", SNN, "--log", str(tmp_path / "f.csv"),
+                   "--no-watchdog", "--port", "-1", "--duration", "5", "--live", str(busy)])
+    finally:
+        s.close()
+    assert rc == 2
+
+
+def test_replay_serves_a_recorded_flight_read_only(tmp_path):
+    from neuroblimp.cli import main
+
+    log = tmp_path / "rec.csv"
+    assert main(["fly", "--sim", "--controller", SNN, "--log", str(log), "--no-watchdog",
+                 "--port", "-1", "--duration", "40", "--waypoints", "1.5",
+                 "--sim-faults", "drop:10-13"]) == 0
+    p, url, port, token = spawn("log", "replay", str(log), "--live", "127.0.0.1:0",
+                                "--speed", "40", "--linger", "30")
+    try:
+        assert token is None                              # read-only: no token printed
+        stream = Stream(port, "/telemetry?backlog=1")
+        assert wait_for(lambda: stream.of("end"))
+        assert request(port, "POST", "/command", "stop", token="anything")[0] in (403, 409)
+        stream.close()
+    finally:
+        p.kill()
+        p.wait()
+    meta = stream.messages[0]
+    assert meta["source"] == "replay" and meta["controls"] == [] and meta["kind"] == "snn"
+    steps = stream.of("step")
+    assert len(steps) == 200 and steps[0]["t"] == pytest.approx(0.2)
+    assert {"h_ref", "h_true", "altitude", "valid", "u", "servo_deg", "duty",
+            "period_ms"} <= set(steps[0])
+    assert {m["mode"] for m in steps} >= {"fly", "zero"}          # from the mode events
+    assert stream.of("end")[0]["summary"]["exit_code"] == 0
+    assert any(m["text"].startswith("mode fly -> zero") for m in stream.of("event"))
+
+
+def test_replay_bad_input_is_one_line(tmp_path):
+    from neuroblimp.cli import main
+
+    assert main(["log", "replay", str(tmp_path / "missing.csv"), "--live", "0"]) == 2
+    empty = tmp_path / "empty.csv"
+    empty.write_text("t,h_ref\n")
+    assert main(["log", "replay", str(empty), "--live", "0"]) == 2
+    assert main(["log", "replay", str(empty), "--live", "0", "--speed", "0"]) == 2
