@@ -204,7 +204,7 @@ class AltitudePipeline:
         pm = self.last_map if pm is None else pm
         if pm is None:
             return None
-        tiny = np.finfo(np.float64).tiny
+        tiny = 1e-300
         profile = pm[self.cut_d].max(axis=0)
         threshold = self.alpha * self.noise_level(pm)
         return {"power_db": 10.0 * np.log10(np.maximum(profile, tiny)),

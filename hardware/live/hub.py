@@ -34,10 +34,15 @@ MAX_CLIENTS = 4
 KEEPALIVE_S = 15.0
 
 
+class Plain(list):  # type: ignore[type-arg]
+    """A list already in plain JSON values (`clean` passes it through: arrays are converted in
+    one numpy call rather than element by element)."""
+
+
 def clean(v: Any, nd: int = 5) -> Any:
     """`v` as plain JSON values: numpy to lists and numbers, floats rounded to `nd` decimals,
     NaN and infinities to null."""
-    if v is None or isinstance(v, (bool, str)):
+    if v is None or isinstance(v, (bool, str, Plain)):
         return v
     if isinstance(v, float):
         return round(v, nd) if math.isfinite(v) else None
@@ -187,7 +192,7 @@ class TelemetryHub:
                     c.cursor = first - 1
                 else:
                     c.cursor = self._seq
-                hello = {"type": "meta", "seq": c.cursor, **self.meta}
+                hello = {"type": "meta", "seq": c.cursor, "edge": self._seq, **self.meta}
             try:
                 write(b"retry: 1000\n" + sse(None, clean(hello)))
                 while True:

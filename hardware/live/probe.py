@@ -9,11 +9,24 @@ runs in the hub's pump thread and does the rest: arrays to lists, the ANN's acti
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from typing import Any
 
+import numpy as np
+
+from hardware.live.hub import Plain
+
 CONTROLS_FLY = ("setpoint", "schedule", "land", "stop")
+
+
+def plain_array(a: Any, nd: int) -> Plain:
+    """An array as a JSON list, rounded to `nd` decimals, non-finite values as null."""
+    r = np.round(np.asarray(a, dtype=np.float64).ravel(), nd)
+    if np.isfinite(r).all():
+        return Plain(r.tolist())
+    return Plain([x if math.isfinite(x) else None for x in r.tolist()])
 
 
 class ControllerProbe:
@@ -66,14 +79,16 @@ class ControllerProbe:
             return c
         if self.kind == "snn":
             spikes = c.get("spikes")
-            c["spikes"] = None if spikes is None else [int(bool(z)) for z in spikes]
+            c["spikes"] = None if spikes is None else \
+                Plain(np.asarray(spikes, dtype=np.int8).tolist())
+            for k in ("trace", "v"):
+                if c.get(k) is not None:
+                    c[k] = plain_array(c[k], 5)
         elif self.kind == "ann":
-            import numpy as np
-
             from snnir.reference import ann_hidden
 
             layers = ann_hidden(self._ann, np.array([float(c["error"])]))
-            c["hidden"] = [float(x) for layer in layers for x in layer[0]]
+            c["hidden"] = plain_array(np.concatenate([layer[0] for layer in layers]), 5)
         return c
 
 
@@ -128,7 +143,7 @@ class PipelineTap:
         pm = r.pop("map")
         prof = self.inner.range_profile(pm)
         if prof is not None:
-            r["profile_db"] = [round(float(x), 1) for x in prof["power_db"]]
+            r["profile_db"] = plain_array(prof["power_db"], 1)
             r["threshold_db"] = round(float(prof["threshold_db"]), 1)
         return r
 

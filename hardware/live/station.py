@@ -110,11 +110,16 @@ class Station:
             print(f"neuroblimp: ground station {self.url}#token={self.token} (read-only "
                   f"without the token; {tunnel})", file=out, flush=True)
 
-    def close(self, timeout: float = 1.0) -> None:
+    def close(self, timeout: float = 1.0, out: TextIO = sys.stderr) -> None:
         if self.inbox is not None:
             self.inbox.close()
         self.hub.close(timeout)
         self.server.close()
+        s = self.hub.status()["server"]
+        print(f"neuroblimp: ground station closed: {s['seq']} messages, "
+              f"{s['clients_total']} stream(s), {s['dropped_clients']} dropped, "
+              f"{s['dropped_records']} records dropped, CPU {s['cpu_pump_s']:.3f} s pump + "
+              f"{s['cpu_streams_s']:.3f} s streams", file=out, flush=True)
 
 
 def start_station(args: argparse.Namespace, meta: dict[str, Any], *, commands: bool,

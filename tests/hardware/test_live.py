@@ -4,18 +4,17 @@ replay, the probes, the packaged assets (stdlib http.client only)."""
 from __future__ import annotations
 
 import hashlib
-import http.client
 import json
 import re
 import shutil
 import subprocess
 import sys
 import threading
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from live_kit import Stream, request, spawn, wait_for
 
 from hardware.live.hub import TelemetryHub
 from hardware.live.station import parse_bind
@@ -27,80 +26,6 @@ SNN = str(ROOT / "examples" / "snn.json")
 STEP_FIELDS = {"type", "seq", "t", "wall", "h_ref", "h_true", "altitude", "valid", "u",
                "servo_deg", "duty", "mode", "reference", "lateness_ms", "period_ms", "ticks",
                "deadline_misses", "skipped", "battery_v", "controller", "radar"}
-URL = re.compile(r"ground station (http://[\d.]+:(\d+)/)(?:#token=(\S+))?")
-
-
-# ---------------------------------------------------------------------------- helpers
-
-
-def wait_for(pred, timeout: float = 20.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        v = pred()
-        if v:
-            return v
-        time.sleep(0.02)
-    return pred()
-
-
-def spawn(*args: str) -> tuple[subprocess.Popen, str, int, str | None]:
-    """Start `neuroblimp ARGS` and read the ground station's address from its stderr."""
-    env_args = [sys.executable, "-m", "neuroblimp.cli", *args]
-    p = subprocess.Popen(env_args, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True)
-    lines = []
-    for _ in range(20):
-        line = p.stderr.readline()
-        lines.append(line)
-        m = URL.search(line)
-        if m:
-            return p, m.group(1), int(m.group(2)), m.group(3)
-        if not line:
-            break
-    p.kill()
-    raise AssertionError("no ground station address: " + "".join(lines) + p.stderr.read())
-
-
-def request(port: int, method: str, path: str, body: str | None = None,
-            token: str | None = None) -> tuple[int, dict, bytes]:
-    c = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
-    headers = {"Content-Type": "text/plain"}
-    if token is not None:
-        headers["Authorization"] = f"Bearer {token}"
-    c.request(method, path, body=body, headers=headers)
-    r = c.getresponse()
-    data = r.read()
-    c.close()
-    return r.status, dict(r.getheaders()), data
-
-
-class Stream:
-    """An SSE reader on its own thread: every JSON message, in order."""
-
-    def __init__(self, port: int, path: str = "/telemetry") -> None:
-        self.messages: list[dict] = []
-        self.conn = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
-        self.conn.request("GET", path)
-        self.resp = self.conn.getresponse()
-        assert self.resp.status == 200
-        assert self.resp.getheader("Content-Type").startswith("text/event-stream")
-        self.thread = threading.Thread(target=self._read, daemon=True)
-        self.thread.start()
-
-    def _read(self) -> None:
-        try:
-            for raw in self.resp:
-                line = raw.decode().rstrip("\n")
-                if line.startswith("data: "):
-                    self.messages.append(json.loads(line[6:]))
-        except (OSError, ValueError):
-            pass
-
-    def of(self, kind: str) -> list[dict]:
-        return [m for m in self.messages if m.get("type") == kind]
-
-    def close(self) -> None:
-        self.conn.close()
 
 
 # ---------------------------------------------------------------------------- units
@@ -501,3 +426,41 @@ def test_replay_bad_input_is_one_line(tmp_path):
     empty.write_text("t,h_ref\n")
     assert main(["log", "replay", str(empty), "--live", "0"]) == 2
     assert main(["log", "replay", str(empty), "--live", "0", "--speed", "0"]) == 2
+
+
+@pytest.mark.skipif(shutil.which("tmux") is None, reason="needs tmux")
+def test_teleop_live_streams_and_the_page_can_only_stop(tmp_path):
+    log = tmp_path / "tele.csv"
+    session = f"nbl{id(tmp_path) % 100000}"
+    cmd = (f"cd {ROOT} && PYTHONPATH={ROOT} {sys.executable} -m neuroblimp.cli teleop --sim "
+           f"--no-watchdog --log {log} --live 0; echo TELEOP-EXIT=$?; sleep 60")
+
+    def screen() -> str:
+        return subprocess.run(["tmux", "capture-pane", "-p", "-t", session],
+                              capture_output=True, text=True).stdout
+
+    subprocess.run(["tmux", "new-session", "-d", "-s", session, "-x", "200", "-y", "20", cmd],
+                   check=True)
+    try:
+        m = wait_for(lambda: re.search(r"ground station http://127\.0\.0\.1:(\d+)/#token=(\S+)",
+                                       screen()))
+        assert m, screen()
+        port, token = int(m.group(1)), m.group(2)
+        stream = Stream(port)
+        assert wait_for(lambda: len(stream.of("step")) >= 3)
+        assert stream.messages[0]["source"] == "teleop"
+        assert stream.messages[0]["controls"] == ["stop"]
+        step = stream.of("step")[-1]
+        assert step["mode"] == "teleop" and step["u"] == 0.0 and step["h_true"] is not None
+        code, _, body = request(port, "POST", "/command", "setpoint 1.5", token=token)
+        assert code == 400 and "the operator drives" in json.loads(body)["reply"]
+        assert request(port, "POST", "/command", "stop")[0] == 401
+        code, _, body = request(port, "POST", "/command", "stop", token=token)
+        assert code == 200
+        assert wait_for(lambda: "TELEOP-EXIT=0" in screen())
+        assert wait_for(lambda: stream.of("end"))
+        stream.close()
+    finally:
+        subprocess.run(["tmux", "kill-session", "-t", session], capture_output=True)
+    assert stream.of("end")[0]["summary"]["reason"] == "stop from the ground station"
+    assert "exit 0: stop from the ground station; motors off" in log.read_text()

@@ -16,7 +16,7 @@
     ended: null, authorized: false, replies: []
   };
 
-  let meta = null, session = null, lastSeq = 0;
+  let meta = null, session = null, lastSeq = 0, edge = 0;
   let paused = false, dirty = false, windowS = 120;
   let plots = null, profile = null, units = [];
   let pendingWalls = [];
@@ -184,6 +184,7 @@
   // -- the stream --------------------------------------------------------------------------
 
   function onMeta(m) {
+    edge = m.edge || 0;                    // messages up to here are history, not live
     if (session !== m.session) {           // a new flight (or the first): start over
       session = m.session;
       lastSeq = 0;
@@ -206,6 +207,7 @@
     stats.steps += 1;
     stats.last = m;
     const t = m.t;
+    if (buf.t.length && t < buf.t[buf.t.length - 1]) return;   // time only goes forward
     push(buf.t, t); push(buf.h_ref, m.h_ref); push(buf.h_true, m.h_true);
     push(buf.altitude, m.altitude);
     push(buf.radar, m.radar && m.radar.valid ? m.radar.range : null);
@@ -225,7 +227,7 @@
     }
     trim(t - KEEP_S);
     header(m);
-    if (typeof m.wall === "number") pendingWalls.push(m.wall);
+    if (typeof m.wall === "number" && m.seq > edge) pendingWalls.push(m.wall);
     dirty = true;
   }
 
