@@ -145,6 +145,7 @@ class AltitudePipeline:
         self._nn = np.arange(n)
         self._chirp_t = np.arange(nc) * params.prt
         self.last_map: np.ndarray | None = None   # power map of the last frame (for display)
+        self.last_noise = math.nan                 # and its CFAR noise estimate
         if cfg.refine == "fit":
             self._build_fit_table()
 
@@ -163,8 +164,8 @@ class AltitudePipeline:
             raise UserError(f"frame has shape {iq.shape}, expected "
                             f"({p.n_rx}, {p.n_chirps}, {p.n_samples})")
         pm = self.range_doppler(iq)
-        self.last_map = pm
         noise = self.noise_level(pm)
+        self.last_map, self.last_noise = pm, noise
         cut = pm[self.cut_d, self.k_lo: self.k_hi + 1]
         i_d, i_r = np.unravel_index(int(np.argmax(cut)), cut.shape)
         kd, kr = int(self.cut_d[i_d]), int(self.k_lo + i_r)
@@ -197,16 +198,18 @@ class AltitudePipeline:
         """The CA-CFAR noise estimate of a power map (mean over the training cells)."""
         return float(pm[self.train_d, : self.k_noise + 1].mean())
 
-    def range_profile(self, pm: np.ndarray | None = None) -> dict[str, object] | None:
+    def range_profile(self, pm: np.ndarray | None = None,
+                      noise: float | None = None) -> dict[str, object] | None:
         """What the detector looked at, for display (the ground station): the power per range
         bin (bins 0..k_keep-1, `bin_m` apart) over the Doppler cells searched, and the CFAR
-        threshold, in dB; of the last frame processed unless `pm` is given."""
-        pm = self.last_map if pm is None else pm
+        threshold, in dB; of the last frame processed unless `pm` (and its `noise`) is given."""
+        if pm is None:
+            pm, noise = self.last_map, self.last_noise
         if pm is None:
             return None
         tiny = 1e-300
         profile = pm[self.cut_d].max(axis=0)
-        threshold = self.alpha * self.noise_level(pm)
+        threshold = self.alpha * (self.noise_level(pm) if noise is None else noise)
         return {"power_db": 10.0 * np.log10(np.maximum(profile, tiny)),
                 "threshold_db": 10.0 * math.log10(max(threshold, tiny)),
                 "bin_m": self.bin_m, "gate": tuple(self.config.gate)}

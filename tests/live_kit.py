@@ -58,11 +58,13 @@ def spawn(*args: str) -> tuple[subprocess.Popen, str, int, str | None]:
 
 
 def request(port: int, method: str, path: str, body: str | None = None,
-            token: str | None = None) -> tuple[int, dict, bytes]:
+            token: str | None = None, host: str | None = None) -> tuple[int, dict, bytes]:
     c = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
     headers = {"Content-Type": "text/plain"}
     if token is not None:
         headers["Authorization"] = f"Bearer {token}"
+    if host is not None:
+        headers["Host"] = host
     c.request(method, path, body=body, headers=headers)
     r = c.getresponse()
     data = r.read()

@@ -57,9 +57,12 @@ def clean(v: Any, nd: int = 5) -> Any:
     return str(v)
 
 
+_ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
+
+
 def sse(seq: int | None, obj: dict[str, Any]) -> bytes:
     """One Server-Sent Event: an `id:` line (the message's seq) and one `data:` line of JSON."""
-    data = json.dumps(obj, separators=(",", ":"), allow_nan=False)
+    data = _ENCODER.encode(obj)
     head = f"id: {seq}\n" if seq is not None else ""
     return f"{head}data: {data}\n\n".encode()
 

@@ -9,7 +9,6 @@ runs in the hub's pump thread and does the rest: arrays to lists, the ANN's acti
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 from typing import Any
@@ -22,11 +21,16 @@ CONTROLS_FLY = ("setpoint", "schedule", "land", "stop")
 
 
 def plain_array(a: Any, nd: int) -> Plain:
-    """An array as a JSON list, rounded to `nd` decimals, non-finite values as null."""
-    r = np.round(np.asarray(a, dtype=np.float64).ravel(), nd)
-    if np.isfinite(r).all():
-        return Plain(r.tolist())
-    return Plain([x if math.isfinite(x) else None for x in r.tolist()])
+    """An array as a JSON list, rounded to `nd` decimals, non-finite values as null (short
+    ones element by element: cheaper than numpy's per-call overhead)."""
+    a = np.asarray(a, dtype=np.float64).ravel()
+    if a.size > 16:
+        r = np.round(a, nd).tolist()
+        if np.isfinite(a).all():
+            return Plain(r)
+    else:
+        r = a.tolist()
+    return Plain([round(x, nd) if x - x == 0 else None for x in r])
 
 
 class ControllerProbe:
@@ -99,7 +103,7 @@ class PipelineTap:
     def __init__(self, pipeline: Any) -> None:
         self.inner = pipeline
         self.frames = 0
-        self._last: tuple[int, Any, Any] = (0, None, None)
+        self._last: tuple[int, Any, Any, Any] = (0, None, None, None)
         self._taken = 0
 
     def process(self, iq: Any) -> Any:
@@ -109,7 +113,8 @@ class PipelineTap:
             det = self.inner.process(iq)
             return det
         finally:
-            self._last = (self.frames, det, getattr(self.inner, "last_map", None))
+            self._last = (self.frames, det, getattr(self.inner, "last_map", None),
+                          getattr(self.inner, "last_noise", None))
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self.inner, name)
@@ -122,7 +127,7 @@ class PipelineTap:
 
     def take(self) -> dict[str, Any] | None:
         """The loop's side: the last frame's detection, and its power map once."""
-        frame, det, pm = self._last
+        frame, det, pm, noise = self._last
         if frame == 0:
             return None
         out: dict[str, Any] = {"frame": frame}
@@ -132,7 +137,7 @@ class PipelineTap:
             out.update(valid=bool(det.valid), reason=det.reason, range=det.range,
                        snr_db=det.snr_db, velocity=det.velocity)
         if frame != self._taken and pm is not None:
-            out["map"] = pm
+            out["map"], out["noise"] = pm, noise
             self._taken = frame
         return out
 
@@ -140,8 +145,8 @@ class PipelineTap:
         """The pump's side: the power map -> the range profile and the CFAR threshold."""
         if r is None or "map" not in r:
             return r
-        pm = r.pop("map")
-        prof = self.inner.range_profile(pm)
+        pm, noise = r.pop("map"), r.pop("noise", None)
+        prof = self.inner.range_profile(pm, noise)
         if prof is not None:
             r["profile_db"] = plain_array(prof["power_db"], 1)
             r["threshold_db"] = round(float(prof["threshold_db"]), 1)

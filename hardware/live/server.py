@@ -52,16 +52,34 @@ def static_files() -> dict[str, Any]:
     return found
 
 
+def loopback_host(host: str) -> bool:
+    """Whether a Host header names this machine's loopback (with or without a port)."""
+    import ipaddress
+
+    h = host.strip().lower()
+    if h.startswith("["):
+        h = h[1:h.find("]")] if "]" in h else h[1:]
+    elif h.count(":") == 1:
+        h = h.partition(":")[0]
+    if h in ("localhost", "localhost."):
+        return True
+    try:
+        return ipaddress.ip_address(h).is_loopback
+    except ValueError:
+        return False
+
+
 class LiveServer(ThreadingHTTPServer):
     daemon_threads = True
     allow_reuse_address = True
     request_queue_size = 8
 
     def __init__(self, address: tuple[str, int], hub: TelemetryHub, inbox: Any,
-                 token: str) -> None:
+                 token: str, *, loopback_only: bool = True) -> None:
         if ":" in address[0]:
             self.address_family = socket.AF_INET6
         self.hub, self.inbox, self.token = hub, inbox, token
+        self.loopback_only = loopback_only
         self.files = static_files()
         super().__init__(address, Handler)
         self.host, self.port = self.server_address[:2]
@@ -89,7 +107,19 @@ class Handler(BaseHTTPRequestHandler):
 
     # -- GET ----------------------------------------------------------------------------------
 
+    def _misdirected(self) -> bool:
+        """A loopback station answers only requests addressed to a loopback name: a web page
+        that rebinds its own DNS name to 127.0.0.1 gets nothing (421)."""
+        if not self.server.loopback_only or loopback_host(self.headers.get("Host") or ""):
+            return False
+        self._json(HTTPStatus.MISDIRECTED_REQUEST,
+                   {"ok": False, "reply": "error this station answers to 127.0.0.1 and "
+                    "localhost only"})
+        return True
+
     def do_GET(self) -> None:  # noqa: N802 - the stdlib's name
+        if self._misdirected():
+            return
         path, _, query = self.path.partition("?")
         if path == "/telemetry":
             self._telemetry(parse_qs(query))
@@ -150,6 +180,8 @@ class Handler(BaseHTTPRequestHandler):
     # -- POST ---------------------------------------------------------------------------------
 
     def do_POST(self) -> None:  # noqa: N802
+        if self._misdirected():
+            return
         path = self.path.partition("?")[0]
         if path != "/command":
             self._json(HTTPStatus.NOT_FOUND, {"ok": False, "reply": f"error no {path}"})

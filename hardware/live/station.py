@@ -74,7 +74,7 @@ class Station:
     """The hub, the command inbox (None: read-only) and the HTTP server of one process."""
 
     def __init__(self, host: str, port: int, meta: dict[str, Any], *, commands: bool,
-                 expand: Any = None) -> None:
+                 expand: Any = None, public: bool = False) -> None:
         from hardware.live.commands import CommandInbox
         from hardware.live.hub import TelemetryHub
         from hardware.live.server import LiveServer
@@ -84,7 +84,8 @@ class Station:
         self.hub = TelemetryHub(meta, expand=expand)
         self.inbox = CommandInbox() if commands else None
         try:
-            self.server = LiveServer((host, port), self.hub, self.inbox, self.token)
+            self.server = LiveServer((host, port), self.hub, self.inbox, self.token,
+                                     loopback_only=not public)
         except OSError as exc:
             raise UserError(f"cannot open the ground station on {host}:{port}: "
                             f"{exc.strerror or exc}") from None
@@ -125,7 +126,7 @@ class Station:
 def start_station(args: argparse.Namespace, meta: dict[str, Any], *, commands: bool,
                   expand: Any = None) -> Station:
     host, port, public = parse_bind(args.live, getattr(args, "live_public", False))
-    st = Station(host, port, meta, commands=commands, expand=expand)
+    st = Station(host, port, meta, commands=commands, expand=expand, public=public)
     if public:
         print(f"neuroblimp: warning: the ground station listens on {st.where}, beyond this "
               "machine: anyone on that network can watch the flight (the controls still need "

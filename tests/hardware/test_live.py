@@ -31,6 +31,15 @@ STEP_FIELDS = {"type", "seq", "t", "wall", "h_ref", "h_true", "altitude", "valid
 # ---------------------------------------------------------------------------- units
 
 
+def test_loopback_host_header():
+    from hardware.live.server import loopback_host
+
+    for h in ("127.0.0.1:8766", "localhost:1", "localhost", "[::1]:8766", "127.1.2.3"):
+        assert loopback_host(h), h
+    for h in ("", "blimp.local:8766", "192.168.1.2:80", "evil.test", "[::2]:1", "localhost.evil"):
+        assert not loopback_host(h), h
+
+
 def test_parse_bind_defaults_to_loopback_and_needs_a_flag_for_others():
     assert parse_bind("8766") == ("127.0.0.1", 8766, False)
     assert parse_bind("127.0.0.1:0") == ("127.0.0.1", 0, False)
@@ -52,6 +61,7 @@ def test_public_bind_prints_a_warning(monkeypatch, capsys):
 
     class FakeStation:
         def __init__(self, host, port, meta, **kw):
+            assert kw["public"] is True
             self.where, self.url, self.token, self.inbox = f"{host}:{port}", "u", "t", None
 
         def announce(self):
@@ -319,6 +329,9 @@ def test_fly_live_stream_status_token_and_commands(tmp_path):
         code, headers, js = request(port, "GET", "/static/vendor/uPlot.iife.min.js")
         assert code == 200 and headers["Content-Type"].startswith("text/javascript")
         assert request(port, "GET", "/static/../../pyproject.toml")[0] == 404
+        assert request(port, "GET", "/status", host="rebound.example:80")[0] == 421
+        assert request(port, "POST", "/command", "stop", token=token, host="evil.test")[0] \
+            == 421
         stream = Stream(port)
         assert wait_for(lambda: len(stream.of("step")) >= 5)
         meta = stream.messages[0]
@@ -464,3 +477,14 @@ def test_teleop_live_streams_and_the_page_can_only_stop(tmp_path):
         subprocess.run(["tmux", "kill-session", "-t", session], capture_output=True)
     assert stream.of("end")[0]["summary"]["reason"] == "stop from the ground station"
     assert "exit 0: stop from the ground station; motors off" in log.read_text()
+
+
+def test_the_ground_station_imports_only_the_core():
+    code = ("import sys; import hardware.live.station, hardware.live.server, hardware.live.hub, "
+            "hardware.live.probe, hardware.live.commands, hardware.live.replay; "
+            "bad = [m for m in sys.modules if m.split('.')[0] in "
+            "('scipy', 'matplotlib', 'torch', 'lava', 'deap', 'dask', 'selenium')]; print(bad)")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                         text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"
