@@ -57,6 +57,15 @@ def spawn(*args: str) -> tuple[subprocess.Popen, str, int, str | None]:
     raise AssertionError("no ground station address: " + "".join(lines) + p.stderr.read())
 
 
+def spawn_flight(log: Path, duration: float = 60.0, waypoints: str = "1.2",
+                 controller: str = str(ROOT / "examples" / "snn.json"), *extra: str
+                 ) -> tuple[subprocess.Popen, str, int, str | None]:
+    """`fly --sim --clock real --live 0` without watchdog or command port."""
+    return spawn("fly", "--sim", "--clock", "real", "--controller", controller,
+                 "--log", str(log), "--no-watchdog", "--port", "-1",
+                 "--duration", repr(duration), "--waypoints", waypoints, "--live", "0", *extra)
+
+
 def request(port: int, method: str, path: str, body: str | None = None,
             token: str | None = None, host: str | None = None) -> tuple[int, dict, bytes]:
     c = http.client.HTTPConnection("127.0.0.1", port, timeout=10)

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from live_kit import Stream, request, spawn, wait_for
+from live_kit import Stream, request, spawn, spawn_flight, wait_for
 
 from hardware.live.hub import TelemetryHub
 from hardware.live.station import parse_bind
@@ -318,9 +318,7 @@ def test_assets_are_packaged_and_pinned(tmp_path):
 
 def test_fly_live_stream_status_token_and_commands(tmp_path):
     log = tmp_path / "f.csv"
-    p, url, port, token = spawn("fly", "--sim", "--clock", "real", "--controller", SNN,
-                                "--log", str(log), "--no-watchdog", "--port", "-1",
-                                "--duration", "60", "--waypoints", "1.2", "--live", "0")
+    p, url, port, token = spawn_flight(log, 60.0)
     try:
         assert token and url.startswith("http://127.0.0.1:")
         code, headers, body = request(port, "GET", "/")

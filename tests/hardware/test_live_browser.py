@@ -6,7 +6,6 @@ asserts a wall-clock time (bench/live.py reports the latency)."""
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,12 +15,9 @@ from live_kit import (
     console_errors,
     median,
     save_artefact,
-    spawn,
+    spawn_flight,
     wait_for,
 )
-
-ROOT = Path(__file__).resolve().parents[2]
-SNN = str(ROOT / "examples" / "snn.json")
 
 pytestmark = pytest.mark.skipif(browser_missing() is not None,
                                 reason=browser_missing() or "")
@@ -44,9 +40,7 @@ def browser():
 @pytest.fixture
 def flight(tmp_path):
     log = tmp_path / "flight.csv"
-    p, url, port, token = spawn("fly", "--sim", "--clock", "real", "--controller", SNN,
-                                "--log", str(log), "--no-watchdog", "--port", "-1",
-                                "--duration", "90", "--waypoints", "1.2", "--live", "0")
+    p, url, port, token = spawn_flight(log, 90.0)
     try:
         yield p, url, token, log
     finally:
