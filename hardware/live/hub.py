@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import itertools
 import json
-import math
 import threading
 import time
 from collections import deque
@@ -39,21 +38,41 @@ class Plain(list):  # type: ignore[type-arg]
     one numpy call rather than element by element)."""
 
 
+_PLAIN_TYPES = frozenset((int, bool, str, type(None), Plain))
+
+
 def clean(v: Any, nd: int = 5) -> Any:
     """`v` as plain JSON values: numpy to lists and numbers, floats rounded to `nd` decimals,
-    NaN and infinities to null."""
-    if v is None or isinstance(v, (bool, str, Plain)):
+    NaN and infinities to null. (Dispatch on the exact type first: this runs for every field
+    of every message.)"""
+    t = type(v)
+    if t is float:
+        return round(v, nd) if v - v == 0 else None
+    if t is dict:
+        out = {}
+        for k, x in v.items():
+            tx = type(x)
+            if tx is float:
+                out[k] = round(x, nd) if x - x == 0 else None
+            elif tx in _PLAIN_TYPES:
+                out[k] = x
+            else:
+                out[k] = clean(x, nd)
+        return out
+    if t in _PLAIN_TYPES:
         return v
-    if isinstance(v, float):
-        return round(v, nd) if math.isfinite(v) else None
-    if isinstance(v, int):
+    if t is list or t is tuple:
+        return [clean(x, nd) for x in v]
+    if isinstance(v, float):                  # numpy float64 and other float subclasses
+        return clean(float(v), nd)
+    if hasattr(v, "tolist"):                  # numpy arrays and scalars
+        return clean(v.tolist(), nd)
+    if isinstance(v, (bool, int, str, Plain)):
         return v
     if isinstance(v, dict):
-        return {str(k): clean(x, nd) for k, x in v.items()}
+        return clean(dict(v), nd)
     if isinstance(v, (list, tuple)):
         return [clean(x, nd) for x in v]
-    if hasattr(v, "tolist"):           # numpy arrays and scalars
-        return clean(v.tolist(), nd)
     return str(v)
 
 

@@ -147,8 +147,8 @@ class PipelineTap:
             return r
         pm, noise = r.pop("map"), r.pop("noise", None)
         prof = self.inner.range_profile(pm, noise)
-        if prof is not None:
-            r["profile_db"] = plain_array(prof["power_db"], 1)
+        if prof is not None:      # whole dB: plenty for the plot, and cheap to encode
+            r["profile_db"] = Plain(np.rint(prof["power_db"]).astype(np.int64).tolist())
             r["threshold_db"] = round(float(prof["threshold_db"]), 1)
         return r
 
