@@ -74,8 +74,8 @@
     { scales: { x: { time: false }, deg: { range: [-10, 190] }, duty: { range: [0, 1] } } });
     const title = { snn: "SNN: hidden spikes and traces", ann: "ANN: hidden activations",
                     pid: "PID: P, I and D terms [V]" }[kind] || "Controller";
-    $("ctrl-title").textContent = title;
-    $("raster").hidden = kind !== "snn";
+    $("ctrl-title").textContent = units.length ? title : "Controller: not in this stream";
+    $("raster").hidden = kind !== "snn" || !units.length;
     const cs = [t].concat(units.map((u, i) => line(kind === "pid" ? u.toUpperCase() : "n" + u,
                                                    COLORS[i % COLORS.length])));
     p.ctrl = makePlot($("plot-ctrl"), 170, cs, [{}, {}]);
@@ -139,7 +139,7 @@
     if (profile) {
       plots.radar.setData([profile.x, profile.power, profile.thr]);
     }
-    if (meta && meta.kind === "snn") drawRaster();
+    if (meta && meta.kind === "snn" && units.length) drawRaster();
     stats.renders += 1;
     stats.drawn = ts.length;
     const now = Date.now() / 1000;
