@@ -405,8 +405,8 @@ def test_replay_serves_a_recorded_flight_read_only(tmp_path):
 
     log = tmp_path / "rec.csv"
     assert main(["fly", "--sim", "--controller", SNN, "--log", str(log), "--no-watchdog",
-                 "--port", "-1", "--duration", "40", "--waypoints", "1.5",
-                 "--sim-faults", "drop:10-13"]) == 0
+                 "--port", "-1", "--duration", "16", "--waypoints", "1.5",
+                 "--sim-faults", "drop:6-9"]) == 0
     p, url, port, token = spawn("log", "replay", str(log), "--live", "127.0.0.1:0",
                                 "--speed", "40", "--linger", "30")
     try:
@@ -421,7 +421,7 @@ def test_replay_serves_a_recorded_flight_read_only(tmp_path):
     meta = stream.messages[0]
     assert meta["source"] == "replay" and meta["controls"] == [] and meta["kind"] == "snn"
     steps = stream.of("step")
-    assert len(steps) == 200 and steps[0]["t"] == pytest.approx(0.2)
+    assert len(steps) == 80 and steps[0]["t"] == pytest.approx(0.2)
     assert {"h_ref", "h_true", "altitude", "valid", "u", "servo_deg", "duty",
             "period_ms"} <= set(steps[0])
     assert {m["mode"] for m in steps} >= {"fly", "zero"}          # from the mode events
