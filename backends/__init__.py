@@ -19,6 +19,8 @@ BACKENDS: dict[str, str] = {
     "cpu": "backends.cpu:compile_f64",
     "cpu-f32": "backends.cpu:compile_f32",
     "cpu-fixed": "backends.cpu:compile_fixed",
+    "c": "backends.c.runtime:compile",
+    "c-fixed": "backends.c.runtime:compile_fixed",
     "lava": "backends.loihi_stub:compile_float",
     "lava-fixed": "backends.loihi_stub:compile_fixed",
     "torch": "backends.torch:compile",

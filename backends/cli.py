@@ -7,7 +7,7 @@ from typing import Any
 
 from nbcore.errors import UserError
 
-FIXED_BACKENDS = ("reference-fixed", "cpu-fixed", "lava-fixed")
+FIXED_BACKENDS = ("reference-fixed", "cpu-fixed", "c-fixed", "lava-fixed")
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -1,16 +1,37 @@
-"""The controller the loop runs: the compiled CPU kernel, or the numpy reference without it.
+"""The controller the loop runs: the C kernel, the Rust CPU kernel, or the numpy reference.
 
-Both follow the controller protocol of `snnir.reference` (reset/step/run/counters).
+    auto        the platform's order, the first that loads: on ARM (the Pi) c, cpu, reference;
+                elsewhere cpu, c, reference
+    c           the C99 kernel through ctypes, built with the system compiler at first use
+                (`backends.c.runtime`); falls back to the reference
+    cpu         the Rust kernel (`backends.cpu`, not in the pure-Python wheel); falls back to the
+                reference
+    reference   the numpy reference (no fallback: it is the oracle)
+
+Every fallback comes with a note (`fly` prints it as a warning and logs it as an `# event`)
+naming what did not load, why, and what would fix it on this machine. All follow the
+controller protocol of `snnir/protocol.py`.
 """
 
 from __future__ import annotations
 
 import os
+import platform
 from typing import Any
 
 from nbcore.errors import UserError
 
-BACKEND_CHOICES = ("cpu", "reference")
+BACKEND_CHOICES = ("auto", "c", "cpu", "reference")
+
+
+def is_arm() -> bool:
+    m = platform.machine().lower()
+    return m.startswith("arm") or m.startswith("aarch64")
+
+
+def platform_order() -> tuple[str, ...]:
+    """`auto`'s order: the C kernel first on ARM (no Rust wheel for the Pi Zero's ARMv6)."""
+    return ("c", "cpu", "reference") if is_arm() else ("cpu", "c", "reference")
 
 
 def load_network(path: str | os.PathLike[str]) -> Any:
@@ -24,25 +45,49 @@ def load_network(path: str | os.PathLike[str]) -> Any:
         raise UserError(str(exc)) from None
 
 
-def make_controller(net: Any, backend: str = "cpu") -> tuple[Any, str, str | None]:
-    """(controller, backend used, note): `cpu` falls back to `reference` with a note when the
-    Rust extension is not built (`backends.cpu.AVAILABLE` false)."""
-    if backend not in BACKEND_CHOICES:
-        raise UserError(f"unknown backend {backend!r} (choose from "
-                        f"{', '.join(BACKEND_CHOICES)})")
+def _try(net: Any, backend: str) -> tuple[Any, str | None]:
+    """(controller, None) or (None, why it did not load, with the fix)."""
+    if backend == "c":
+        from backends.c import runtime
+
+        try:
+            return runtime.compile(net), None
+        except UserError as exc:
+            return None, str(exc)
     if backend == "cpu":
         try:
             import backends.cpu as cpu
         except ImportError as exc:
-            cpu, why = None, f"backends.cpu does not import ({exc})"
-        else:
-            why = getattr(cpu, "NOT_BUILT", "the CPU extension is not built")
-        if cpu is not None and getattr(cpu, "AVAILABLE", False):
-            return cpu.compile(net, mode="f64"), "cpu", None
-        from snnir.reference import compile as ref_compile
-
-        return ref_compile(net), "reference", f"cpu backend unavailable ({why}); " \
-            "using the numpy reference"
+            return None, f"backends.cpu does not import ({exc})"
+        if getattr(cpu, "AVAILABLE", False):
+            return cpu.compile(net, mode="f64"), None
+        if is_arm():
+            return None, ("the Rust extension is not part of this install (the pure-Python "
+                          "wheel has none; --backend c is the compiled kernel on a Pi)")
+        return None, getattr(cpu, "NOT_BUILT", "the CPU extension is not built")
     from snnir.reference import compile as ref_compile
 
-    return ref_compile(net), "reference", None
+    return ref_compile(net), None
+
+
+def make_controller(net: Any, backend: str = "auto") -> tuple[Any, str, str | None]:
+    """(controller, backend used, note): the first of `backend`'s order that loads, and a note
+    naming each one skipped and why (None when the first loaded)."""
+    if backend not in BACKEND_CHOICES:
+        raise UserError(f"unknown backend {backend!r} (choose from "
+                        f"{', '.join(BACKEND_CHOICES)})")
+    order = platform_order() if backend == "auto" else \
+        (backend,) if backend == "reference" else (backend, "reference")
+    skipped = []
+    for name in order:
+        ctl, why = _try(net, name)
+        if ctl is not None:
+            note = None if not skipped else "; ".join(skipped) + f"; using the {_label(name)}"
+            return ctl, name, note
+        skipped.append(f"{name} backend unavailable ({why})")
+    raise AssertionError("the reference always loads")  # pragma: no cover
+
+
+def _label(name: str) -> str:
+    return {"reference": "numpy reference", "c": "C kernel (c backend)",
+            "cpu": "Rust kernel (cpu backend)"}[name]

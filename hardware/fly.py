@@ -19,6 +19,8 @@ PAPER_WAYPOINTS = "3,2,1,2.5,1.5"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from hardware.controller import BACKEND_CHOICES
+
     p.add_argument("--controller", required=True, metavar="NET.json",
                    help="the network to fly (snnir JSON); its dt is the loop period")
     p.add_argument("--config", metavar="blimp.toml",
@@ -30,8 +32,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--waypoints", default=PAPER_WAYPOINTS,
                    help=f"set-points in metres (default: the paper's {PAPER_WAYPOINTS})")
     p.add_argument("--hold", type=float, default=60.0, help="seconds per waypoint (60)")
-    p.add_argument("--backend", default="cpu", choices=("cpu", "reference"),
-                   help="cpu: the Rust kernel (falls back to reference when not built)")
+    p.add_argument("--backend", default="auto", choices=BACKEND_CHOICES,
+                   help="auto (default): on ARM c, cpu, reference, elsewhere cpu, c, reference, "
+                   "the first that loads; c: the C99 kernel built with the system compiler at "
+                   "first use; cpu: the Rust kernel; c and cpu fall back to reference (a warning "
+                   "and an # event say why)")
     p.add_argument("--radar", metavar="PORT", help="radar serial port (default: radar.port)")
     p.add_argument("--outputs", default="gpio", metavar="gpio|record:PATH|none",
                    help="actuator backend: gpio (default), record:PATH (gpio on mock pins plus "

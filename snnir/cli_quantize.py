@@ -8,8 +8,9 @@ import argparse
 def register_ir(irs: argparse._SubParsersAction) -> None:
     p = irs.add_parser("quantize", help="quantize a float SNN to the fixed-point IR (snnir-fixed)",
                        description="Quantize a float SNN into the fixed-point IR read by "
-                       "--backend cpu-fixed, reference-fixed and lava-fixed (Lava's integer "
-                       "arithmetic; SPEC.md, 'Fixed point'; FORMATS.md, 'Quantized networks').")
+                       "--backend cpu-fixed, c-fixed, reference-fixed and lava-fixed (Lava's "
+                       "integer arithmetic; SPEC.md, 'Fixed point'; FORMATS.md, 'Quantized "
+                       "networks').")
     p.add_argument("network", help="float SNN file (snnir JSON)")
     p.add_argument("-o", "--output", required=True, help="quantized network file to write")
     p.add_argument("--json", action="store_true",

@@ -46,6 +46,18 @@ def run_cli(*args: str, cwd: Path | None = None, input: str | None = None,
                           capture_output=True, env=full_env, timeout=timeout)
 
 
+@pytest.fixture(autouse=True, scope="session")
+def _kernel_cache(tmp_path_factory: pytest.TempPathFactory):
+    """The C kernels that tests build (`--backend c`) go to a temp folder, not ~/.cache."""
+    old = os.environ.get("NEUROBLIMP_CACHE")
+    os.environ["NEUROBLIMP_CACHE"] = str(tmp_path_factory.mktemp("nb-cache"))
+    yield
+    if old is None:
+        os.environ.pop("NEUROBLIMP_CACHE", None)
+    else:
+        os.environ["NEUROBLIMP_CACHE"] = old
+
+
 @pytest.fixture
 def plant() -> LinearPlant:
     return PLANT_5HZ

@@ -71,6 +71,7 @@ def header(net: Network, prov: dict[str, Any]) -> str:
                 "typedef struct nb_state {\n",
                 "    nb_real v[NB_N_HIDDEN];   /* membrane voltages */\n",
                 "    nb_real x[NB_N_HIDDEN];   /* spike traces */\n",
+                "    unsigned char z[NB_N_HIDDEN];   /* the last step's spikes (0 or 1) */\n",
                 "} nb_state;\n"]
     elif net.kind == "ann":
         sizes = [1] + [int(layer.weights.shape[0]) for layer in net.nodes]
@@ -132,6 +133,7 @@ void nb_reset(nb_state *s)
     for (i = 0; i < NB_N_HIDDEN; ++i) {{
         s->v[i] = 0;
         s->x[i] = 0;
+        s->z[i] = 0;
     }}
 }}
 
@@ -151,12 +153,14 @@ nb_real nb_step(nb_state *s, nb_real e)
     for (i = 0; i < NB_N_HIDDEN; ++i) {{
         nb_real v = nb_tau_v[i] * s->v[i] + nb_w_in[j][i];
         nb_real x = nb_tau_t[i] * s->x[i];
-        if (v >= nb_theta[i]) {{
+        unsigned char z = v >= nb_theta[i];
+        if (z) {{
             v = 0;
             x = x + nb_alpha_t[i];
         }}
         s->v[i] = v;
         s->x[i] = x;
+        s->z[i] = z;
     }}
     acc = nb_w_out[0] * s->x[0];
     for (i = 1; i < NB_N_HIDDEN; ++i)

@@ -45,6 +45,7 @@ typedef struct nb_state {{
     int32_t v[NB_N_HIDDEN];    /* hidden voltage (24-bit) */
     int32_t ut[NB_N_HIDDEN];   /* trace current (24-bit) */
     int32_t x[NB_N_HIDDEN];    /* trace voltage: the trace (24-bit) */
+    unsigned char z[NB_N_HIDDEN];   /* the last step's spikes (0 or 1) */
 }} nb_state;
 
 /* State back to zero (as after reset()). */
@@ -157,6 +158,7 @@ void nb_reset(nb_state *s)
         s->v[i] = 0;
         s->ut[i] = 0;
         s->x[i] = 0;
+        s->z[i] = 0;
     }}
 }}
 
@@ -170,6 +172,7 @@ nb_real nb_step(nb_state *s, nb_real e)
         int z = nb_compartment(&s->u[i], &s->v[i],
                                nb_weight_shift(nb_w_q[j][i], nb_hid[i][4]), nb_hid[i]);
         int64_t a = z ? nb_weight_shift(nb_a_q[i], nb_tr[i][4]) : 0;
+        s->z[i] = (unsigned char)z;
         (void)nb_compartment(&s->ut[i], &s->x[i], a, nb_tr[i]);
     }}
     acc = (int64_t)nb_w_out[0] * s->x[0];
