@@ -4,15 +4,18 @@
 #   sudo make pi-check          (root: debootstrap, chroot, binfmt_misc; about 10 minutes, plus
 #                                about 20 the first time, when the userland is built)
 #
-# 1. A Debian bookworm armel userland (debootstrap --foreign --arch=armel --variant=minbase
-#    with the packages of the README's apt line, then its second stage under qemu), kept in
-#    $NB_PI_CACHE (default .cache/pi-rootfs, gitignored) and rebuilt only when that package
-#    list changes. Why armel: Raspberry Pi OS's armhf is built for ARMv6 + VFP, but Debian's
-#    armhf (the only armhf Debian's packages give) is ARMv7 and dies on the ARM1176 with an
-#    illegal instruction; armel (ARMv5TE, soft-float ABI) runs on it. What that changes: numpy
-#    and Python are soft-float builds (floating point in library calls, slower than the armhf
-#    build on a real Pi), and the C kernel is built with -mfloat-abi=softfp (VFP inside, the
-#    soft-float convention at its edges) instead of Raspberry Pi OS's hard-float default.
+# 1. A Debian bookworm armel userland from Debian's packages (mmdebstrap --arch=armel
+#    --variant=minbase with the packages of the README's apt line: apt resolves and downloads
+#    on this machine, dpkg and the maintainer scripts run under qemu; debootstrap --foreign's
+#    second stage, which parses the package index with perl under emulation, took over 40
+#    minutes here without finishing), kept in $NB_PI_CACHE (default .cache/pi-rootfs,
+#    gitignored) and rebuilt only when that package list changes. Why armel: Raspberry Pi
+#    OS's armhf is built for ARMv6 + VFP, but Debian's armhf (the only armhf Debian's packages
+#    give) is ARMv7 and dies on the ARM1176 with an illegal instruction; armel (ARMv5TE,
+#    soft-float ABI) runs on it. What that changes: numpy and Python are soft-float builds
+#    (floating point in library calls, slower than Raspberry Pi OS's hard-float build on a real
+#    Pi), and the C kernel is built with -mfloat-abi=softfp (VFP inside, the soft-float
+#    convention at its edges) instead of Raspberry Pi OS's hard-float default.
 # 2. Every ARM process runs under `qemu-arm-static` with QEMU_CPU=arm1176 (uname -m: armv6l;
 #    ARMv7 instructions raise SIGILL, checked below), through a binfmt_misc entry
 #    (nb-qemu-arm, flag F) registered for the run and removed after it, so that child
@@ -37,6 +40,9 @@ OUT=${NB_PI_OUT:-$ROOT/out/pi-check}
 MIRROR=${NB_PI_MIRROR:-http://deb.debian.org/debian}
 PY=${PY:-$ROOT/.venv/bin/python}
 DURATION=${NB_PI_DURATION:-30}
+# bench/onboard.py's sizes, the same on both machines: gcc under emulation takes about a minute
+# per network on a busy 2-core machine, so one random network per kind (and the example SNN)
+BENCH=${NB_PI_BENCH:---networks 1 --equal-steps 500 --steps 500 --repeats 3 --frames 20}
 SUITE=bookworm
 BINFMT=nb-qemu-arm
 BINFMT_DIR=/proc/sys/fs/binfmt_misc
@@ -53,10 +59,11 @@ die() { log "error: $*"; exit 1; }
 [ -x "$PY" ] || die "no $PY (make venv first)"
 
 # ------------------------------------------------------------------------------ host tools
-if ! command -v debootstrap >/dev/null || [ ! -x /usr/bin/qemu-arm-static ]; then
-    log "installing debootstrap and qemu-user-static (apt)"
+if ! command -v mmdebstrap >/dev/null || ! command -v arch-test >/dev/null \
+        || [ ! -x /usr/bin/qemu-arm-static ]; then
+    log "installing mmdebstrap, arch-test and qemu-user-static (apt)"
     DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
-        debootstrap qemu-user-static >/dev/null
+        mmdebstrap arch-test qemu-user-static >/dev/null
 fi
 
 mounted_under() { awk -v p="$1" '$2 == p || index($2, p "/") == 1 {print $2}' /proc/mounts; }
@@ -83,7 +90,6 @@ binfmt_register() {
 cleanup() {
     local m
     for m in $(mounted_under "$RUN" | sort -r); do umount "$m" || umount -l "$m" || true; done
-    for m in $(mounted_under "$BASE.tmp" | sort -r); do umount "$m" || umount -l "$m" || true; done
     if [ "$REGISTERED" = 1 ] && [ -e "$BINFMT_DIR/$BINFMT" ]; then
         echo -1 > "$BINFMT_DIR/$BINFMT" || true
     fi
@@ -111,16 +117,14 @@ in_chroot() {   # a command in the emulated Pi, as root, at /root/pi
 
 # ------------------------------------------------------------------------------ 1. the userland
 if [ "$MODE" = binfmt ] && [ "$(cat "$BASE/.nb-packages" 2>/dev/null)" != "$INCLUDE" ]; then
-    log "building the armel userland ($INCLUDE) in $BASE: debootstrap, then its second stage" \
-        "under qemu (about 20 minutes)"
+    log "building the armel userland ($INCLUDE) in $BASE (mmdebstrap; 20-40 minutes)"
+    mkdir -p "$CACHE"
     safe_rm "$BASE.tmp"
     t0=$(date +%s)
-    debootstrap --foreign --arch=armel --variant=minbase --include="$INCLUDE" \
-        "$SUITE" "$BASE.tmp" "$MIRROR" > "$CACHE.debootstrap.log" 2>&1 \
-        || die "debootstrap failed (see $CACHE.debootstrap.log)"
-    in_chroot "$BASE.tmp" "/debootstrap/debootstrap --second-stage" >> "$CACHE.debootstrap.log" 2>&1 \
-        || die "second stage failed (see $CACHE.debootstrap.log)"
-    for m in $(mounted_under "$BASE.tmp" | sort -r); do umount "$m" || true; done
+    mmdebstrap --mode=root --arch=armel --variant=minbase --include="$INCLUDE" \
+        "$SUITE" "$BASE.tmp" "$MIRROR" > "$CACHE/build.log" 2>&1 \
+        || die "mmdebstrap failed (see $CACHE/build.log)"
+    [ -z "$(mounted_under "$BASE.tmp")" ] || die "mmdebstrap left mounts under $BASE.tmp"
     echo 'Defaults env_keep += "QEMU_CPU"' > "$BASE.tmp/etc/sudoers.d/qemu-cpu"
     chmod 0440 "$BASE.tmp/etc/sudoers.d/qemu-cpu"
     echo "$INCLUDE" > "$BASE.tmp/.nb-packages"
@@ -136,28 +140,36 @@ WHEEL=$(ls "$ROOT"/dist/neuroblimp-*-py3-none-any.whl 2>/dev/null | tail -1)
 [ -n "$WHEEL" ] || WHEEL=$("$PY" "$ROOT/scripts/pure_wheel.py" --out "$ROOT/dist")
 log "wheel $(basename "$WHEEL")"
 if [ "$MODE" = binfmt ]; then
-[ -d "$BASE" ] || die "no userland in $BASE"
-t0=$(date +%s)
-safe_rm "$RUN"
-cp -a "$BASE" "$RUN"
-mount -t proc proc "$RUN/proc"
-cp /etc/resolv.conf "$RUN/etc/resolv.conf" 2>/dev/null || true
-if ls /usr/local/share/ca-certificates/*.crt >/dev/null 2>&1; then
-    cp /usr/local/share/ca-certificates/*.crt "$RUN/usr/local/share/ca-certificates/"
-fi
-[ -f /etc/ssl/certs/ca-certificates.crt ] && cp /etc/ssl/certs/ca-certificates.crt "$RUN/etc/ssl/certs/"
-[ -f /etc/pip.conf ] && cp /etc/pip.conf "$RUN/etc/pip.conf"
-mkdir -p "$RUN/root/pi"
-cp "$WHEEL" "$RUN/root/pi/"
-cp "$ROOT/examples/snn.json" "$RUN/root/pi/my-evolved-snn.json"
-cp "$ROOT/bench/onboard.py" "$RUN/root/pi/onboard.py"
-{ echo "set -ex"; block; } > "$RUN/root/pi/install.sh"
-log "fresh copy in $(( $(date +%s) - t0 )) s"
+    [ -d "$BASE" ] || die "no userland in $BASE"
+    t0=$(date +%s)
+    safe_rm "$RUN"
+    cp -a "$BASE" "$RUN"
+    mount -t proc proc "$RUN/proc"
+    cp /etc/resolv.conf "$RUN/etc/resolv.conf" 2>/dev/null || true
+    cp /etc/hosts "$RUN/etc/hosts" 2>/dev/null || true
+    cp /etc/hostname "$RUN/etc/hostname" 2>/dev/null || true
+    if ls /usr/local/share/ca-certificates/*.crt >/dev/null 2>&1; then
+        cp /usr/local/share/ca-certificates/*.crt "$RUN/usr/local/share/ca-certificates/"
+    fi
+    if [ -f /etc/ssl/certs/ca-certificates.crt ]; then
+        cp /etc/ssl/certs/ca-certificates.crt "$RUN/etc/ssl/certs/"
+    fi
+    if [ -f /etc/pip.conf ]; then cp /etc/pip.conf "$RUN/etc/pip.conf"; fi
+    mkdir -p "$RUN/root/pi"
+    cp "$WHEEL" "$RUN/root/pi/"
+    cp "$ROOT/examples/snn.json" "$RUN/root/pi/my-evolved-snn.json"
+    cp "$ROOT/bench/onboard.py" "$RUN/root/pi/onboard.py"
+    { echo "set -ex"; block; } > "$RUN/root/pi/install.sh"
+    log "fresh copy in $(( $(date +%s) - t0 )) s"
 fi
 
 # ------------------------------------------------------------------------------ 3. the checks
-FLY="/opt/neuroblimp/venv/bin/neuroblimp fly --sim --controller /etc/neuroblimp/controller.json --config /etc/neuroblimp/blimp.toml --duration $DURATION --port -1 --json"
-HOST_FLY="$PY -m neuroblimp.cli fly --sim --controller $ROOT/examples/snn.json --config $ROOT/examples/blimp.toml --duration $DURATION --port -1 --json"
+# the README's sim config (watchdog.timeout 10 s: the simulator's frames run between heartbeats)
+FLY="/opt/neuroblimp/venv/bin/neuroblimp fly --sim --controller /etc/neuroblimp/controller.json"
+FLY="$FLY --config /opt/neuroblimp/venv/share/neuroblimp/pi-sim.toml --duration $DURATION"
+FLY="$FLY --port -1 --json"
+HOST_FLY="$PY -m neuroblimp.cli fly --sim --controller $ROOT/examples/snn.json"
+HOST_FLY="$HOST_FLY --config $ROOT/examples/pi-sim.toml --duration $DURATION --port -1 --json"
 
 timed() {   # timed NAME CMD...: run, keep stdout/stderr in $OUT/NAME.{out,log}, record rc and s
     local name=$1 t0 rc; shift
@@ -176,10 +188,25 @@ if [ "$MODE" = binfmt ]; then
     timed install in_chroot "$RUN" "bash ./install.sh"
     timed arm_c in_chroot "$RUN" "$FLY --backend c --log /root/pi/arm-c.csv"
     timed arm_reference in_chroot "$RUN" "$FLY --backend reference --log /root/pi/arm-reference.csv"
-    timed arm_sigstop in_chroot "$RUN" \
-        "${FLY/--duration $DURATION/--duration 60} --clock real --log /root/pi/arm-sigstop.csv & p=\$!; sleep 12; kill -STOP \$p; wait \$p; echo rc=\$?"
+    # a real-clock flight, stopped (SIGSTOP) once the watchdog runs and 5 ticks are logged:
+    # the watchdog must kill it (exit 137); a guard kills it after 120 s if the watchdog did not
+    timed arm_sigstop in_chroot "$RUN" "$(cat <<'SH'
+log=/root/pi/arm-sigstop.csv
+/opt/neuroblimp/venv/bin/neuroblimp fly --sim --controller /etc/neuroblimp/controller.json \
+    --config /opt/neuroblimp/venv/share/neuroblimp/pi-sim.toml --duration 600 --port -1 \
+    --clock real --log $log & p=$!
+for i in $(seq 600); do
+    if grep -q 'watchdog pid' $log 2>/dev/null && [ "$(grep -vc '^#' $log)" -gt 6 ]; then break; fi
+    kill -0 $p 2>/dev/null || break
+    sleep 0.5
+done
+kill -STOP $p && echo "stopped at $(date +%s.%N)"
+timeout 120 tail --pid=$p -f /dev/null || { kill -KILL $p; echo "guard: alive 120 s after STOP"; }
+wait $p; echo rc=$?
+SH
+)"
     timed arm_bench in_chroot "$RUN" \
-        "/opt/neuroblimp/venv/bin/python onboard.py --controller my-evolved-snn.json --json /root/pi/arm-bench.json"
+        "/opt/neuroblimp/venv/bin/python onboard.py --controller my-evolved-snn.json $BENCH --json /root/pi/arm-bench.json"
     cp "$RUN"/root/pi/*.csv "$RUN"/root/pi/*.json "$OUT/" 2>/dev/null || true
 else
     # dpkg, apt and sudo start ARM children: without binfmt_misc nothing can be installed.
@@ -203,7 +230,7 @@ fi
 for b in c reference; do
     timed "x86_$b" $HOST_FLY --backend "$b" --log "$OUT/x86-$b.csv" --force
 done
-timed x86_bench "$PY" "$ROOT/bench/onboard.py" --controller "$ROOT/examples/snn.json" \
+timed x86_bench "$PY" "$ROOT/bench/onboard.py" --controller "$ROOT/examples/snn.json" $BENCH \
     --json "$OUT/x86-bench.json"
 
 # ------------------------------------------------------------------------------ 4. the report

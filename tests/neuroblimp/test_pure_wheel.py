@@ -59,12 +59,23 @@ def test_pure_wheel_contents(wheel) -> None:
                    "backends/cpu/__init__.py", "radar/pipeline.py", "snnir/tanh_lut16.txt",
                    "neuroblimp/cli.py", "nbcore/fileio.py", "blimp/actuator.py"):
         assert module in names
-    assert "neuroblimp-0.1.0.data/data/share/neuroblimp/blimp.toml" in names
-    assert "neuroblimp-0.1.0.data/data/share/neuroblimp/neuroblimp-fly.service" in names
+    for data in ("blimp.toml", "pi-sim.toml", "neuroblimp-fly.service"):
+        assert f"neuroblimp-0.1.0.data/data/share/neuroblimp/{data}" in names
     for dep in ("numpy>=1.21,<2", "pyserial==3.5", "gpiozero==2.0.1.post3"):
         assert f"Requires-Dist: {dep}\n" in meta
     assert 'extra == "sim"' in meta and "Rust" not in meta.split("\n\n")[0]
     assert pure_wheel.build(wheel.parent).read_bytes() == wheel.read_bytes()   # reproducible
+
+
+def test_pi_sim_config_is_the_default_but_the_watchdog_timeout() -> None:
+    from dataclasses import replace
+
+    from hardware.config import load_config
+
+    default, sim = load_config(ROOT / "examples" / "blimp.toml"), load_config(
+        ROOT / "examples" / "pi-sim.toml")
+    assert sim.watchdog.timeout == 10.0 and sim.watchdog.enabled
+    assert replace(sim, watchdog=default.watchdog, source=default.source) == default
 
 
 @pytest.mark.skipif(runtime.find_cc() is None, reason="no C compiler")
