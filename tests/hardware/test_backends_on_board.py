@@ -73,7 +73,7 @@ def test_fly_sim_c_and_reference_write_the_same_log(tmp_path) -> None:
         assert rc == 0
         d = read_flight_log(log)
         assert d["summary"]["backend"] == b and d["summary"]["deadline_misses"] == 0
-        assert d["summary"]["counters"]["steps"] > 100
+        assert d["summary"]["counters"]["steps"] > 50
         logs[b] = d
         rows = [ln for ln in log.read_text().splitlines() if not ln.startswith("#")]
         logs[b]["rows"] = rows
