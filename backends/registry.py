@@ -92,6 +92,10 @@ _ENTRIES = (
               available=_CPU_BUILT, mode="f32"),
     _executor("cpu-fixed", "backends.cpu:compile", "Rust kernel, Lava's fixed point (bit-exact)",
               formats=(FLOAT, FIXED), available=_CPU_BUILT, mode="fixed"),
+    _executor("c", "backends.c.runtime:compile", "C99 kernel via ctypes, float64 (built at "
+              "first use with the system compiler)", variant="f64"),
+    _executor("c-fixed", "backends.c.runtime:compile", "C99 kernel via ctypes, fixed point",
+              formats=(FLOAT, FIXED), variant="fixed"),
     _executor("lava", "backends.loihi_stub:compile", "Lava process graph, floating point",
               mode="float"),
     _executor("lava-fixed", "backends.loihi_stub:compile", "Lava process graph, fixed point",
