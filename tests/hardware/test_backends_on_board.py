@@ -18,7 +18,9 @@ SNN = str(ROOT / "examples" / "snn.json")
 
 @pytest.fixture
 def net():
-    return hc.load_network(SNN)
+    import snnir
+
+    return snnir.load(SNN)
 
 
 def _no_c(monkeypatch) -> None:
