@@ -17,8 +17,10 @@ demo: venv native
 
 test: test-rust test-python
 
+# pytest-xdist: one worker per core (TEST_WORKERS=0 runs in this process, serially)
+TEST_WORKERS ?= auto
 test-python: venv native
-	$(PY) -m pytest
+	$(PY) -m pytest -n $(TEST_WORKERS)
 
 test-rust:
 	cargo test --workspace --exclude neuroblimp-native --release
