@@ -13,12 +13,13 @@ from nbcore.fileio import finite
 def register(sub: argparse._SubParsersAction) -> None:
     """Add this package's commands to the `neuroblimp` parser."""
     p = sub.add_parser(
-        "identify", help="identify the blimp's altitude model from a teleoperation log",
+        "identify", help="identify the blimp's altitude model from a teleop or flight log",
         description="Fit the paper's double integrator (n1, n2) and the full second-order "
         "model (d1, d2, n1, n2) with the operating altitude to a log with columns t, u and "
         "h (or altitude), by minimizing the simulated-output NRMSAE; errors on a held-out "
-        "tail. See FORMATS.md, 'Logs for neuroblimp identify'.")
-    p.add_argument("log", help="CSV log: t [s], u [V], h or altitude [m]")
+        "tail. Reads `teleop` and `fly` logs: rows without a valid altitude are skipped and "
+        "the log is split at the gaps. See FORMATS.md, 'Logs for neuroblimp identify'.")
+    p.add_argument("log", help="CSV log: t [s], u [V], h or altitude [m] (optional valid 0/1)")
     p.add_argument("-o", "--output", help="plant.json to write")
     p.add_argument("--structure", choices=["full", "paper"], default="full",
                    help="which fit goes into plant.json (default full)")
@@ -50,7 +51,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     for note in log.notes:
         print(f"neuroblimp: warning: {args.log}: {note}", file=sys.stderr)
     fits = sysid.identify(log, holdout=args.holdout, unit=args.unit)
-    n_fit = int(round(log.t.size * (1.0 - args.holdout)))
+    n_fit = int(log.fit_mask(args.holdout).sum())
     chosen = fits["full" if args.structure == "full" else "paper"]
     if args.structure == "full":
         chosen.plant.check_stable("identified full model")
@@ -71,7 +72,9 @@ def cmd_identify(args: argparse.Namespace) -> int:
         "log": {"path": str(args.log), "samples": int(log.t.size), "dt": log.dt,
                 "duration_s": float(log.t[-1] - log.t[0]), "altitude_column":
                 log.altitude_column, "resampled": log.resampled, "fit_samples": n_fit,
-                "holdout_samples": int(log.t.size - n_fit)},
+                "holdout_samples": int(log.t.size - n_fit), "skipped_rows": log.skipped_rows,
+                "segments": [{"start_s": float(log.t[a]), "end_s": float(log.t[b - 1]),
+                              "samples": b - a} for a, b in log.segments]},
         "notes": log.notes,
         "paper": fits["paper"].summary(),
         "full": fits["full"].summary(),
@@ -82,7 +85,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     if args.output:
         plant.save(args.output)
     if args.png:
-        sysid.figure(log, fits, n_fit, args.png)
+        sysid.figure(log, fits, args.holdout, args.png)
     if args.json:
         print_json(finite(result))
     else:

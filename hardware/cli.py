@@ -23,7 +23,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "teleop", help="keyboard control of the motors over SSH (curses), logging for identify",
         description="Drive u with the keyboard (Up/Down or k/j: +-0.1 V, PgUp/PgDn: +-0.5 V, "
         "space or 0: zero, q: quit) at the loop rate, showing the radar altitude; logs "
-        "t,u,altitude,valid (the format `neuroblimp identify` reads).")
+        "t,u,altitude,valid (the format `neuroblimp identify` reads). With --sim the blimp "
+        "and radar are simulated; --sim --script replays commands without a terminal.")
     _teleop_args(p)
     p.set_defaults(func=_cmd_teleop)
 
@@ -79,8 +80,13 @@ def _teleop_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--radar", metavar="PORT")
     p.add_argument("--outputs", default="gpio", metavar="gpio|record:PATH|none")
     p.add_argument("--no-watchdog", action="store_true")
+    p.add_argument("--duration", type=float, metavar="S",
+                   help="end after S seconds (default: q; with --script, 10 s after its end)")
     p.add_argument("--sim", action="store_true", help="simulated blimp and radar, mock pins")
-    p.add_argument("--sim-h0", type=float, default=1.0)
+    p.add_argument("--script", metavar="T:U,...",
+                   help="with --sim: commands instead of the keyboard (u = U volts from T "
+                   "seconds on), on the virtual clock, no terminal needed")
+    p.add_argument("--sim-h0", type=float, default=1.0, help="initial altitude, m (1.0)")
     p.add_argument("--seed", type=int, default=0)
 
 

@@ -96,7 +96,9 @@ class SafetyConfig:
 @dataclass(frozen=True)
 class WatchdogConfig:
     enabled: bool = True
-    timeout: float = 0.35            # s without a heartbeat before the watchdog trips
+    # s without a heartbeat before the watchdog trips; unset: derived from the loop period
+    # (0.45 s at 5 Hz: hardware.watchdog.timeout_for)
+    timeout: float | None = None
     start_timeout: float = 20.0      # s for the watchdog process to start (slow on a Pi Zero)
 
 
@@ -105,6 +107,9 @@ class LoopConfig:
     deadline_slack: float = 0.02     # s: a tick applied later than its deadline + this misses
     command_port: int = 8765         # 127.0.0.1 TCP; 0: any free port; -1: off
     fsync_interval: float = 1.0      # s of wall time between fsyncs of the flight log
+    # scheduling of the loop on real-time clocks, where permitted (hardware/realtime.py)
+    nice: int = -10
+    rt_priority: int = 10            # SCHED_RR priority; 0: no real-time policy
 
 
 @dataclass(frozen=True)
@@ -140,7 +145,7 @@ _CLASSES = {"pins": PinsConfig, "motors": MotorsConfig, "servo": ServoConfig,
 
 
 _INT_KEYS = {"radar.window", "radar.keep", "radar.min_readings", "safety.resume_valid",
-             "loop.command_port"}
+             "loop.command_port", "loop.nice", "loop.rt_priority"}
 
 
 def _toml() -> Any:
@@ -296,7 +301,7 @@ def validate(cfg: BlimpConfig) -> None:
     if not sf.envelope[0] <= sf.land_altitude <= sf.envelope[1]:
         raise bad("safety.land_altitude", "must lie inside the envelope")
     w = cfg.watchdog
-    if not 0 < w.timeout <= 10:
+    if w.timeout is not None and not 0 < w.timeout <= 10:
         raise bad("watchdog.timeout", f"must be in (0, 10] s, got {w.timeout}")
     if not w.start_timeout > 0:
         raise bad("watchdog.start_timeout", f"must be > 0, got {w.start_timeout}")
@@ -308,3 +313,8 @@ def validate(cfg: BlimpConfig) -> None:
                   f"{lp.command_port}")
     if not lp.fsync_interval > 0:
         raise bad("loop.fsync_interval", f"must be > 0, got {lp.fsync_interval}")
+    if not -20 <= lp.nice <= 19:
+        raise bad("loop.nice", f"must be -20..19, got {lp.nice}")
+    if not 0 <= lp.rt_priority <= 89:
+        raise bad("loop.rt_priority", f"must be 0 (none) .. 89 (the watchdog runs 10 higher), "
+                  f"got {lp.rt_priority}")

@@ -8,10 +8,23 @@
     # summary: {"exit_code": 0, "ticks": 1500, ...}
 
 A flight log cannot be written atomically like the project's other files (it must survive
-the process): each line goes to the kernel in one `write` (flushed every line, so a SIGKILL
-loses nothing the loop had logged) and the file is fsync'd at least every `fsync_interval`
-seconds of wall time (a power cut loses at most that). `#` lines are the provenance header,
-events and the closing summary; `nbcore.fileio.read_csv` skips them.
+the process), and the loop must never wait for the disk: on an SD card one fsync can take
+hundreds of milliseconds, longer than the watchdog allows between heartbeats. So the loop
+only queues each line (a bounded queue, no blocking); a writer thread hands every line to the
+kernel in one `write` as soon as it is queued, and a sync thread fsyncs the file every
+`fsync_interval` seconds while lines keep flowing. What a crash loses:
+
+- SIGKILL (or any death of the process): only lines still in the queue, which the writer
+  empties as fast as `write(2)` returns: none or the last line in practice, and never more
+  than the lines queued while one `write` was blocked (the kernel keeps what was written).
+- Power loss: what was written since the last completed fsync: at most `fsync_interval` plus
+  the duration of one fsync.
+
+The header is written and fsync'd before the loop starts, and `close()` drains the queue and
+fsyncs once more. A full queue (a disk stalled for `queue_size` lines, minutes at 5 Hz) drops
+lines rather than stall the loop; `stats()` counts them and the summary reports it. `#` lines
+are the provenance header, events and the closing summary; `nbcore.fileio.read_csv` skips
+them.
 """
 
 from __future__ import annotations
@@ -19,6 +32,8 @@ from __future__ import annotations
 import json
 import math
 import os
+import queue
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -28,6 +43,8 @@ from nbcore.errors import UserError
 
 COLUMNS = ("t", "h_ref", "h_true", "altitude", "valid", "u", "servo_deg", "duty",
            "loop_time_s")
+#: lines the loop may queue ahead of the writer before lines are dropped (about 14 min at 5 Hz)
+QUEUE_SIZE = 4096
 
 
 def _num(x: float | None, fmt: str) -> str:
@@ -37,10 +54,14 @@ def _num(x: float | None, fmt: str) -> str:
 
 
 class FlightLog:
+    """`fsync` is the function that makes the file durable (`os.fsync`; tests inject a slow
+    one). All writes after the header go through the writer thread."""
+
     def __init__(self, path: str | os.PathLike[str], *, meta: dict[str, Any] | None = None,
                  fsync_interval: float = 1.0, overwrite: bool = False,
-                 wall: Callable[[], float] = time.monotonic,
-                 columns: tuple[str, ...] = COLUMNS) -> None:
+                 columns: tuple[str, ...] = COLUMNS,
+                 fsync: Callable[[int], None] | None = None,
+                 queue_size: int = QUEUE_SIZE) -> None:
         from nbcore.provenance import provenance
 
         self.path = Path(path)
@@ -55,27 +76,40 @@ class FlightLog:
             raise UserError(f"cannot open the flight log: {exc.strerror}",
                             where=str(self.path)) from None
         self.fsync_interval = float(fsync_interval)
-        self._wall = wall
-        self._last_sync = wall()
-        self.lines = 0
+        self._fsync = fsync or os.fsync
+        self.lines = 0                 # data rows queued
         self.fsyncs = 0
+        self.fsync_max_s = 0.0
+        self.dropped = 0               # lines refused by a full queue
+        self.write_failures = 0        # lines write(2) refused (disk full, I/O error)
+        self.queued_max = 0
+        self.write_error: str | None = None
         self.columns = columns
+        self._written = 0              # lines the writer handed to the kernel
+        self._synced = 0
         head = "".join(f"# {k}: {v}\n" for k, v in provenance(**(meta or {})).items())
-        self._write(head + ",".join(columns) + "\n")
-        self.sync()
+        self._write_all((head + ",".join(columns) + "\n").encode())
+        self._sync()
+        self._queue: queue.Queue[bytes | None] = queue.Queue(maxsize=queue_size)
+        self._closing = threading.Event()
+        self._writer = threading.Thread(target=self._write_lines, name="flightlog-writer",
+                                        daemon=True)
+        self._syncer = threading.Thread(target=self._sync_periodically,
+                                        name="flightlog-sync", daemon=True)
+        self._writer.start()
+        self._syncer.start()
+
+    # -- the loop's side: never blocks ----------------------------------------------------
 
     def _write(self, text: str) -> None:
-        data = text.encode()
-        while data:
-            n = os.write(self._fd, data)
-            data = data[n:]
-        if self._wall() - self._last_sync >= self.fsync_interval:
-            self.sync()
-
-    def sync(self) -> None:
-        os.fsync(self._fd)
-        self.fsyncs += 1
-        self._last_sync = self._wall()
+        if self._fd < 0:
+            raise ValueError(f"flight log {self.path} is closed")
+        try:
+            self._queue.put_nowait(text.encode())
+        except queue.Full:
+            self.dropped += 1
+            return
+        self.queued_max = max(self.queued_max, self._queue.qsize())
 
     def row(self, t: float, h_ref: float, h_true: float | None, altitude: float | None,
             valid: bool, u: float, servo_deg: float, duty: float, loop_time_s: float) -> None:
@@ -94,14 +128,66 @@ class FlightLog:
     def summary(self, info: dict[str, Any]) -> None:
         self._write(f"# summary: {json.dumps(info, allow_nan=False, sort_keys=True)}\n")
 
-    def close(self) -> None:
+    def stats(self) -> dict[str, Any]:
+        """The log's own figures for the flight summary."""
+        out: dict[str, Any] = {"log_fsyncs": self.fsyncs,
+                               "log_fsync_max_ms": round(1e3 * self.fsync_max_s, 3),
+                               "log_queued_max": self.queued_max,
+                               "log_dropped_lines": self.dropped + self.write_failures}
+        if self.write_error:
+            out["log_write_error"] = self.write_error
+        return out
+
+    def close(self, timeout: float = 30.0) -> None:
+        """Drain the queue, stop the threads, fsync and close (waits up to `timeout` s for a
+        stalled disk, then closes anyway)."""
         if self._fd < 0:
             return
         try:
-            self.sync()
+            self._queue.put(None, timeout=timeout)
+            self._writer.join(timeout)
+            self._closing.set()
+            self._syncer.join(timeout)
+            self._sync()
         finally:
             os.close(self._fd)
             self._fd = -1
+
+    # -- the threads ----------------------------------------------------------------------
+
+    def _write_all(self, data: bytes) -> None:
+        while data:
+            n = os.write(self._fd, data)
+            data = data[n:]
+
+    def _write_lines(self) -> None:
+        while True:
+            data = self._queue.get()
+            if data is None:
+                return
+            try:
+                self._write_all(data)
+            except OSError as exc:           # disk full, I/O error: keep the loop flying
+                self.write_error = f"{exc.__class__.__name__}: {exc.strerror}"
+                self.write_failures += 1
+                continue
+            self._written += 1
+
+    def _sync_periodically(self) -> None:
+        while not self._closing.wait(self.fsync_interval):
+            if self._written != self._synced:
+                try:
+                    self._sync()
+                except OSError as exc:
+                    self.write_error = f"fsync: {exc.strerror}"
+
+    def _sync(self) -> None:
+        written = self._written
+        t0 = time.monotonic()
+        self._fsync(self._fd)
+        self.fsync_max_s = max(self.fsync_max_s, time.monotonic() - t0)
+        self.fsyncs += 1
+        self._synced = written
 
 
 def default_log_path(path: str | os.PathLike[str]) -> Path:

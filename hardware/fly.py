@@ -69,7 +69,8 @@ def run(args: argparse.Namespace) -> int:
     from hardware.loop import FlightLoop, Schedule
     from hardware.outputs import open_outputs
     from hardware.radar_input import RadarInput, build_pipeline, open_device
-    from hardware.watchdog import Watchdog, sd_notify, watchdog_outputs
+    from hardware.realtime import current, raise_priority
+    from hardware.watchdog import Watchdog, sd_notify, timeout_for, watchdog_outputs, worst_case
 
     cfg = load_config(args.config)
     if args.sim:
@@ -105,6 +106,10 @@ def run(args: argparse.Namespace) -> int:
     if not (outputs_spec in ("gpio", "none") or outputs_spec.startswith("record:")):
         raise UserError(f"--outputs must be gpio, record:PATH or none, got {outputs_spec!r}")
 
+    wd_timeout = timeout_for(cfg, net.dt)
+    realtime = not args.sim or args.clock == "real"
+    # a virtual-clock simulation computes flat out: never at real-time priority
+    sched = raise_priority(cfg.loop.nice, cfg.loop.rt_priority) if realtime else current()
     opened: list[Any] = []          # closed in reverse order whatever happens
     try:
         clock: Any
@@ -153,6 +158,7 @@ def run(args: argparse.Namespace) -> int:
         opened.append(log)
         if note:
             log.event(0.0, note)
+        log.event(0.0, f"scheduling: {sched.describe()}")
         if port is not None:
             log.event(0.0, f"command port {port.host}:{port.port}")
             print(f"neuroblimp: command port {port.host}:{port.port}", file=sys.stderr)
@@ -163,11 +169,13 @@ def run(args: argparse.Namespace) -> int:
             if wd_spec == "none" and not args.sim:
                 log.event(0.0, f"warning: pin factory {cfg.pins.factory!r}: the watchdog can "
                           "kill a frozen loop but cannot zero the outputs (use pigpio)")
-            watchdog = Watchdog(outputs=wd_spec, timeout=cfg.watchdog.timeout,
-                                config=args.config, log=str(log_path),
-                                start_timeout=cfg.watchdog.start_timeout)
-            log.event(0.0, f"watchdog pid {watchdog.pid}, timeout {cfg.watchdog.timeout:g} s, "
-                      f"outputs {wd_spec}")
+            watchdog = Watchdog(outputs=wd_spec, timeout=wd_timeout, config=args.config,
+                                log=str(log_path), start_timeout=cfg.watchdog.start_timeout,
+                                rt_priority=sched.watchdog_rt_priority())
+            how = "set in the config" if cfg.watchdog.timeout is not None else \
+                f"derived from dt {net.dt:g} s"
+            log.event(0.0, f"watchdog pid {watchdog.pid}, timeout {wd_timeout:g} s ({how}; "
+                      f"{worst_case(wd_timeout)}), outputs {wd_spec}")
         loop = FlightLoop(cfg=cfg, controller=controller, dt=net.dt, clock=clock, radar=radar,
                           outputs=outputs, log=log, schedule=schedule, duration=duration,
                           world=world, port=port, watchdog=watchdog, meta={"backend": backend},
@@ -183,6 +191,7 @@ def run(args: argparse.Namespace) -> int:
                 obj.close()
             except Exception:  # noqa: BLE001,S110 - the cause is already on its way
                 pass
+        sched.restore()
     if args.json:
         from nbcore.console import print_json
 
@@ -192,6 +201,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"neuroblimp: {result.reason} (exit {result.exit_code}); {s.get('ticks', 0)} "
               f"ticks, {s.get('deadline_misses', 0)} deadline misses, log {log_path}",
               file=sys.stderr)
+        if s.get("rmsae_m") is not None:
+            print(f"neuroblimp: RMSAE {s['rmsae_m']:.3f} m, {100 * s['time_in_band']:.1f} % of "
+                  f"ticks within +-{s['band_m']:g} m of h_ref ({s['tracking_altitude']})",
+                  file=sys.stderr)
     return result.exit_code
 
 

@@ -15,9 +15,15 @@ A tick that starts later than dt after its deadline skips the missed ticks (no b
 catch-up steps: the controller's state assumes dt between steps) and counts them as deadline
 misses; a tick applied later than `loop.deadline_slack` after its deadline counts as one too.
 
+Between ticks (after the outputs, the log line and the heartbeat) the garbage collector runs
+(`hardware.realtime.TickGC`: never inside a step); the log line is only queued (the flight
+log's own threads write and fsync it, so a slow disk never delays a heartbeat).
+
 Every way out - the end, land, stop, radar gone, an exception, SIGINT, SIGTERM, SIGHUP - goes
-through one `finally`: motors off, servo neutral, the summary and the log fsync'd, the watchdog
-disarmed. The exit code says why (`EXIT_CODES`).
+through one `finally`: motors off, servo neutral, the summary written, the watchdog disarmed,
+the log drained and fsync'd. The exit code says why (`EXIT_CODES`). The summary carries the
+tracking figures (`TrackingStats`): RMSAE and the share of ticks within +-0.2 m of h_ref,
+against the true altitude in simulation and, on board, the radar altitude of fresh ticks.
 """
 
 from __future__ import annotations
@@ -31,6 +37,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from hardware.config import BlimpConfig
+from hardware.realtime import TickGC
 from hardware.safety import Supervisor
 from nbcore.fileio import finite
 
@@ -120,6 +127,30 @@ class TimingStats:
         }
 
 
+class TrackingStats:
+    """RMSAE and time within the band of h_ref, in constant memory (blimp.metrics' definitions:
+    every tick counts, from the first)."""
+
+    def __init__(self, source: str, band: float) -> None:
+        self.source, self.band = source, band
+        self.n = self.in_band = 0
+        self.sumsq = 0.0
+
+    def add(self, h_ref: float, h: float | None) -> None:
+        if h is None or not math.isfinite(h):
+            return
+        d = h_ref - h
+        self.n += 1
+        self.sumsq += d * d
+        self.in_band += abs(d) <= self.band
+
+    def summary(self) -> dict[str, Any]:
+        return {"rmsae_m": math.sqrt(self.sumsq / self.n) if self.n else None,
+                "time_in_band": self.in_band / self.n if self.n else None,
+                "band_m": self.band, "tracking_altitude": self.source,
+                "tracking_ticks": self.n}
+
+
 @dataclass
 class FlightResult:
     exit_code: int
@@ -135,6 +166,7 @@ class FlightLoop:
                  watchdog: Any = None, meta: dict[str, Any] | None = None,
                  notify: Any = None, install_signals: bool = True) -> None:
         from blimp.actuator import ActuatorMapping
+        from blimp.metrics import BAND
 
         self.cfg, self.controller, self.dt = cfg, controller, float(dt)
         self.clock, self.radar, self.outputs, self.log = clock, radar, outputs, log
@@ -147,6 +179,9 @@ class FlightLoop:
         self.mapping = ActuatorMapping(cfg.actuator_config())
         self.supervisor = Supervisor(cfg.safety)
         self.stats = TimingStats(self.dt)
+        self.tracking = TrackingStats("true altitude (simulation)" if world is not None else
+                                      "radar altitude (fresh ticks only)", BAND)
+        self.gc = TickGC()
         self.setpoint: float | None = None
         self.landing: float | None = None      # the landing ramp's current set-point
         self.land_hold = 0.0
@@ -228,6 +263,7 @@ class FlightLoop:
                 old[s] = signal.signal(s, raise_flight_signal)
         code, reason = EXIT_INTERNAL, "internal error"
         try:
+            self.gc.start()
             code, reason = self._run()
         except FlightSignal as sig:
             code, reason = 128 + sig.signum, f"signal {sig}"
@@ -240,6 +276,7 @@ class FlightLoop:
                 code, reason = EXIT_INTERNAL, f"{exc.__class__.__name__}: {exc}"
                 traceback.print_exc(file=sys.stderr)
         finally:
+            self.gc.stop()
             summary = self._shutdown(code, reason)
             for s, h in old.items():
                 signal.signal(s, h)
@@ -307,12 +344,14 @@ class FlightLoop:
             self.ticks += 1
             self.mode_ticks[mode] = self.mode_ticks.get(mode, 0) + 1
             h_true = self.world.altitude if self.world is not None else None
+            self.tracking.add(self.h_ref, h_true if self.world is not None else self.altitude)
             self.log.row(self.t, self.h_ref, h_true, self.altitude, fresh, cmd.u, cmd.servo_deg,
                          cmd.duty[0], dt if period is None else period)
             if self.watchdog is not None:
                 self.watchdog.beat()
             if self.notify:
                 self.notify("WATCHDOG=1")
+            self.gc.between_ticks()
             if self.landing is not None:
                 done = self._landed(mode)
                 if done:
@@ -358,7 +397,8 @@ class FlightLoop:
             "safety_faults": self.supervisor.faults, "mode_ticks": self.mode_ticks,
             "radar_frames": getattr(self.radar, "frames", 0),
             "radar_valid_frames": getattr(self.radar, "valid_frames", 0),
-            **self.stats.summary(), **self.meta,
+            **self.tracking.summary(), **self.stats.summary(),
+            "gc_max_ms": round(1e3 * self.gc.max_s, 3), **self.meta,
         }
         try:
             self._bank_counters()
@@ -368,17 +408,22 @@ class FlightLoop:
             errors.append(f"counters: {exc}")
         if errors:
             summary["shutdown_errors"] = errors
+        stats = getattr(self.log, "stats", None)
+        if stats is not None:
+            summary.update(stats())
         try:
             self._event(f"exit {code}: {reason}; motors off, servo neutral")
             self.log.summary(finite(summary))
         except Exception as exc:  # noqa: BLE001
             print(f"neuroblimp: cannot write the flight log: {exc}", file=sys.stderr)
+        # The outputs are off: disarm before the log's last fsync, which may take long on an
+        # SD card and must not look like a frozen loop.
+        if self.watchdog is not None:
+            self.watchdog.disarm()
         try:
             self.log.close()
         except Exception as exc:  # noqa: BLE001
             print(f"neuroblimp: cannot close the flight log: {exc}", file=sys.stderr)
-        if self.watchdog is not None:
-            self.watchdog.disarm()
         if self.notify:
             self.notify("STOPPING=1")
         if self.port is not None:

@@ -5,9 +5,14 @@ in `fly`, and one row `t,u,altitude,valid` (plus `h_true` with --sim) goes to th
 `neuroblimp identify` reads directly. The radar is shown but the operator stays in charge (a
 system identification flight needs its own inputs): a stale radar is flagged on screen, and
 `x` stops the motors at once. Rows start with the first valid altitude (the filter needs
-5 frames); a radar gap later leaves `altitude` empty in its rows (identify refuses those: a
-log for identification must be gap-free). Quit (`q`), SIGINT, SIGTERM and SIGHUP (the SSH session
-dropped) turn the motors off; the watchdog covers a dead or frozen process as in `fly`.
+3 frames); a radar gap later leaves `altitude` empty and `valid` 0 in its rows (identify skips
+them and fits the stretches between gaps). Quit (`q`), SIGINT, SIGTERM and SIGHUP (the SSH
+session dropped) turn the motors off; the watchdog covers a dead or frozen process as in `fly`.
+
+`--sim --script T:U,...` replaces the keyboard with a schedule of commands (u = U volts from
+T seconds on) and needs no terminal; in simulation it runs on the virtual clock, faster than
+real time, so the README's workflow (teleop -> identify -> evolve -> fly) runs without
+hardware. On board the operator stays in charge: `--script` needs `--sim`.
 """
 
 from __future__ import annotations
@@ -26,23 +31,36 @@ KEYS_HELP = "Up/k +step  Down/j -step  PgUp/PgDn +-0.5 V  space/0 zero  x stop  
 
 def run(args: argparse.Namespace) -> int:
     from blimp.actuator import ActuatorMapping
-    from hardware.clock import MonotonicClock
+    from hardware.clock import MonotonicClock, VirtualClock
     from hardware.config import load_config
     from hardware.flightlog import FlightLog, default_log_path
     from hardware.loop import FlightSignal, raise_flight_signal
     from hardware.outputs import open_outputs
     from hardware.radar_input import RadarInput, build_pipeline, open_device
-    from hardware.watchdog import Watchdog, watchdog_outputs
+    from hardware.realtime import current, raise_priority
+    from hardware.watchdog import Watchdog, timeout_for, watchdog_outputs
 
     cfg = load_config(args.config)
     if args.sim:
         cfg = cfg.with_("pins", factory="mock")
     if not 0.01 <= args.dt <= 5 or not 0 < args.step <= cfg.motors.u_max:
         raise UserError("need 0.01 <= --dt <= 5 and 0 < --step <= u_max")
+    script = None
+    if args.script is not None:
+        if not args.sim:
+            raise UserError("--script needs --sim: on board the operator stays in charge")
+        script = parse_script(args.script, cfg.motors.u_max)
+    duration = args.duration
+    if duration is not None and not (math.isfinite(duration) and duration > 0):
+        raise UserError(f"--duration must be > 0 s, got {duration}")
+    if script is not None and duration is None:
+        duration = script[-1][0] + 10.0
     log_path = default_log_path(args.log)
     if log_path.exists() and not args.force:
         raise UserError("log exists; choose a new name or --force", where=str(log_path))
-    clock = MonotonicClock()
+    wd_timeout = timeout_for(cfg, args.dt)
+    clock: Any = VirtualClock() if script is not None else MonotonicClock()
+    sched = current() if clock.virtual else raise_priority(cfg.loop.nice, cfg.loop.rt_priority)
     opened: list[Any] = []
     world = None
     code = 0
@@ -69,15 +87,19 @@ def run(args: argparse.Namespace) -> int:
         watchdog = None
         if cfg.watchdog.enabled and not args.no_watchdog:
             watchdog = Watchdog(outputs=watchdog_outputs(cfg, args.outputs, args.sim),
-                                timeout=cfg.watchdog.timeout, config=args.config,
-                                log=str(log_path), start_timeout=cfg.watchdog.start_timeout)
+                                timeout=wd_timeout, config=args.config,
+                                log=str(log_path), start_timeout=cfg.watchdog.start_timeout,
+                                rt_priority=sched.watchdog_rt_priority())
         mapping = ActuatorMapping(cfg.actuator_config())
         old = {s: signal.signal(s, raise_flight_signal)
                for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
-        state = {"rows": 0, "reason": "quit"}
+        state: dict[str, Any] = {"rows": 0, "reason": "quit"}
+        drive = Drive(args.dt, clock, radar, outputs, mapping, log, world, watchdog, state)
         try:
-            curses.wrapper(_ui, args, cfg, clock, radar, outputs, mapping, log, world,
-                           watchdog, state)
+            if script is not None:
+                _scripted(drive, script, duration)
+            else:
+                curses.wrapper(_ui, args, cfg, drive, duration)
         except FlightSignal as sig:
             code = 128 + sig.signum
             state["reason"] = f"signal {sig}"
@@ -96,32 +118,104 @@ def run(args: argparse.Namespace) -> int:
                 obj.close()
             except Exception:  # noqa: BLE001,S110
                 pass
+        sched.restore()
     print(f"neuroblimp teleop: {state['reason']}; {state['rows']} rows in {log_path}",
           file=sys.stderr)
     return code
 
 
-def _ui(scr: Any, args: argparse.Namespace, cfg: Any, clock: Any, radar: Any, outputs: Any,
-        mapping: Any, log: Any, world: Any, watchdog: Any, state: dict[str, Any]) -> None:
+def parse_script(text: str, u_max: float) -> list[tuple[float, float]]:
+    """'0:0.8,6:-0.8,12:0' -> [(0, 0.8), (6, -0.8), (12, 0)]: u from each time on."""
+    out: list[tuple[float, float]] = []
+    for part in filter(None, (p.strip() for p in text.split(","))):
+        try:
+            t_s, u_s = part.split(":")
+            t, u = float(t_s), float(u_s)
+        except ValueError:
+            raise UserError(f"--script: expected T:U (seconds:volts), got {part!r}") from None
+        if not (math.isfinite(t) and math.isfinite(u)) or t < 0 or abs(u) > u_max:
+            raise UserError(f"--script: need T >= 0 and |U| <= u_max ({u_max:g} V), "
+                            f"got {part!r}")
+        if out and t <= out[-1][0]:
+            raise UserError(f"--script: times must increase, got {part!r} after "
+                            f"{out[-1][0]:g}:{out[-1][1]:g}")
+        out.append((t, u))
+    if not out:
+        raise UserError("--script is empty")
+    return out
+
+
+class Drive:
+    """One teleop tick at a time, the same for the keyboard and a script: wait for the tick
+    (processing radar frames, feeding the watchdog), apply u through the actuator mapping,
+    log the row."""
+
+    def __init__(self, dt: float, clock: Any, radar: Any, outputs: Any, mapping: Any,
+                 log: Any, world: Any, watchdog: Any, state: dict[str, Any]) -> None:
+        self.dt, self.clock, self.radar, self.outputs = dt, clock, radar, outputs
+        self.mapping, self.log, self.world, self.watchdog = mapping, log, world, watchdog
+        self.state = state
+        self.beat = watchdog.beat if watchdog is not None else None
+        self.k = 0
+        self.outputs.off()
+        self.mapping.reset(1)
+        self.t0 = clock.now()
+
+    def wait(self) -> float:
+        """Wait for the next tick; its time since the start."""
+        self.k += 1
+        due = self.t0 + self.k * self.dt
+        self.radar.poll_until(due, self.beat)
+        now = self.clock.now()
+        if now - due >= self.dt:                    # fell behind: skip, do not burst
+            self.k += int((now - due) // self.dt)
+        self.now = now
+        return now - self.t0
+
+    def apply(self, u: float) -> tuple[Any, float | None, bool]:
+        t = self.now - self.t0
+        self.state["t"] = t
+        alt, fresh = self.radar.altitude_now(self.now)
+        cmd = self.mapping.command(u)
+        self.outputs.apply(cmd)
+        cells = [f"{t:.3f}", f"{cmd.u:.4f}", "" if alt is None or not fresh else f"{alt:.4f}",
+                 str(int(fresh))]
+        if self.world is not None:
+            cells.append(f"{self.world.altitude:.4f}")
+        # rows from the first valid altitude on
+        self.state["started"] = self.state.get("started") or fresh
+        if self.state["started"]:
+            self.log.raw_row(cells)
+            self.state["rows"] += 1
+        if self.beat is not None:
+            self.watchdog.beat(force=True)
+        return cmd, alt, fresh
+
+
+def _scripted(drive: Drive, script: list[tuple[float, float]], duration: float) -> None:
+    i = 0
+    while True:
+        t = drive.wait()
+        if t > duration + 1e-9:
+            drive.state["reason"] = "script done"
+            drive.outputs.off()
+            return
+        while i + 1 < len(script) and script[i + 1][0] <= t + 1e-9:
+            i += 1
+        drive.apply(script[i][1] if script[i][0] <= t + 1e-9 else 0.0)
+
+
+def _ui(scr: Any, args: argparse.Namespace, cfg: Any, drive: Drive,
+        duration: float | None) -> None:
     curses.curs_set(0)
     scr.nodelay(True)
     scr.keypad(True)
     u_max = cfg.motors.u_max
     u = 0.0
-    dt = args.dt
-    t0 = clock.now()
-    k = 0
-    outputs.off()
-    mapping.reset(1)
-    beat = watchdog.beat if watchdog is not None else None
+    state = drive.state
     while True:
-        k += 1
-        due = t0 + k * dt
-        radar.poll_until(due, beat)
-        now = clock.now()
-        if now - due >= dt:                    # fell behind: skip, do not burst
-            k += int((now - due) // dt)
-        quit_ = False
+        t = drive.wait()
+        quit_ = duration is not None and t > duration + 1e-9
         while True:
             ch = scr.getch()
             if ch == -1:
@@ -144,24 +238,10 @@ def _ui(scr: Any, args: argparse.Namespace, cfg: Any, clock: Any, radar: Any, ou
                 quit_ = True
         u = round(min(max(u, -u_max), u_max), 6)
         if quit_:
-            outputs.off()
+            drive.outputs.off()
             return
-        t = now - t0
-        state["t"] = t
-        alt, fresh = radar.altitude_now(now)
-        cmd = mapping.command(u)
-        outputs.apply(cmd)
-        cells = [f"{t:.3f}", f"{cmd.u:.4f}", "" if alt is None or not fresh else f"{alt:.4f}",
-                 str(int(fresh))]
-        if world is not None:
-            cells.append(f"{world.altitude:.4f}")
-        state["started"] = state.get("started") or fresh     # rows from the first altitude on
-        if state["started"]:
-            log.raw_row(cells)
-            state["rows"] += 1
-        if beat is not None:
-            watchdog.beat(force=True)
-        _draw(scr, t, cmd, alt, fresh, log, state, world)
+        cmd, alt, fresh = drive.apply(u)
+        _draw(scr, t, cmd, alt, fresh, drive.log, state, drive.world)
 
 
 def _draw(scr: Any, t: float, cmd: Any, alt: float | None, fresh: bool, log: Any,

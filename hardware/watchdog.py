@@ -7,8 +7,19 @@ wake-up (at least every control tick, 0.2 s). The watchdog trips when
 
 - the pipe reaches end-of-file without the loop's clean "disarm" byte (the loop died: SIGKILL,
   segfault, OOM killer) - at once; or
-- no heartbeat came for `timeout` seconds (default 0.35 s: the loop is frozen, SIGSTOP,
-  a deadlock, a swapping Pi) - at most `timeout` after the freeze.
+- no heartbeat came for `timeout` seconds (the loop is frozen: SIGSTOP, a deadlock, a
+  swapping Pi) - at most `timeout` after the freeze, plus the watchdog's wake-up and zeroing.
+
+The timeout (`timeout_for`): a frozen loop's outputs must be zero within 0.5 s
+(`ZERO_WITHIN_S`), and the watchdog needs up to `TRIP_MARGIN_S` (50 ms) after its deadline
+to wake up and zero through pigpiod (measured at most 7 ms on the PC, with the watchdog at a
+higher priority than the loop): so 0.45 s. A healthy loop beats at every wake-up - every
+radar frame (150 ms) and every tick - so its heartbeats are at most one loop period dt apart
+(when the radar is silent) plus the tick's work: at 5 Hz it may stall 0.25 s
+(`STALL_BUDGET_S`) beyond that without a trip, against 0.15 s with the former fixed 0.35 s.
+For loops slower than 5 Hz the timeout grows to dt + 0.25 s, and the worst case grows with it:
+outputs zero at most timeout + 50 ms after a freeze (the log's watchdog event states both).
+`watchdog.timeout` in blimp.toml overrides the derived value (it must exceed dt).
 
 Tripping: zero the motor outputs and put the servo to neutral (through pigpiod, or the
 recording backend in tests), SIGKILL the loop so that a frozen loop cannot wake up and drive
@@ -34,9 +45,38 @@ from typing import Any
 
 from nbcore.errors import UserError
 
+#: a frozen loop's outputs must be zero within this many seconds
+ZERO_WITHIN_S = 0.5
+#: the watchdog's wake-up after its deadline and the zeroing, budgeted
+TRIP_MARGIN_S = 0.05
+#: how long a healthy loop may stall beyond one loop period without a trip
+STALL_BUDGET_S = 0.25
+
 DISARM = b"X"
 BEAT = b"."
 READY = b"R"
+
+
+def derived_timeout(dt: float) -> float:
+    """The heartbeat timeout for a loop of period `dt` (0.45 s at 5 Hz; module docstring)."""
+    return max(ZERO_WITHIN_S - TRIP_MARGIN_S, float(dt) + STALL_BUDGET_S)
+
+
+def timeout_for(cfg: Any, dt: float) -> float:
+    """`watchdog.timeout` when blimp.toml sets it (it must exceed dt), else `derived_timeout`."""
+    t = cfg.watchdog.timeout
+    if t is None:
+        return derived_timeout(dt)
+    if not t > dt:
+        raise UserError(f"watchdog.timeout ({t:g} s) must exceed the loop period ({dt:g} s): "
+                        "the loop beats the watchdog once per tick when the radar is silent",
+                        where=f"{cfg.source}: watchdog.timeout")
+    return float(t)
+
+
+def worst_case(timeout: float) -> str:
+    """The worst case, in words, for the log's watchdog event."""
+    return f"a frozen loop's outputs zero within {timeout + TRIP_MARGIN_S:.2f} s"
 
 
 class WatchdogLost(RuntimeError):
@@ -46,14 +86,14 @@ class WatchdogLost(RuntimeError):
 class Watchdog:
     """The loop's side: starts the watchdog process and feeds it."""
 
-    def __init__(self, *, outputs: str, timeout: float = 0.35, config: str | None = None,
+    def __init__(self, *, outputs: str, timeout: float = 0.45, config: str | None = None,
                  log: str | None = None, start_timeout: float = 20.0,
-                 min_interval: float = 0.05) -> None:
+                 min_interval: float = 0.02, rt_priority: int = 0) -> None:
         r, self._w = os.pipe()
         ready_r, ready_w = os.pipe()
         cmd = [sys.executable, "-m", "hardware.watchdog", "--fd", str(r), "--ready-fd",
                str(ready_w), "--pid", str(os.getpid()), "--timeout", repr(float(timeout)),
-               "--outputs", outputs]
+               "--outputs", outputs, "--rt-priority", str(int(rt_priority))]
         if config:
             cmd += ["--config", config]
         if log:
@@ -213,7 +253,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fd", type=int, required=True, help="heartbeat pipe (read end)")
     ap.add_argument("--ready-fd", type=int, required=True)
     ap.add_argument("--pid", type=int, required=True, help="the loop's process id")
-    ap.add_argument("--timeout", type=float, default=0.35)
+    ap.add_argument("--timeout", type=float, default=0.45)
+    ap.add_argument("--rt-priority", type=int, default=0,
+                    help="SCHED_FIFO priority, above the loop's (0: nice -5 instead)")
     ap.add_argument("--outputs", default="none", help="record:PATH | pigpio | none")
     ap.add_argument("--config")
     ap.add_argument("--log", help="flight log to append the trip event to")
@@ -230,10 +272,7 @@ def main(argv: list[str] | None = None) -> int:
         os._exit(0)
 
     signal.signal(signal.SIGTERM, on_term)
-    try:
-        os.nice(-5)               # ahead of the loop when the CPU is short (root only)
-    except OSError:
-        pass
+    _prioritize(args.rt_priority)
     os.write(args.ready_fd, READY)
     os.close(args.ready_fd)
     fd, timeout = args.fd, args.timeout
@@ -255,8 +294,25 @@ def main(argv: list[str] | None = None) -> int:
             continue
         if clean:
             continue
-        return _trip(zeroer, args, f"no heartbeat for {time.monotonic() - last:.3f} s "
-                     f"(timeout {timeout:g} s): loop frozen")
+        now = time.monotonic()
+        return _trip(zeroer, args, f"no heartbeat for {now - last:.3f} s "
+                     f"(timeout {timeout:g} s; the watchdog woke "
+                     f"{1e3 * (now - last - timeout):.1f} ms after its deadline): loop frozen")
+
+
+def _prioritize(rt_priority: int) -> None:
+    """Ahead of the loop when the CPU is short: SCHED_FIFO above the loop's real-time priority,
+    else 5 nice levels above it; silently nothing where not permitted."""
+    if rt_priority > 0 and hasattr(os, "sched_setscheduler"):
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt_priority))
+            return
+        except OSError:
+            pass
+    try:
+        os.nice(-5)
+    except OSError:
+        pass
 
 
 def _trip(zeroer: _Zeroer, args: argparse.Namespace, why: str) -> int:

@@ -19,9 +19,14 @@ def fly_cmd(*args: str) -> list[str]:
     return [sys.executable, "-m", "neuroblimp.cli", "fly", *args]
 
 
-def spawn_fly(*args: str, **kw) -> subprocess.Popen:
+def spawn_fly(*args: str, fsync_delay: float | None = None, **kw) -> subprocess.Popen:
+    """`neuroblimp fly ARGS` in a child process; `fsync_delay`: every fsync of its flight log
+    takes that many seconds more (tests/hardware/slow_fsync.py)."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.Popen(fly_cmd(*args), cwd=ROOT, env=env, stdout=subprocess.PIPE,
+    cmd = fly_cmd(*args) if fsync_delay is None else \
+        [sys.executable, str(ROOT / "tests" / "hardware" / "slow_fsync.py"), repr(fsync_delay),
+         "fly", *args]
+    return subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, **kw)
 
 

@@ -49,6 +49,18 @@ def test_sim_flight_log_and_tracking(tmp):
     assert np.all(up | down)
     assert np.all(d["duty"][np.abs(d["u"]) < 0.297] == 0.0)
     assert d["events"][-1][1].startswith("exit 0")
+    # the summary's tracking figures are blimp.metrics' over the log (true altitude in --sim)
+    from blimp import metrics
+
+    s = d["summary"]
+    assert s["rmsae_m"] == pytest.approx(metrics.rmsae(d["h_ref"], d["h_true"]), abs=1e-3)
+    assert s["time_in_band"] == pytest.approx(metrics.time_in_band(d["h_ref"], d["h_true"]),
+                                              abs=0.01)
+    assert s["tracking_altitude"] == "true altitude (simulation)" and s["band_m"] == 0.2
+    # the garbage collector ran between ticks only, and is back to normal
+    import gc
+
+    assert gc.isenabled() and gc.get_freeze_count() == 0 and s["gc_max_ms"] >= 0
 
 
 def test_reference_and_cpu_backends_agree(tmp, monkeypatch):

@@ -2,13 +2,17 @@
 
 The loop runs as `neuroblimp fly --sim` in a child process with `--outputs record:FILE`, an
 actuator backend that appends every command (with the system-wide monotonic time) to a file
-that the watchdog process writes to as well. Wall-clock bounds here are generous; the 0.5 s
-figure is measured by `bench/soak.py --watchdog`.
+that the watchdog process writes to as well. The freeze and slow-disk tests run the production
+watchdog timeout (derived from the loop period); the others a generous one. The watchdog's
+own wake-up delay (how late the scheduler let it run) is read from its trip message and
+discounted, so a loaded machine cannot fail the 0.5 s check; `bench/soak.py --watchdog`
+measures the latency whole and `bench/watchdog_load.py` the false-trip rate under load.
 """
 
 from __future__ import annotations
 
 import os
+import re
 import signal
 import time
 
@@ -17,17 +21,21 @@ import pytest
 from hardware.command import send
 from hardware.flightlog import read_flight_log
 from hardware.outputs import read_records
+from hardware.watchdog import TRIP_MARGIN_S, ZERO_WITHIN_S, derived_timeout
+
+#: a watchdog timeout a loaded CI machine keeps, for the tests that are not about the watchdog
+GENEROUS = "[watchdog]\ntimeout = 1.0\n"
 
 
-def _start(hw, tmp, *extra, clock="real"):
+def _start(hw, tmp, *extra, clock="real", config=GENEROUS, fsync_delay=None,
+           duration="600"):
     log, rec = tmp / "f.csv", tmp / "rec.csv"
-    # a watchdog timeout a loaded CI machine keeps (the production 0.35 s is benchmarked)
     cfg = tmp / "blimp.toml"
-    cfg.write_text("[watchdog]\ntimeout = 1.0\n")
+    cfg.write_text(config)
     p = hw.spawn_fly("--sim", "--clock", clock, "--controller", hw.snn, "--log", str(log),
                      "--config", str(cfg),
                      "--outputs", f"record:{rec}", "--waypoints", "2.0", "--hold", "600",
-                     "--duration", "600", *extra)
+                     "--duration", duration, *extra, fsync_delay=fsync_delay)
     return p, log, rec
 
 
@@ -65,9 +73,14 @@ def test_signal_motors_off_log_flushed_exit_code(hw, tmp, sig, code):
 
 @pytest.mark.parametrize("how", ["SIGKILL", "SIGSTOP"])
 def test_watchdog_zeroes_outputs_when_the_loop_dies_or_freezes(hw, tmp, how):
-    p, log, rec = _start(hw, tmp)
+    """With the production timeout: a frozen loop's outputs are zero within 0.5 s (less the
+    time the scheduler kept the watchdog itself from running, which it reports)."""
+    timeout = derived_timeout(0.2)
+    assert timeout + TRIP_MARGIN_S <= ZERO_WITHIN_S
+    p, log, rec = _start(hw, tmp, config="")
     try:
         assert hw.wait_for(lambda: _flying(rec))
+        time.sleep(0.05 + 0.2 * (os.getpid() % 7) / 7)        # some phase of the tick
         t_kill = time.monotonic()
         os.kill(p.pid, getattr(signal, how))
         zero = hw.wait_for(lambda: [r for r in read_records(rec) if r["source"] == "watchdog"
@@ -75,8 +88,6 @@ def test_watchdog_zeroes_outputs_when_the_loop_dies_or_freezes(hw, tmp, how):
         assert zero, "the watchdog never zeroed the outputs"
         assert zero[0]["duty1"] == 0 and zero[0]["duty2"] == 0
         assert zero[0]["servo_deg"] == 90.0
-        latency = zero[0]["mono"] - t_kill
-        assert latency < 3.0          # generous here; bench/soak.py --watchdog measures 0.5 s
         # the frozen loop is killed too: it cannot wake up and drive again
         assert p.wait(timeout=10) == -signal.SIGKILL
         after = [r for r in read_records(rec) if r["mono"] >= t_kill]
@@ -85,13 +96,46 @@ def test_watchdog_zeroes_outputs_when_the_loop_dies_or_freezes(hw, tmp, how):
         _stop(p)
     text = log.read_text()
     assert "watchdog: tripped" in text
-    assert ("ended without a clean stop" in text) if how == "SIGKILL" else ("frozen" in text)
+    assert f"timeout {timeout:g} s (derived from dt 0.2 s" in text
+    latency = zero[0]["mono"] - t_kill
+    if how == "SIGKILL":
+        assert "ended without a clean stop" in text
+        assert latency < ZERO_WITHIN_S + 2.0       # end-of-file: at once (benchmarked: ms)
+    else:
+        m = re.search(r"no heartbeat for ([0-9.]+) s \(timeout ([0-9.]+) s; the watchdog woke "
+                      r"(-?[0-9.]+) ms after its deadline\): loop frozen", text)
+        assert m, text[-2000:]
+        silent, late = float(m.group(1)), float(m.group(3)) / 1e3
+        assert float(m.group(2)) == timeout and silent >= timeout
+        assert latency - max(late, 0.0) <= ZERO_WITHIN_S, (latency, late)
 
 
-def test_sigkill_loses_at_most_one_second_of_log(hw, tmp):
-    p, log, rec = _start(hw, tmp, clock="virtual")
+def test_slow_fsync_does_not_trip_the_watchdog(hw, tmp):
+    """Every fsync of the flight log takes 300 ms (an SD card under load): the loop keeps its
+    heartbeat under the production timeout, and no line is lost."""
+    p, log, rec = _start(hw, tmp, "--json", config="", fsync_delay=0.3, duration="6")
     try:
-        assert hw.wait_for(lambda: hw.log_rows(log) > 2000)
+        out, err = p.communicate(timeout=120)
+    finally:
+        _stop(p)
+    assert p.returncode == 0, err[-2000:]
+    text = log.read_text()
+    assert "watchdog: tripped" not in text and "scheduling: " in text
+    d = read_flight_log(log)
+    s = d["summary"]
+    assert s["log_fsyncs"] >= 3 and s["log_fsync_max_ms"] >= 300
+    assert s["log_dropped_lines"] == 0 and len(d["t"]) == s["ticks"] == 30
+
+
+@pytest.mark.parametrize("fsync_delay", [None, 0.3])
+def test_sigkill_loses_at_most_one_second_of_log(hw, tmp, fsync_delay):
+    """SIGKILL while lines flow: the log holds every tick the loop applied but the last few
+    (the documented window: lines still queued for the writer thread), even while an fsync
+    blocks (0.3 s per fsync every 0.1 s: the sync thread is nearly always inside one)."""
+    p, log, rec = _start(hw, tmp, clock="virtual", fsync_delay=fsync_delay,
+                         config=GENEROUS + "[loop]\nfsync_interval = 0.1\n")
+    try:
+        assert hw.wait_for(lambda: hw.log_rows(log) > 500, timeout=60)
         os.kill(p.pid, signal.SIGKILL)
         p.wait(timeout=10)
     finally:

@@ -6,6 +6,8 @@ import os
 import socket
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +46,9 @@ def test_example_config_is_the_defaults():
     ({"safety": {"descent_u": 0.5}}, "safety.descent_u"),
     ({"motors": {"hardware_pwm": 1}}, "motors.hardware_pwm"),
     ({"radar": {"window": 2.5}}, "radar.window"),
+    ({"loop": {"rt_priority": 95}}, "loop.rt_priority"),
+    ({"loop": {"nice": -30}}, "loop.nice"),
+    ({"watchdog": {"timeout": 0.0}}, "watchdog.timeout"),
 ])
 def test_config_errors_name_the_key(data, key):
     with pytest.raises(UserError) as e:
@@ -139,25 +144,114 @@ def test_command_port_roundtrip():
 # ---------------------------------------------------------------------------- flight log
 
 
-def test_log_fsync_every_second_and_append_only(tmp_path, monkeypatch):
-    now = [0.0]
-    calls = []
-    real = os.fsync
-    monkeypatch.setattr(os, "fsync", lambda fd: (calls.append(now[0]), real(fd))[1])
-    log = FlightLog(tmp_path / "f.csv", wall=lambda: now[0], fsync_interval=1.0)
-    n0 = len(calls)
-    for i in range(50):                   # 50 rows over 5 s of wall time
-        now[0] = 0.1 * (i + 1)
-        log.row(0.2 * i, 1.0, None, 1.0, True, 0.5, 0.0, 0.3, 0.2)
-    syncs = calls[n0:]
-    assert 4 <= len(syncs) <= 6 and np.all(np.diff(syncs) >= 1.0 - 1e-9)
-    log.close()
+def _rows_in(path):
+    return sum(1 for ln in Path(path).read_text().splitlines()
+               if ln and not ln.startswith("#")) - 1
+
+
+def test_log_lines_reach_the_kernel_while_an_fsync_blocks(tmp_path):
+    """The loop only queues lines: a blocked fsync (a stalled SD card) delays neither `row()`
+    nor the lines' way into the file, and fsync never runs on the caller's thread."""
+    entered, release = threading.Event(), threading.Event()
+    threads = []
+
+    def fsync(fd):
+        threads.append(threading.get_ident())
+        if len(threads) > 1:                 # the header's sync (in __init__) passes at once
+            entered.set()
+            release.wait(30)
+        os.fsync(fd)
+
+    log = FlightLog(tmp_path / "f.csv", fsync=fsync, fsync_interval=0.01)
+    try:
+        log.row(0.0, 1.0, None, 1.0, True, 0.5, 0.0, 0.3, 0.2)
+        assert entered.wait(30), "the sync thread never synced"
+        for i in range(1, 50):                  # while the fsync blocks
+            log.row(0.2 * i, 1.0, None, 1.0, True, 0.5, 0.0, 0.3, 0.2)
+        end = time.monotonic() + 30
+        while _rows_in(tmp_path / "f.csv") < 50 and time.monotonic() < end:
+            time.sleep(0.01)
+        assert _rows_in(tmp_path / "f.csv") == 50 and not release.is_set()
+    finally:
+        release.set()
+        log.close()
+    assert threads[0] == threading.get_ident()            # the header, before the loop
+    assert threading.get_ident() not in threads[1:-1]      # the periodic syncs: not the loop's
+    assert log.stats()["log_dropped_lines"] == 0 and log.fsyncs >= 3
     with pytest.raises(UserError, match="append-only"):
         FlightLog(tmp_path / "f.csv")
     with open(tmp_path / "f.csv", "a") as fh:          # a line cut short by a crash
         fh.write("10.000,1.0,,0.9")
     d = read_flight_log(tmp_path / "f.csv")
     assert len(d["t"]) == 50 and np.isnan(d["h_true"]).all()
+
+
+def test_log_full_queue_drops_and_counts_instead_of_blocking(tmp_path):
+    release = threading.Event()
+    log = FlightLog(tmp_path / "f.csv", queue_size=4)
+    real_write = log._write_all
+    log._write_all = lambda data: (release.wait(30), real_write(data))   # a stalled disk
+    try:
+        for i in range(20):
+            log.row(0.2 * i, 1.0, None, 1.0, True, 0.5, 0.0, 0.3, 0.2)
+        assert log.dropped >= 20 - 4 - 1
+    finally:
+        release.set()
+        log.close()
+    assert log.stats()["log_dropped_lines"] == log.dropped
+    assert _rows_in(tmp_path / "f.csv") == 20 - log.dropped
+
+
+def test_tick_gc_keeps_the_collector_out_of_the_step_and_restores_it():
+    import gc
+
+    from hardware.realtime import TickGC
+
+    assert gc.isenabled()
+    g = TickGC()
+    g.start()
+    try:
+        assert not gc.isenabled() and gc.get_freeze_count() > 0
+        for _ in range(TickGC.FULL_EVERY):
+            g.between_ticks()
+    finally:
+        g.stop()
+    assert gc.isenabled() and gc.get_freeze_count() == 0 and g.ticks == TickGC.FULL_EVERY
+
+
+def test_priority_is_restored_and_refusals_are_reported(monkeypatch):
+    from hardware import realtime
+
+    before = realtime.current()
+    got = realtime.raise_priority(before.nice, 0)        # asks for nothing new
+    assert got.describe().startswith(before.policy) and not got.refused
+    got.restore()
+
+    def refuse(*_a):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(os, "setpriority", refuse)
+    monkeypatch.setattr(os, "sched_setscheduler", refuse)
+    got = realtime.raise_priority(before.nice - 1, 10)
+    assert len(got.refused) == 2 and "not permitted" in got.describe()
+    assert got.watchdog_rt_priority() == 0
+    got.restore()
+    assert realtime.current().nice == before.nice
+
+
+def test_watchdog_timeout_is_derived_from_the_loop_period():
+    from hardware.watchdog import TRIP_MARGIN_S, ZERO_WITHIN_S, derived_timeout, timeout_for
+
+    assert derived_timeout(0.2) == pytest.approx(0.45)
+    assert derived_timeout(0.2) + TRIP_MARGIN_S <= ZERO_WITHIN_S
+    assert derived_timeout(0.05) == pytest.approx(0.45)          # faster loops: the same
+    assert derived_timeout(1.0) == pytest.approx(1.25)           # slower: dt + 0.25 s
+    assert timeout_for(load_config(None), 0.2) == pytest.approx(0.45)
+    cfg = config_from_dict({"watchdog": {"timeout": 0.3}}, source="b.toml")
+    assert timeout_for(cfg, 0.2) == 0.3
+    with pytest.raises(UserError, match="must exceed the loop period") as e:
+        timeout_for(cfg, 0.5)
+    assert "watchdog.timeout" in str(e.value)
 
 
 # ---------------------------------------------------------------------------- mocap
