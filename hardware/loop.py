@@ -241,6 +241,10 @@ class FlightLoop:
 
     # -- the loop ------------------------------------------------------------------------
 
+    def _beat(self) -> None:
+        if self.watchdog is not None:
+            self.watchdog.beat(force=True)
+
     def _wake(self) -> None:
         if self.watchdog is not None:
             self.watchdog.beat()
@@ -262,8 +266,13 @@ class FlightLoop:
             for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
                 old[s] = signal.signal(s, raise_flight_signal)
         code, reason = EXIT_INTERNAL, "internal error"
+        self.wall0 = time.monotonic()
         try:
+            # the full collection before the freeze can take a while: feed the watchdog
+            # before and after it
+            self._beat()
             self.gc.start()
+            self._beat()
             code, reason = self._run()
         except FlightSignal as sig:
             code, reason = 128 + sig.signum, f"signal {sig}"
@@ -411,6 +420,12 @@ class FlightLoop:
         stats = getattr(self.log, "stats", None)
         if stats is not None:
             summary.update(stats())
+        if self.watchdog is not None:
+            wd = self.watchdog
+            summary["heartbeat_max_gap_ms"] = round(1e3 * wd.max_gap, 3)
+            if wd.max_gap_end:            # seconds of wall time after the loop started
+                summary["heartbeat_max_gap_end_s"] = round(wd.max_gap_end - self.wall0, 3)
+            summary["watchdog_timeout_s"] = self.watchdog.timeout
         try:
             self._event(f"exit {code}: {reason}; motors off, servo neutral")
             self.log.summary(finite(summary))

@@ -124,12 +124,16 @@ class Watchdog:
         self._min_interval = min_interval
         self._last = 0.0
         self.beats = 0
+        self.max_gap = 0.0              # s, the longest time between two heartbeats
+        self.max_gap_end = 0.0          # time.monotonic() when it ended
 
     def beat(self, force: bool = False) -> None:
         """Feed the watchdog (rate-limited to one write per `min_interval` of wall time)."""
         now = time.monotonic()
         if not force and now - self._last < self._min_interval:
             return
+        if self.beats and now - self._last > self.max_gap:
+            self.max_gap, self.max_gap_end = now - self._last, now
         self._last = now
         try:
             os.write(self._w, BEAT)
