@@ -64,7 +64,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--final-episodes", type=int, metavar="R", help="re-evaluation episodes "
                    "(5)")
     p.add_argument("--progress", choices=("auto", "bar", "plain", "none"),
-                   help="progress display (auto: tqdm on a terminal)")
+                   help="progress display (auto: tqdm on a terminal, else plain)")
+    p.add_argument("--progress-every", type=int, default=10, metavar="N",
+                   help="plain progress: a line every N generations (10), the first and last")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.add_argument("-o", "--out", metavar="RUN_DIR", help="run folder (required)")
     p.set_defaults(func=_cmd_evolve)
@@ -111,11 +113,16 @@ def _cmd_evolve(args: argparse.Namespace) -> int:
     else:
         config = EvolveConfig(**given)
     progress = opts.get("progress", "auto")
+    every = opts.get("progress_every", 10)
+    if every < 1:
+        raise UserError(f"--progress-every must be >= 1, got {every}")
     dask = opts.get("dask")
     if seeds is None:
-        results = [run(config, out, resume=resume, dask=dask, progress=progress)]
+        results = [run(config, out, resume=resume, dask=dask, progress=progress,
+                       progress_every=every)]
     else:
-        results = sweep(config, seeds, out, resume=resume, dask=dask, progress=progress)
+        results = sweep(config, seeds, out, resume=resume, dask=dask, progress=progress,
+                        progress_every=every)
     summary: dict[str, Any] = {
         "out": str(out),
         "runs": [{"seed": r.settings["seed"], "fitness": r.fitness,
@@ -129,7 +136,8 @@ def _cmd_evolve(args: argparse.Namespace) -> int:
         print_json(summary)
     else:
         for r in summary["runs"]:
-            print(f"seed {r['seed']}: best {config.controller} mean RMSAE {r['fitness']:.4f} m "
-                  f"over {config.final_episodes} episodes, {r['waypoint_rmsae']:.4f} m on the "
-                  f"waypoints ({r['engine']}, {r['wall_s']:.1f} s) -> {out}")
+            print(f"seed {r['seed']}: final fitness {r['fitness']:.4f} m (the best "
+                  f"{config.controller}'s mean RMSAE over {config.final_episodes} new "
+                  f"episodes, not its training score), {r['waypoint_rmsae']:.4f} m on the "
+                  f"paper's waypoints ({r['engine']}, {r['wall_s']:.1f} s) -> {out}")
     return 0

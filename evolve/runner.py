@@ -72,17 +72,18 @@ class _Job:
 
 
 def run(config: EvolveConfig, out_dir: str | Path | None = None, *, resume: bool = False,
-        dask: Any = None, progress: str = "auto") -> Result:
+        dask: Any = None, progress: str = "auto", progress_every: int = 10) -> Result:
     """One run of the protocol. `out_dir`: the run folder (None: nothing written, no
     checkpoints); `resume`: continue its checkpoint; `dask`: None, "local", a scheduler
-    address or a `distributed.Client`; `progress`: auto | bar | plain | none."""
+    address or a `distributed.Client`; `progress`: auto | bar | plain | none (plain: a line
+    every `progress_every` generations)."""
     return sweep(config, [config.seed], out_dir, resume=resume, dask=dask, progress=progress,
-                 _single=True)[0]
+                 progress_every=progress_every, _single=True)[0]
 
 
 def sweep(config: EvolveConfig, seeds: list[int], out_dir: str | Path | None = None, *,
           resume: bool = False, dask: Any = None, progress: str = "auto",
-          _single: bool = False) -> list[Result]:
+          progress_every: int = 10, _single: bool = False) -> list[Result]:
     """The same protocol for several seeds (one run folder `out_dir/seed-S` each); with dask
     every population of every seed is a task."""
     from evolve.distributed import make_executor
@@ -100,7 +101,7 @@ def sweep(config: EvolveConfig, seeds: list[int], out_dir: str | Path | None = N
     executor = make_executor(dask)
     try:
         for job in jobs:
-            _evolve(job, executor, progress)
+            _evolve(job, executor, progress, progress_every)
         finals = _finalize(jobs, executor)
     finally:
         if executor is not dask:
@@ -162,8 +163,8 @@ def _targets(job: _Job) -> list[int]:
     return out
 
 
-def _evolve(job: _Job, executor: Any, progress: str) -> None:
-    bar = _Progress(job, progress)
+def _evolve(job: _Job, executor: Any, progress: str, every: int = 10) -> None:
+    bar = _Progress(job, progress, every)
     try:
         for target in _targets(job):
             if executor.name == "local":
@@ -365,23 +366,34 @@ def _write_sweep(out_dir: Path, config: EvolveConfig, results: list[Result]) -> 
 
 
 class _Progress:
-    """tqdm on a terminal; plain lines otherwise (`plain`: one per generation)."""
+    """tqdm on a terminal; otherwise (and with `plain`) one line every `every` generations,
+    plus the first and the last: the same lines, at the same generations, for every run of
+    the same settings (dask runs report at the ends of their segments)."""
 
-    def __init__(self, job: _Job, mode: str) -> None:
-        self.total = job.config.generations + 1
+    def __init__(self, job: _Job, mode: str, every: int = 10) -> None:
+        if every < 1:
+            raise UserError(f"--progress-every must be >= 1, got {every}")
+        self.last_gen = job.config.generations
+        self.every = int(every)
         self.mode = mode
         if mode == "auto":
-            self.mode = "bar" if sys.stderr.isatty() else "quiet-plain"
+            self.mode = "bar" if sys.stderr.isatty() else "plain"
         self.bar = None
-        self.last = 0.0
         self.seed = job.config.seed
         done = job.generation + 1
         if self.mode == "bar":
             from nbcore.errors import require
 
             tqdm = require("tqdm", "sim").tqdm
-            self.bar = tqdm(total=self.total, initial=done, desc=f"evolve seed {self.seed}",
-                            unit="gen", leave=False)
+            self.bar = tqdm(total=self.last_gen + 1, initial=done,
+                            desc=f"evolve seed {self.seed}", unit="gen", leave=False)
+        elif self.mode == "plain":
+            k = job.config.final_episodes
+            print(f"evolve seed {self.seed}: a line every {self.every} generations. 'episode': "
+                  "RMSAE on the generation's training episode (a new one each generation); "
+                  "'hall of fame': the best RMSAE any individual scored on its own training "
+                  f"episode (optimistic); the final fitness re-scores the hall of fame and the "
+                  f"final population on {k} new episodes", file=sys.stderr, flush=True)
         self.done = done
 
     def update(self, gen: int, records: list[dict[str, Any]]) -> None:
@@ -392,17 +404,15 @@ class _Progress:
         hof = min(r["hof"] for r in records)
         if self.bar is not None:
             self.bar.update(gen + 1 - self.done)
-            self.bar.set_postfix(best=f"{best:.3f}", mean=f"{mean:.3f}", hof=f"{hof:.3f}",
-                                 refresh=False)
-        elif self.mode == "plain" or (self.mode == "quiet-plain" and
-                                      time.monotonic() - self.last > 2.0):
-            self.last = time.monotonic()
-            print(f"gen {gen}/{self.total - 1} best {best:.4f} mean {mean:.4f} hof {hof:.4f}",
-                  file=sys.stderr, flush=True)
+            self.bar.set_postfix(episode_best=f"{best:.3f}", mean=f"{mean:.3f}",
+                                 hof_train=f"{hof:.3f}", refresh=False)
+        elif self.mode == "plain" and (gen % self.every == 0 or gen == self.last_gen):
+            print(f"gen {gen}/{self.last_gen}: episode best {best:.4f} m, mean {mean:.4f} m; "
+                  f"hall of fame (training) {hof:.4f} m", file=sys.stderr, flush=True)
         self.done = gen + 1
 
     def checkpoint(self, gen: int) -> None:
-        if self.mode in ("plain", "quiet-plain"):
+        if self.mode == "plain":
             print(f"checkpoint gen {gen}", file=sys.stderr, flush=True)
 
     def close(self) -> None:

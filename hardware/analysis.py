@@ -229,3 +229,64 @@ def cmd_plot(args: argparse.Namespace) -> int:
     else:
         print(f"wrote {args.output}")
     return 0
+
+
+def controller_ticks(log: dict[str, Any]) -> np.ndarray:
+    """True for the ticks the controller drove: the safety supervisor's mode was `fly` (its
+    mode changes are the log's `mode A -> B` events; the tick at an event's time is in the new
+    mode) and the altitude was valid."""
+    t = log["t"]
+    mode = np.zeros(t.size, dtype=bool)              # "wait" until the first transition
+    for t_ev, text in log["events"]:
+        if text.startswith("mode ") and " -> " in text:
+            new = text.split(" -> ", 1)[1].split(":", 1)[0].strip()
+            mode[t >= t_ev - 5e-4] = new == "fly"
+    return mode & (log["valid"] > 0) & np.isfinite(log["altitude"])
+
+
+def flight_errors(log: dict[str, Any], source: str = "radar") -> dict[str, Any]:
+    """The controller's input error of every tick it drove (`controller_ticks`):
+    `h_ref - altitude` (`radar`: what the loop gave the controller) or `h_ref - h_true`
+    (`true`: simulation only), with the u the loop applied."""
+    ok = controller_ticks(log)
+    if source == "true":
+        if "h_true" not in log or not np.isfinite(log["h_true"]).any():
+            raise UserError("--source true needs a simulated flight (h_true is empty)")
+        h = log["h_true"]
+    else:
+        h = log["altitude"]
+    err = np.round(log["h_ref"] - h, 4)           # both columns have 4 decimals
+    ok &= np.isfinite(err)
+    return {"t": log["t"][ok], "error": err[ok], "u_flight": log["u"][ok],
+            "skipped": int(ok.size - ok.sum())}
+
+
+def cmd_errors(args: argparse.Namespace) -> int:
+    from hardware.flightlog import read_flight_log
+    from nbcore.console import print_json
+    from nbcore.fileio import write_csv
+
+    out = Path(args.output)
+    if out.exists() and out.resolve() == Path(args.log).resolve():
+        raise UserError("the output would replace the flight log", where=str(out))
+    if out.exists() and not args.force:
+        raise UserError("exists; use --force to replace it", where=str(out))
+    log = read_flight_log(args.log)
+    for col in ("h_ref", "altitude", "valid", "u"):
+        if col not in log:
+            raise UserError(f"not a flight log of `neuroblimp fly`: no column {col!r}",
+                            where=str(args.log))
+    e = flight_errors(log, args.source)
+    if e["t"].size == 0:
+        raise UserError("no tick the controller drove (safety mode fly, valid altitude)",
+                        where=str(args.log))
+    write_csv(out, ("t", "error", "u_flight"), zip(e["t"], e["error"], e["u_flight"]),
+              meta={"flight_log": str(args.log), "source": args.source})
+    summary = {"output": str(out), "rows": int(e["t"].size), "skipped_ticks": e["skipped"],
+               "source": args.source}
+    if args.json:
+        print_json(summary)
+    else:
+        print(f"wrote {out} ({summary['rows']} ticks; {e['skipped']} ticks of the safety "
+              "supervisor or without a valid altitude skipped)")
+    return 0

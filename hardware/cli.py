@@ -28,7 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     _teleop_args(p)
     p.set_defaults(func=_cmd_teleop)
 
-    p = sub.add_parser("log", help="flight logs: plot, compare with motion capture",
+    p = sub.add_parser("log", help="flight logs: plot, errors for infer, compare with mocap",
                        description="Work with flight logs written by `neuroblimp fly`.")
     ls = p.add_subparsers(dest="log_command", metavar="SUBCOMMAND", required=True)
     q = ls.add_parser("plot", help="the paper's Fig. 6 from a flight log",
@@ -43,6 +43,22 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="seconds added to the mocap time to align it with the flight log")
     q.add_argument("--json", action="store_true")
     q.set_defaults(func=_cmd_log_plot)
+    q = ls.add_parser("errors", help="the controller's errors of a flight, for `infer`",
+                      description="Write errors.csv (t, error, u_flight) from a flight log: "
+                      "error = h_ref - altitude, the input the loop gave the controller, at "
+                      "every tick the controller drove (safety mode fly, valid altitude; the "
+                      "other ticks are the safety supervisor's, and skipped); u_flight is the "
+                      "u the loop applied. `neuroblimp infer NET --errors errors.csv` replays "
+                      "them as consecutive steps, without the controller resets of a resumed "
+                      "flight (FORMATS.md).")
+    q.add_argument("log", metavar="FLIGHT.csv")
+    q.add_argument("-o", "--output", required=True, metavar="errors.csv")
+    q.add_argument("--source", choices=("radar", "true"), default="radar",
+                   help="altitude of the error: radar (what the controller saw, default) or "
+                   "true (simulated flights)")
+    q.add_argument("--force", action="store_true", help="replace an existing output")
+    q.add_argument("--json", action="store_true")
+    q.set_defaults(func=_cmd_log_errors)
     q = ls.add_parser("compare", help="radar altitude vs motion-capture height (RMSE)",
                       description="Import an OptiTrack CSV export (time and height: a Motive "
                       "export, or a plain CSV with columns time,height) beside a flight log "
@@ -100,6 +116,12 @@ def _cmd_log_plot(args: argparse.Namespace) -> int:
     from hardware.analysis import cmd_plot
 
     return cmd_plot(args)
+
+
+def _cmd_log_errors(args: argparse.Namespace) -> int:
+    from hardware.analysis import cmd_errors
+
+    return cmd_errors(args)
 
 
 def _cmd_log_compare(args: argparse.Namespace) -> int:

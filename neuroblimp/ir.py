@@ -242,6 +242,10 @@ def cmd_to_genome(args: argparse.Namespace) -> int:
     return 0
 
 
+#: `ir quantize` warns above this max |u_fixed - u_float| [V] on its test sequence
+MAX_DU = 0.1
+
+
 def _register_quantize(irs: argparse._SubParsersAction) -> None:
     p = irs.add_parser("quantize", help="quantize a float SNN to the fixed-point IR (snnir-fixed)",
                        description="Quantize a float SNN into the fixed-point IR read by "
@@ -249,6 +253,9 @@ def _register_quantize(irs: argparse._SubParsersAction) -> None:
                        "arithmetic; SPEC.md, 'Fixed point'; FORMATS.md, 'Quantized networks').")
     p.add_argument("network", help="float SNN file (snnir JSON)")
     p.add_argument("-o", "--output", required=True, help="quantized network file to write")
+    p.add_argument("--max-du", type=float, default=MAX_DU, metavar="V",
+                   help=f"warn when quantization changes u by more than this (default "
+                   f"{MAX_DU:g} V, 3 %% of u_max 3.3 V: a spike that flips near its threshold)")
     p.add_argument("--json", action="store_true",
                    help="print a JSON summary (groups, shifts, quantization error of u)")
     p.set_defaults(func=cmd_quantize)
@@ -269,11 +276,24 @@ def cmd_quantize(args: argparse.Namespace) -> int:
     qnet.meta["quantization_error_u"] = {**err, "steps": 5000, "errors": "N(0, 0.4), seed 0"}
     from nbcore.provenance import provenance
 
+    if not args.max_du > 0:
+        raise UserError(f"--max-du must be > 0 V, got {args.max_du}")
     quantize.save(qnet, args.output, provenance=provenance(quantized_from=args.network))
+    warning = None
+    if err["max"] > args.max_du:
+        warning = (f"quantization changes u by up to {err['max']:.3g} V (more than --max-du "
+                   f"{args.max_du:g} V) on 5000 steps of N(0, 0.4) errors (rms "
+                   f"{err['rms']:.3g} V): a spike flips near its threshold; compare the "
+                   f"closed loop: neuroblimp simulate {args.network} --backend cpu-fixed, "
+                   "and --backend cpu")
+        import sys
+
+        print(f"neuroblimp: warning: {warning}", file=sys.stderr)
     if args.json:
         from nbcore.console import print_json
 
-        print_json({"output": args.output, **qnet.summary(), "u_error": err})
+        print_json({"output": args.output, **qnet.summary(), "u_error": err,
+                    "max_du": args.max_du, "warning": warning})
     else:
         print(f"wrote {args.output} ({len(qnet.hidden)} hidden groups, {len(qnet.traces)} trace "
               f"groups; u error rms {err['rms']:.3g} V, max {err['max']:.3g} V)")

@@ -66,13 +66,53 @@ def test_uneven_sampling_is_resampled_and_gaps_refused() -> None:
     with pytest.raises(UserError, match="refusing"):
         sysid.check_log(t + jitter, u, h, resample=False)
     tg = t.copy()
-    tg[500:] += 5.0
-    with pytest.raises(UserError, match="gap"):
-        sysid.check_log(tg, u, h)
+    tg[500:] += 5.0                                   # a gap: two segments, not a resampling
+    log = sysid.check_log(tg, u, h)
+    assert log.segments == [(0, 500), (500, 1000)] and not log.resampled
+    assert any("2 segments" in n for n in log.notes)
+
+
+def test_flight_log_invalid_readings_skipped_and_split_into_segments() -> None:
+    """A teleop or fly log: rows with valid 0 or no altitude are skipped, the log splits at
+    them, each segment has its own initial deviations, and the plant is still recovered."""
+    plant = default_plant()
+    t, u, h = synthetic_log(plant, seconds=600, noise=0.02, seed=3)
+    valid = np.ones(t.size)
+    valid[1000:1040] = 0                              # an 8 s radar outage
+    h = h.copy()
+    h[2000:2010] = np.nan                             # empty altitude cells
+    h[10] = np.nan                                    # one early: a short first segment
+    log = sysid.check_log(t, u, h, valid=valid, altitude_column="altitude")
+    assert log.skipped_rows == 40 + 10 + 1
+    assert [b - a for a, b in log.segments] == [1000 - 11, 2000 - 1040, 3000 - 2010]
+    assert any("shorter than" in n for n in log.notes)       # the 10 samples before t[10]
+    assert np.all(np.isfinite(log.h))
+    fit = log.fit_mask(0.2)
+    assert [int(fit[a:b].sum()) for a, b in log.segments] == \
+        [round(0.8 * (b - a)) for a, b in log.segments]
+    full = sysid.identify(log)["full"]
+    assert full.plant.d1 == pytest.approx(plant.d1, abs=0.01)
+    assert full.errors["rmsae_holdout"] < 0.05
+
+
+def test_flight_log_read_from_csv(tmp_path) -> None:
+    """`read_log` on the columns `fly` writes (h_ref, altitude, valid, ...)."""
+    t, u, h = synthetic_log(default_plant(), seconds=120, noise=0.02, seed=5)
+    valid = (np.arange(t.size) % 200 > 5).astype(int)
+    lines = ["# neuroblimp_version: test", "t,h_ref,h_true,altitude,valid,u"]
+    for ti, ui, hi, vi in zip(t, u, h, valid):
+        alt = f"{hi:.4f}" if vi else ""
+        lines.append(f"{ti:.3f},1.5,{hi:.4f},{alt},{vi},{ui:.4f}")
+    path = tmp_path / "flight.csv"
+    path.write_text("\n".join(lines) + "\n")
+    log = sysid.read_log(path)
+    assert log.altitude_column == "altitude" and len(log.segments) == 3
+    assert log.skipped_rows == int((valid == 0).sum())
 
 
 @pytest.mark.parametrize("mutate, message", [
-    (lambda t, u, h: (t, u, np.where(np.arange(h.size) == 7, np.nan, h)), "NaN"),
+    (lambda t, u, h: (t, np.where(np.arange(u.size) == 7, np.nan, u), h), "NaN"),
+    (lambda t, u, h: (t, u, np.full_like(h, np.nan)), "no valid"),
     (lambda t, u, h: (np.r_[t[:10], t[9], t[11:]], u, h), "not increasing"),
     (lambda t, u, h: (t[:30], u[:30], h[:30]), "too short"),
     (lambda t, u, h: (t[:80], u[:80], h[:80]), "too short"),

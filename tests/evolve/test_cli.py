@@ -92,3 +92,21 @@ def test_seed_sweep(tmp_path, h):
     single = tmp_path / "one"
     assert _run(h, *SMALL, "--seed", "2", "-o", str(single)).returncode == 0
     assert h.network_doc(d / "seed-2" / "best.json") == h.network_doc(single / "best.json")
+
+
+def test_plain_progress_at_a_fixed_cadence_with_labelled_fitnesses(tmp_path, h):
+    """Plain progress (the default off a terminal) comes every N generations plus the last,
+    the same lines for the same settings; the training hall of fame and the final fitness
+    are labelled apart."""
+    args = [*SMALL[:-2], "--generations", "5", "--progress", "plain", "--progress-every", "2"]
+    lines = []
+    for i in range(2):
+        r = _run(h, *args, "-o", str(tmp_path / f"r{i}"))
+        assert r.returncode == 0, r.stderr
+        lines.append([ln for ln in r.stderr.splitlines() if ln.startswith("gen ")])
+        assert "hall of fame" in r.stderr and "training episode" in r.stderr
+        assert "final fitness" in r.stdout and "not its training score" in r.stdout
+    assert lines[0] == lines[1]
+    assert [ln.split(":")[0] for ln in lines[0]] == ["gen 0/5", "gen 2/5", "gen 4/5", "gen 5/5"]
+    assert all("hall of fame (training)" in ln for ln in lines[0])
+    _one_line_error(_run(h, *args[:-1], "0", "-o", str(tmp_path / "z")), "--progress-every")

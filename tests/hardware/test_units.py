@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 from hardware.command import CommandPort, parse, send
 from hardware.config import SafetyConfig, config_from_dict, load_config
 from hardware.flightlog import FlightLog, read_flight_log
+from nbcore.fileio import read_csv
 from hardware.safety import Supervisor
 from hardware.watchdog import sd_notify
 from nbcore.errors import UserError
@@ -317,6 +318,39 @@ def test_log_plot_png(tmp_path):
     out = tmp_path / "fig6.png"
     assert main(["log", "plot", str(log), "-o", str(out)]) == 0
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_log_errors_are_what_the_controller_was_given(tmp_path, capsys):
+    """`log errors`: h_ref - altitude of the ticks the controller drove (safety mode fly),
+    which `infer` replays to the u the loop applied."""
+    import json
+
+    from neuroblimp.cli import main
+
+    log = tmp_path / "f.csv"
+    assert main(["fly", "--sim", "--controller", str(ROOT / "examples" / "snn.json"),
+                 "--log", str(log), "--duration", "40", "--no-watchdog", "--port", "-1",
+                 "--sim-faults", "drop:20-24", "--backend", "reference"]) == 0
+    capsys.readouterr()
+    out = tmp_path / "errors.csv"
+    assert main(["log", "errors", str(log), "-o", str(out), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    d, e = read_flight_log(log), read_csv(out)
+    assert info["rows"] == e["t"].size and info["rows"] + info["skipped_ticks"] == d["t"].size
+    assert info["skipped_ticks"] > 5 + 3                  # waiting, then the radar outage
+    assert e["error"] == pytest.approx(np.interp(e["t"], d["t"], d["h_ref"] - d["altitude"]),
+                                       abs=1e-9)
+    u = tmp_path / "u.csv"
+    assert main(["infer", str(ROOT / "examples" / "snn.json"), "--errors", str(out),
+                 "--backend", "reference", "-o", str(u)]) == 0
+    replay = read_csv(u)["u"]
+    first = e["t"] < 20.0                 # before the outage (the loop resets the controller)
+    assert np.abs(replay[first] - e["u_flight"][first]).max() < 1e-3     # 4-decimal log
+    capsys.readouterr()
+    assert main(["log", "errors", str(log), "-o", str(out)]) == 2
+    assert "--force" in capsys.readouterr().err
+    assert main(["log", "errors", str(log), "-o", str(log), "--force"]) == 2
+    assert "replace the flight log" in capsys.readouterr().err
 
 
 # ---------------------------------------------------------------------------- on board

@@ -76,3 +76,20 @@ def test_upgrade_and_to_genome(tmp_path) -> None:
     assert snnir.load(out) == snnir.load(ROOT / "examples" / "pid.json")
     r = run_cli("ir", "to-genome", "--json", str(out))
     assert json.loads(r.stdout) == snnir.to_genome(snnir.load(out)).tolist()
+
+
+def test_quantize_warns_above_the_stated_max_du(tmp_path) -> None:
+    snn = str(ROOT / "examples" / "snn.json")
+    r = run_cli("ir", "quantize", snn, "-o", str(tmp_path / "a.json"), "--json")
+    assert r.returncode == 0 and "warning" not in r.stderr, r.stderr
+    ok = json.loads(r.stdout)
+    assert ok["max_du"] == 0.1 and ok["warning"] is None and ok["u_error"]["max"] < 0.1
+    r = run_cli("ir", "quantize", snn, "-o", str(tmp_path / "b.json"), "--max-du", "1e-6",
+                "--json")
+    assert r.returncode == 0, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("neuroblimp: warning: quantization changes")
+    assert "--max-du 1e-06 V" in lines[0] and "--backend cpu-fixed" in lines[0]
+    assert json.loads(r.stdout)["warning"] in lines[0]
+    r = run_cli("ir", "quantize", snn, "-o", str(tmp_path / "c.json"), "--max-du", "0")
+    assert r.returncode == 2 and "--max-du" in r.stderr
