@@ -111,6 +111,14 @@ def soak(steps: int, controller: str, fault_rate: float, seed: int, folder: Path
 def watchdog_latency(trials: int, controller: str, folder: Path) -> dict:
     from hardware.outputs import read_records
 
+    # The kill and the clock reading before it must not be delayed by other jobs: this
+    # process runs above the loop (SCHED_RR 10) and its watchdog (SCHED_FIFO 20) where
+    # permitted; the result says which.
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(30))
+        measurer = "SCHED_FIFO 30"
+    except (OSError, AttributeError):
+        measurer = "SCHED_OTHER (not permitted: the figures include this process's delays)"
     out: dict[str, list[float]] = {"SIGKILL": [], "SIGSTOP": []}
     for i in range(trials):
         for how in out:
@@ -134,8 +142,10 @@ def watchdog_latency(trials: int, controller: str, folder: Path) -> dict:
             p.kill()
             p.wait()
             out[how].append(math.inf if zero is None else zero["mono"] - t_kill)
-    return {how: {"trials": len(v), "mean_ms": round(1e3 * float(np.mean(v)), 1),
-                  "max_ms": round(1e3 * float(np.max(v)), 1)} for how, v in out.items()}
+    res: dict = {how: {"trials": len(v), "mean_ms": round(1e3 * float(np.mean(v)), 1),
+                       "max_ms": round(1e3 * float(np.max(v)), 1)} for how, v in out.items()}
+    res["measurer"] = measurer
+    return res
 
 
 def jitter(seconds: float, controller: str, folder: Path) -> dict:

@@ -144,7 +144,8 @@ class Variant:
             "heartbeat_max_gap_end_s": next((s.get("heartbeat_max_gap_end_s") for s in sums
                                              if s.get("heartbeat_max_gap_ms") ==
                                              worst("heartbeat_max_gap_ms")), None),
-            "lateness_p99_ms": worst("lateness_p99_ms"), "lateness_max_ms": worst("lateness_max_ms"),
+            "lateness_p99_ms": worst("lateness_p99_ms"),
+            "lateness_max_ms": worst("lateness_max_ms"),
             "deadline_misses": sum(s.get("deadline_misses", 0) for s in sums),
             "log_fsync_max_ms": worst("log_fsync_max_ms"), "gc_max_ms": worst("gc_max_ms"),
             "log_dropped_lines": sum(s.get("log_dropped_lines", 0) for s in sums),

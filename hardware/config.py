@@ -36,7 +36,7 @@ class PinsConfig:
 
 @dataclass(frozen=True)
 class MotorsConfig:
-    pwm_frequency: float = 20000.0   # Hz; DRV8835 takes up to 250 kHz
+    pwm_frequency: float = 20000.0   # Hz; DRV8835 takes up to 250 kHz (REFERENCES.md#drv8835)
     hardware_pwm: bool = True        # pigpio hardware PWM where the pin has a channel
     motor1_reverse: bool = False     # level of the DIR (PHASE) pin: False = low
     motor2_reverse: bool = False

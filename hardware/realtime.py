@@ -11,7 +11,8 @@ threshold, in the middle of a step, and traverses every object of the process.
   nothing; what it got is reported (the flight log's first events) and undone by `restore()`.
   The watchdog process sets itself SCHED_FIFO 10 levels above the loop (or 5 nice levels
   higher), so a loop that spins cannot starve it; the kernel's real-time throttling
-  (`sched_rt_runtime_us`, 95 % of each second) keeps sshd and pigpiod alive even then.
+  (`sched_rt_runtime_us`, 95 % of each second: docs/REFERENCES.md#linux-scheduling) keeps
+  sshd and pigpiod alive even then.
 - `TickGC`: at the start, one full collection, then `gc.freeze()` (every object that exists
   before the first tick - modules, the controller, the pipeline - leaves the collector's view)
   and automatic collection off; between ticks (after the outputs and the heartbeat) the young

@@ -5,6 +5,7 @@ from __future__ import annotations
 import datetime as _dt
 import os
 import platform
+import shlex
 import subprocess
 import sys
 from functools import lru_cache
@@ -36,11 +37,15 @@ def git_commit() -> str | None:
 
 
 def command_line() -> str:
-    """The command line of this process, as typed (program name shortened)."""
+    """The command line of this process as a user would type it (arguments quoted for a shell
+    where they need it): the program name shortened, and `python -m neuroblimp.cli`
+    (`.../neuroblimp/cli.py` in sys.argv) recorded as the `neuroblimp` command it runs."""
     argv = list(sys.argv)
     if argv:
-        argv[0] = os.path.basename(argv[0])
-    return " ".join(argv)
+        prog = Path(argv[0])
+        argv[0] = "neuroblimp" if (prog.name, prog.parent.name) == ("cli.py", "neuroblimp") \
+            else os.path.basename(argv[0])
+    return " ".join(shlex.quote(a) for a in argv)
 
 
 def provenance(seed: int | None = None, **extra: Any) -> dict[str, Any]:

@@ -210,7 +210,7 @@ def stage_fly(cfg: DemoConfig, runs: dict[str, list[Any]]) -> dict[str, list[dic
             table = read_csv(log)
             m = metrics.compute(table["h_ref"], table["h_true"], table["u"], dt=run.best_net.dt)
             flights[kind].append({"seed": seed, "log": str(log.relative_to(cfg.out)),
-                                  "summary": summary, "metrics": m})
+                                  "summary": summary, "metrics": m, "sim_h0": args.sim_h0})
     return flights
 
 

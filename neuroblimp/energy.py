@@ -1,6 +1,6 @@
 """Energy per control step from SPEC's op counters and cited per-operation energies.
 
-Sources (see docs/REFERENCES.md):
+Sources (docs/REFERENCES.md#energy-loihi, #energy-cmos, #pi-zero):
 - Loihi (Davies et al., IEEE Micro 2018, Table 2; pre-silicon figures): synaptic spike op
   23.6 pJ, neuron update 52 pJ inactive / 81 pJ active, within-tile spike 1.7 pJ.
 - 45 nm CMOS at 0.9 V (Horowitz, ISSCC 2014): int32 add 0.1 pJ, int32 mult 3.1 pJ, fp32 add

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from neuroblimp.claims import CONTROLLERS, PAPER_REAL_FLIGHT_RMSAE
+from neuroblimp.claims import CONTROLLERS, PAPER_REAL_FLIGHT_RMSAE, claims_table
 from snnir.paper import PAPER_WAYPOINTS
 
 METRIC_KEYS = ("rmsae", "control_effort", "total_variation", "time_in_band")
@@ -70,13 +70,83 @@ def write(out: Path, results: dict[str, Any], runs: dict[str, list[Any]], compil
     figs.mkdir(parents=True, exist_ok=True)
     tracking = tracking_table(results["flights"])
     ops = ops_per_step(results["counters"])
+    claims = claims_table({**results, "tracking": tracking})
+    three = snn_rmsaes(results)
     fig_files = _figures(out, figs, results, runs, compiled, errors)
-    sections = (_header(results), _tracking(results, tracking), _op_counts(ops),
-                _energy_section(results, ops), _latency(results), _lava(results),
-                _figure_list(fig_files), _stage_times(results))
+    sections = (_header(results), _claims(claims), _tracking(results, tracking),
+                _three_rmsaes(three, results), _op_counts(ops), _energy_section(results, ops),
+                _latency(results), _lava(results), _figure_list(fig_files),
+                _stage_times(results))
     write_text(out / "report.md", "\n".join(line for sec in sections for line in sec) + "\n")
     return {"tracking": tracking, "ops_per_step": ops, "energy": results["energy"],
-            "figures": [rel for _, rel in fig_files]}
+            "claims": claims, "snn_rmsaes": three, "figures": [rel for _, rel in fig_files]}
+
+
+def best_seed(results: dict[str, Any], kind: str) -> int:
+    """The seed whose run has the lowest final evolution fitness: the controller the paper's
+    selection would fly (the demo compiles, quantizes and runs that SNN in Lava)."""
+    return int(min(results["runs"][kind], key=lambda r: r["fitness"])["seed"])
+
+
+def snn_rmsaes(results: dict[str, Any]) -> list[dict[str, Any]]:
+    """The three RMSAEs of one SNN (the best seed's), each with what it measures."""
+    cfg = results["config"]
+    seed = best_seed(results, "snn")
+    run = next(r for r in results["runs"]["snn"] if r["seed"] == seed)
+    flight = next(f for f in results["flights"]["snn"] if f["seed"] == seed)
+    waypoints = ", ".join(f"{w:g}" for w in PAPER_WAYPOINTS)
+    spec = "SPEC's closed-loop episode: the linear 5 Hz plant, radar noise N(0, 0.1 m)"
+    return [
+        {"what": "evolution fitness", "rmsae": run["fitness"], "start_m": 0.0,
+         "episodes": "5 re-evaluation episodes of the training schedule (10 random set-points "
+                     "in [0, 3] m, 15 s each)", "loop": spec},
+        {"what": "SPEC episode on the waypoints", "rmsae":
+         results["fixed"]["closed_loop_rmsae_f64"], "start_m": 0.0,
+         "episodes": f"waypoints {waypoints} m, {cfg['hold_s']:g} s each", "loop": spec},
+        {"what": "`fly --sim`", "rmsae": flight["metrics"]["rmsae"],
+         "start_m": float(flight.get("sim_h0", 1.0)),
+         "episodes": f"waypoints {waypoints} m, {cfg['hold_s']:g} s each",
+         "loop": "the on-board loop: radar frames through the pipeline and median filter, "
+                 "actuator dead zone and servo, safety supervisor, the authors' 30 Hz model"},
+    ]
+
+
+def _cell(text: str) -> str:
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def _claims(rows: list[dict[str, Any]]) -> list[str]:
+    extra = [k for r in rows for k in r if k not in
+             ("key", "claim", "paper", "here", "reproduced", "why")]
+    extra = list(dict.fromkeys(extra))
+    cols = ["claim", "paper (real flights)", "here (simulation)", *extra, "reproduced", "why"]
+    keys = ["claim", "paper", "here", *extra, "reproduced", "why"]
+    lines = ["## Claims of the paper, and what this demo reproduces\n",
+             "The paper's figures are from real flights of the blimp; every figure measured "
+             "here is a simulation (`neuroblimp fly --sim`, SPEC's episode) or an estimate. "
+             "*partly*: the simulation agrees, but a simulation is not a flight; *no*: it "
+             "does not, or the demo cannot test it. Rows come from `neuroblimp/claims.py`.\n",
+             "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for r in rows:
+        lines.append("| " + " | ".join(_cell(r.get(k, "-")) if k != "reproduced" else
+                                        f"**{r[k]}**" for k in keys) + " |")
+    return lines + [""]
+
+
+def _three_rmsaes(rows: list[dict[str, Any]], results: dict[str, Any]) -> list[str]:
+    seed = best_seed(results, "snn")
+    lines = ["## One SNN, three RMSAEs\n",
+             f"The best SNN (seed {seed}: the lowest evolution fitness) is scored three ways, "
+             "and the three are not comparable with each other: they fly different schedules, "
+             "start at different altitudes and go through different loops. The paper's 0.27 m "
+             "is a fourth: a real flight.\n",
+             "| RMSAE | value [m] | schedule | start altitude | loop |", "|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['what']} | {r['rmsae']:.3f} | {_cell(r['episodes'])} | "
+                     f"{r['start_m']:g} m | {_cell(r['loop'])} |")
+    return lines + ["", "`simulate` and SPEC's episode start the blimp at 0 m (h_0 = 0, as "
+                        "evolution does); `fly --sim` starts it at 1 m (`--sim-h0`, a hand "
+                        "launch), so its first set-point is approached from another height.\n"]
 
 
 def _header(results: dict[str, Any]) -> list[str]:
@@ -84,7 +154,7 @@ def _header(results: dict[str, Any]) -> list[str]:
     seeds = ", ".join(map(str, cfg["seeds"]))
     waypoints = ", ".join(f"{w:g}" for w in PAPER_WAYPOINTS)
     return [
-        "# neuroblimp demo report\n",
+        "# neuroblimp demo report: a reproduction of the paper in simulation\n",
         f"neuroblimp {prov['neuroblimp_version']}, commit `{prov['git_commit']}`, "
         f"Python {prov['python']}, created {prov['created']}; seeds {seeds}. "
         f"Command: `{prov['command']}`.\n",
@@ -104,8 +174,9 @@ def _tracking(results: dict[str, Any], tracking: dict[str, dict[str, Any]]) -> l
         "## Tracking\n",
         "Simulation: mean ± sd over the seeds (one evolution and one flight per seed). "
         "Real flight: the paper's figures (one flight each, real blimp).\n",
-        "| controller | RMSAE [m] (simulation) | RMSAE [m] (paper, real flight) | control effort "
-        "[V s] | total variation of u [V] | time in ±0.2 m [%] |",
+        "| controller | RMSAE [m], simulation (`fly --sim`) | RMSAE [m], paper (real flight) | "
+        "control effort [V s] (sim) | total variation of u [V] (sim) | time in ±0.2 m [%] "
+        "(sim) |",
         "|---|---|---|---|---|---|",
     ]
     for kind in (k for k in CONTROLLERS if k in tracking):
@@ -123,8 +194,8 @@ def _tracking(results: dict[str, Any], tracking: dict[str, dict[str, Any]]) -> l
                      "supervisor), so a controller that switches often pays for it: compare the "
                      "total variation of u. BENCHMARKS.md (Evolution) records what was checked "
                      "about the SNN against the PID.\n")
-    lines += ["Evolution fitness (mean RMSAE over the 5 final re-evaluation episodes, training "
-              "schedule):\n",
+    lines += ["Evolution fitness (simulation: mean RMSAE over the 5 final re-evaluation episodes "
+              "of the training schedule, SPEC's episode, start 0 m):\n",
               "| controller | " + " | ".join(f"seed {s}" for s in cfg["seeds"]) +
               " | wall time [s] |",
               "|---|" + "---|" * (len(cfg["seeds"]) + 1)]
@@ -218,9 +289,10 @@ def _lava(results: dict[str, Any]) -> list[str]:
         "",
         f"Quantization (8-bit weights, 12-bit decays, 24-bit state, 16-bit tanh table) over "
         f"{fixed['steps']} flight steps: u error RMS {fixed['u_rms_error']:.4f} V, max "
-        f"{fixed['u_max_error']:.4f} V; closed-loop RMSAE on the waypoints (SPEC episode) "
-        f"{fixed['closed_loop_rmsae_f64']:.3f} m in f64, {fixed['closed_loop_rmsae_fixed']:.3f} "
-        f"m in fixed point. The CPU fixed kernel equals the numpy fixed reference bit for bit: "
+        f"{fixed['u_max_error']:.4f} V; closed-loop RMSAE on the waypoints (SPEC episode, "
+        f"start 0 m) {fixed['closed_loop_rmsae_f64']:.3f} m in f64, "
+        f"{fixed['closed_loop_rmsae_fixed']:.3f} m in fixed point. The CPU fixed kernel "
+        f"equals the numpy fixed reference bit for bit: "
         f"{fixed['cpu_fixed_equals_reference_fixed']}.\n"]
 
 
@@ -236,6 +308,14 @@ def _stage_times(results: dict[str, Any]) -> list[str]:
             *(f"| {name} | {t:.1f} |" for name, t in results["stage_seconds"].items()), ""]
 
 
+def _readable_legend(leg: Any) -> None:
+    """Legend lines drawn thick and opaque, whatever the plotted line's width and alpha."""
+    for handle in leg.legend_handles:
+        if handle is not None:
+            handle.set_linewidth(2.0)
+            handle.set_alpha(1.0)
+
+
 def _figures(out: Path, figs: Path, results: dict[str, Any], runs: dict[str, list[Any]],
              compiled: dict[str, Any], errors: np.ndarray) -> list[tuple[str, str]]:
     from nbcore.errors import require
@@ -249,19 +329,24 @@ def _figures(out: Path, figs: Path, results: dict[str, Any], runs: dict[str, lis
     from nbcore.fileio import read_csv, savefig
 
     files: list[tuple[str, str]] = []
-    # Fig. 6 per controller: altitude and reference over motor commands, best seed.
+    # Fig. 6 per controller: altitude and reference over motor commands, for the seed the
+    # paper's selection picks (lowest evolution fitness), not the best flight.
     for kind in CONTROLLERS:
-        fl = min(results["flights"][kind], key=lambda f: f["metrics"]["rmsae"])
+        seed = best_seed(results, kind)
+        fl = next(f for f in results["flights"][kind] if f["seed"] == seed)
+        ranked = sorted(f["metrics"]["rmsae"] for f in results["flights"][kind])
+        rank = ranked.index(fl["metrics"]["rmsae"]) + 1
         t = read_csv(out / fl["log"])
         fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 5), sharex=True,
                                        gridspec_kw={"height_ratios": [2, 1]})
-        ax1.plot(t["t"], t["h_ref"], "k--", lw=1, label="$h_{ref}$")
-        ax1.plot(t["t"], t["h_true"], lw=1.2, label="$h$ (true)")
-        ax1.plot(t["t"], t["altitude"], lw=0.6, alpha=0.6, label="radar altitude")
+        ax1.plot(t["t"], t["h_ref"], "k--", lw=1, label="$h_{ref}$ (set-point)")
+        ax1.plot(t["t"], t["altitude"], lw=0.7, color="tab:orange", alpha=0.7,
+                 label="radar altitude (simulated frames)")
+        ax1.plot(t["t"], t["h_true"], lw=1.3, color="tab:blue", label="$h$ (true, simulated)")
         ax1.set_ylabel("altitude [m]")
-        ax1.legend(loc="upper right", fontsize=8)
-        ax1.set_title(f"{kind.upper()} (seed {fl['seed']}): RMSAE {fl['metrics']['rmsae']:.3f} m"
-                      " (hardware-in-the-loop simulation)")
+        _readable_legend(ax1.legend(loc="upper right", fontsize=8, framealpha=0.9))
+        ax1.set_title(f"{kind.upper()}, seed {seed}, fly --sim (simulation, not a flight): "
+                      f"RMSAE {fl['metrics']['rmsae']:.3f} m", fontsize=10)
         ax2.plot(t["t"], t["u"], lw=0.8, color="tab:red")
         ax2.set_ylabel("u [V]")
         ax2.set_xlabel("t [s]")
@@ -269,8 +354,11 @@ def _figures(out: Path, figs: Path, results: dict[str, Any], runs: dict[str, lis
         name = f"fig6_{kind}.png"
         savefig(fig, figs / name, dpi=110)
         plt.close(fig)
-        files.append((f"{kind.upper()} flight: altitude over motor commands (paper Fig. 6)",
-                      f"figures/{name}"))
+        files.append((f"{kind.upper()} in the hardware-in-the-loop simulation (`fly --sim`, "
+                      f"start at 1 m), seed {seed}: the run with the lowest evolution fitness, "
+                      f"as the paper selects its controller (its flight RMSAE ranks {rank} of "
+                      f"{len(ranked)} seeds). Altitude over the motor command, as the paper's "
+                      "Fig. 6, which shows a real flight", f"figures/{name}"))
     # Fitness curves: each generation draws a new episode, so the raw best fitness jumps with
     # the episode's difficulty; plot its mean over seeds, smoothed, over the raw band.
     fig, ax = plt.subplots(figsize=(7, 4))
@@ -293,12 +381,13 @@ def _figures(out: Path, figs: Path, results: dict[str, Any], runs: dict[str, lis
     ax.set_xlabel("generation")
     ax.set_ylabel("best RMSAE on the generation's episode [m]")
     ax.set_yscale("log")
-    ax.legend(fontsize=8)
+    _readable_legend(ax.legend(fontsize=8))
     fig.tight_layout()
     savefig(fig, figs / "fitness.png", dpi=110)
     plt.close(fig)
-    files.append(("Fitness curves: best individual per generation, mean over seeds (faint: "
-                  "raw; each generation has a new training episode)", "figures/fitness.png"))
+    files.append(("Fitness curves (simulation, SPEC's episode): best individual per generation, "
+                  "mean over seeds (faint: raw; each generation has a new training episode)",
+                  "figures/fitness.png"))
     # Spike raster of the best SNN over its flight's errors.
     import backends.cpu as cpu
 
@@ -317,5 +406,6 @@ def _figures(out: Path, figs: Path, results: dict[str, Any], runs: dict[str, lis
     fig.tight_layout()
     savefig(fig, figs / "spike_raster.png", dpi=110)
     plt.close(fig)
-    files.append(("The SNN's hidden spikes during its flight", "figures/spike_raster.png"))
+    files.append((f"The best SNN's hidden spikes (seed {best_seed(results, 'snn')}) on the "
+                  "errors of its `fly --sim` flight", "figures/spike_raster.png"))
     return files

@@ -18,10 +18,10 @@ from hypothesis import strategies as st
 from hardware.command import CommandPort, parse, send
 from hardware.config import SafetyConfig, config_from_dict, load_config
 from hardware.flightlog import FlightLog, read_flight_log
-from nbcore.fileio import read_csv
 from hardware.safety import Supervisor
 from hardware.watchdog import sd_notify
 from nbcore.errors import UserError
+from nbcore.fileio import read_csv
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -75,3 +75,57 @@ def test_existing_report_needs_force(demo) -> None:
     out, _ = demo
     r = run_cli("demo", "--quick", "--out", str(out))
     assert r.returncode == 2 and "--force" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_report_reads_as_a_reproduction(demo) -> None:
+    """The claims table (every row of neuroblimp.claims that the results can fill), the three
+    RMSAEs of one SNN with their start altitudes, Fig. 6's seed and why, the command."""
+    from neuroblimp.claims import CLAIMS, VERDICTS
+
+    out, summary = demo
+    text = (out / "report.md").read_text()
+    assert "## Claims of the paper, and what this demo reproduces" in text
+    keys = [r["key"] for r in summary["claims"]]
+    assert keys == [c.key for c in CLAIMS]
+    for r in summary["claims"]:
+        assert r["reproduced"] in VERDICTS and r["why"]
+        assert f"**{r['reproduced']}**" in text and r["claim"] in text
+    # a simulation never reproduces a real-flight figure outright
+    assert all(r["reproduced"] != "yes" for r in summary["claims"] if r["key"].endswith("rmsae"))
+    results = json.loads((out / "results.json").read_text())
+    three = {r["what"]: r for r in summary["snn_rmsaes"]}
+    assert set(three) == {"evolution fitness", "SPEC episode on the waypoints", "`fly --sim`"}
+    seed = min(results["runs"]["snn"], key=lambda r: r["fitness"])["seed"]
+    assert three["evolution fitness"]["rmsae"] == pytest.approx(
+        next(r["fitness"] for r in results["runs"]["snn"] if r["seed"] == seed))
+    assert three["`fly --sim`"]["rmsae"] == pytest.approx(
+        next(f["metrics"]["rmsae"] for f in results["flights"]["snn"] if f["seed"] == seed))
+    assert three["`fly --sim`"]["start_m"] == 1.0 and three["evolution fitness"]["start_m"] == 0
+    assert "## One SNN, three RMSAEs" in text and f"seed {seed}" in text
+    assert f"seed {seed}: the run with the lowest evolution fitness" in text
+    assert "Command: `neuroblimp demo --quick" in text
+    assert "RMSAE [m], simulation (`fly --sim`)" in text and "paper (real flight)" in text
+
+
+def test_claims_table_is_extensible() -> None:
+    from neuroblimp import claims
+
+    row = claims.Claim("x-test", "a claim", "a figure",
+                       lambda r: claims.Finding("42 m", "partly", "because",
+                                                columns={"here (recipe 2)": "41 m"}))
+    claims.add_claim(row)
+    try:
+        with pytest.raises(ValueError, match="exists"):
+            claims.add_claim(row)
+        rows = claims.claims_table({})
+        assert rows[-1] == {"key": "x-test", "claim": "a claim", "paper": "a figure",
+                            "here": "42 m", "here (recipe 2)": "41 m", "reproduced": "partly",
+                            "why": "because"}
+        from neuroblimp.report import _claims
+
+        table = "\n".join(_claims(rows))
+        assert "| here (recipe 2) |" in table and "| **partly** |" in table
+        with pytest.raises(ValueError):
+            claims.Finding("x", "maybe", "y")
+    finally:
+        claims.CLAIMS.remove(row)

@@ -56,3 +56,16 @@ def test_outputs_of_infer_simulate_and_compile_carry_provenance(tmp_path: Path) 
     assert main(["compile", snn, "--target", "c", "-o", str(tmp_path / "c")]) == 0
     source = next((tmp_path / "c").glob("*.c")).read_text()
     assert f"neuroblimp {__version__}" in source
+
+
+def test_command_line_is_the_command_that_ran(monkeypatch) -> None:
+    """`python -m neuroblimp.cli demo` (make demo) and the console script record the same
+    `neuroblimp ...` command; arguments a shell would split are quoted."""
+    from nbcore.provenance import command_line
+
+    monkeypatch.setattr("sys.argv", [str(ROOT / "neuroblimp" / "cli.py"), "demo", "--out", "out"])
+    assert command_line() == "neuroblimp demo --out out"
+    monkeypatch.setattr("sys.argv", ["/opt/venv/bin/neuroblimp", "fly", "--log", "my log.csv"])
+    assert command_line() == "neuroblimp fly --log 'my log.csv'"
+    monkeypatch.setattr("sys.argv", ["bench/soak.py", "--steps", "10"])
+    assert command_line() == "soak.py --steps 10"
