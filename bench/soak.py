@@ -60,7 +60,8 @@ def soak(steps: int, controller: str, fault_rate: float, seed: int, folder: Path
     waypoints = ",".join(["3,2,1,2.5,1.5"] * cycles)
     log = folder / "soak.csv"
     # the watchdog stays on, with a timeout a shared, loaded build machine can keep (the
-    # production 0.35 s trips when other jobs starve the loop: that is measured separately)
+    # charged virtual clock computes flat out, at normal priority; false trips of the
+    # production timeout under load are measured by bench/watchdog_load.py)
     cfg = folder / "soak.toml"
     cfg.write_text(f"[watchdog]\ntimeout = {watchdog_timeout!r}\n")
     t_start = time.perf_counter()
@@ -172,7 +173,8 @@ def main() -> int:
     ap.add_argument("--watchdog", type=int, metavar="N", help="N latency trials of each kind")
     ap.add_argument("--jitter", type=float, metavar="S", help="a real-time flight of S seconds")
     ap.add_argument("--watchdog-timeout", type=float, default=5.0,
-                    help="watchdog timeout of the soak flight, s (5; production 0.35)")
+                    help="watchdog timeout of the soak flight, s (5; production: derived, "
+                    "0.45 at 5 Hz)")
     ap.add_argument("--out", help="also write the JSON here")
     ap.add_argument("--keep", help="folder for the logs (default: a temporary one)")
     args = ap.parse_args()

@@ -152,14 +152,19 @@ class Variant:
         }
 
 
+def _ms(x: float | None) -> str:
+    return "-" if x is None else f"{x:.1f} ms"
+
+
 def row(r: dict, machine: dict, args: argparse.Namespace, command: str) -> str:
+    fsync = f", fsync +{args.fsync_delay:g} s" if args.fsync_delay else ""
     return (f"| {time.strftime('%Y-%m-%d')} | {machine['cpus']} CPUs, load {machine['load_start']}"
             f" -> {machine['load_end']} | `{command}` | {r['variant']} ({r['scheduling']}) | "
             f"{r['flown_s'] / 60:.1f} min, {r['ticks']} ticks | {machine['hogs']} hogs at nice "
-            f"{args.hog_nice}{f', fsync +{args.fsync_delay:g} s' if args.fsync_delay else ''} | "
-            f"**{r['trips']}** ({r['trips_per_hour']}/h) | {r['heartbeat_max_gap_ms']} ms of "
-            f"{1e3 * (r['watchdog_timeout_s'] or 0):.0f} | {r['lateness_p99_ms']} / "
-            f"{r['lateness_max_ms']} ms | {r['log_fsync_max_ms']} ms | {r['gc_max_ms']} ms |")
+            f"{args.hog_nice}{fsync} | **{r['trips']}** ({r['trips_per_hour']}/h) | "
+            f"{_ms(r['heartbeat_max_gap_ms'])} of {1e3 * (r['watchdog_timeout_s'] or 0):.0f} | "
+            f"{_ms(r['lateness_p99_ms'])} / {_ms(r['lateness_max_ms'])} | "
+            f"{_ms(r['log_fsync_max_ms'])} | {_ms(r['gc_max_ms'])} |")
 
 
 def main() -> int:
