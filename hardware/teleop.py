@@ -37,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
     from hardware.loop import FlightSignal, raise_flight_signal
     from hardware.outputs import open_outputs
     from hardware.radar_input import RadarInput, build_pipeline, open_device
-    from hardware.realtime import current, raise_priority
+    from hardware.realtime import TickGC, current, raise_priority
     from hardware.watchdog import Watchdog, timeout_for, watchdog_outputs
 
     cfg = load_config(args.config)
@@ -95,7 +95,9 @@ def run(args: argparse.Namespace) -> int:
                for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
         state: dict[str, Any] = {"rows": 0, "reason": "quit"}
         drive = Drive(args.dt, clock, radar, outputs, mapping, log, world, watchdog, state)
+        drive.gc = TickGC()
         try:
+            drive.gc.start()
             if script is not None:
                 _scripted(drive, script, duration)
             else:
@@ -104,6 +106,7 @@ def run(args: argparse.Namespace) -> int:
             code = 128 + sig.signum
             state["reason"] = f"signal {sig}"
         finally:
+            drive.gc.stop()
             try:
                 outputs.off()
             finally:
@@ -155,6 +158,7 @@ class Drive:
         self.dt, self.clock, self.radar, self.outputs = dt, clock, radar, outputs
         self.mapping, self.log, self.world, self.watchdog = mapping, log, world, watchdog
         self.state = state
+        self.gc: Any = None              # a hardware.realtime.TickGC, run between ticks
         self.beat = watchdog.beat if watchdog is not None else None
         self.k = 0
         self.outputs.off()
@@ -189,6 +193,8 @@ class Drive:
             self.state["rows"] += 1
         if self.beat is not None:
             self.watchdog.beat(force=True)
+        if self.gc is not None:
+            self.gc.between_ticks()
         return cmd, alt, fresh
 
 

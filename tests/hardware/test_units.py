@@ -389,3 +389,24 @@ def test_sd_notify(tmp_path, monkeypatch):
         assert not sd_notify("READY=1")
     finally:
         s.close()
+
+
+def test_teleop_script_runs_on_the_virtual_clock_and_bad_scripts_are_one_line(tmp_path,
+                                                                              capsys):
+    from neuroblimp.cli import main
+
+    log = tmp_path / "t.csv"
+    assert main(["teleop", "--sim", "--log", str(log), "--no-watchdog", "--outputs", "none",
+                 "--script", "0:0.6,3:-0.6,6:0", "--duration", "8"]) == 0
+    d = read_flight_log(log)
+    assert "script done" in d["events"][-1][1]
+    assert d["t"][-1] == pytest.approx(8.0) and set(np.round(d["u"], 3)) <= {0.6, -0.6, 0.0}
+    assert np.all(d["u"][(d["t"] > 3.1) & (d["t"] < 5.9)] == -0.6)
+    capsys.readouterr()
+    for bad, msg in ((["--script", "0:0.5"], "needs --sim"),
+                     (["--sim", "--script", "0:9"], "u_max"),
+                     (["--sim", "--script", "5:0.1,2:0.2"], "increase"),
+                     (["--sim", "--script", "zero"], "T:U")):
+        assert main(["teleop", "--log", str(tmp_path / "x.csv"), *bad]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and msg in err[0], err
