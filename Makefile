@@ -1,4 +1,5 @@
-# make demo: the main job (evolve, compile, simulate, compare, report) on embedded defaults.
+# make demo: the main job (evolve, compile, simulate, compare, report) on embedded defaults;
+#   it replaces out/ (--force): `neuroblimp demo` alone refuses a folder that holds anything.
 # make test: every test (pytest and cargo test).
 # Both create .venv (Python 3.10) and build the Rust extension when missing.
 
@@ -11,7 +12,7 @@ RUST_SOURCES := Cargo.toml Cargo.lock $(shell find backends/cpu/kernel backends/
 .PHONY: demo test test-python test-rust lint fmt venv native clean
 
 demo: venv native
-	$(PY) -m neuroblimp.cli demo --out out
+	$(PY) -m neuroblimp.cli demo --out out --force
 
 test: test-rust test-python
 

@@ -70,7 +70,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--quick", action="store_true",
                    help="a reduced configuration (seconds, for tests): same stages")
     p.add_argument("--no-callgrind", action="store_true", help="skip the valgrind stage")
-    p.add_argument("--force", action="store_true", help="replace an existing output folder")
+    p.add_argument("--force", action="store_true",
+                   help="replace a non-empty output folder whole (it is kept as OUT.previous "
+                   "until the new report is written, and put back if the demo fails)")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.set_defaults(func=cmd_demo)
 
@@ -94,16 +96,47 @@ def cmd_demo(args: argparse.Namespace) -> int:
         cfg.hold_s = args.hold
     if args.no_callgrind:
         cfg.callgrind = False
-    if out.exists() and any(out.iterdir()):
-        if not args.force and (out / "report.md").exists():
-            raise UserError("output folder holds a report; use --force to replace it",
-                            where=str(out))
-    results = run_demo(cfg)
+    previous = set_aside(out, args.force)
+    try:
+        results = run_demo(cfg)
+    except BaseException:
+        if previous is not None:
+            shutil.rmtree(out, ignore_errors=True)
+            previous.rename(out)
+            print(f"[demo] failed: {out} is back as it was before", file=sys.stderr)
+        raise
+    if previous is not None:
+        shutil.rmtree(previous)
     if args.json:
         from nbcore.console import print_json
 
         print_json(results["summary"])
     return 0
+
+
+def set_aside(out: Path, force: bool) -> Path | None:
+    """Make room for a demo in `out`. An empty or missing folder is used as it is. A folder
+    with anything in it is refused without `force`; with it, the folder is renamed to
+    OUT.previous beside it, for the caller to delete once the new demo is complete (or to put
+    back when it fails), so `--force` replaces OUT whole (no stale file of an earlier run
+    stays) and nothing is lost before the replacement exists. Returns the set-aside folder."""
+    if out.exists() and not out.is_dir():
+        raise UserError("--out is not a folder", where=str(out))
+    if not out.exists() or not any(out.iterdir()):
+        return None
+    what = "holds a report" if (out / "report.md").exists() else "is not empty"
+    if not force:
+        raise UserError(f"output folder {what}; use --force to replace it", where=str(out))
+    here = Path.cwd().resolve()
+    if here == out.resolve() or out.resolve() in here.parents:
+        raise UserError("--force would replace the folder this command runs in; "
+                        "name a folder below it", where=str(out))
+    previous = out.with_name(out.name + ".previous")
+    if previous.exists() or previous.is_symlink():
+        raise UserError(f"{previous} exists (left by an interrupted `demo --force`); "
+                        "remove it or move it back first", where=str(previous))
+    out.rename(previous)
+    return previous
 
 
 class Progress:

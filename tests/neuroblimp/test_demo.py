@@ -129,3 +129,63 @@ def test_claims_table_is_extensible() -> None:
             claims.Finding("x", "maybe", "y")
     finally:
         claims.CLAIMS.remove(row)
+
+
+def test_force_replaces_out_whole_and_a_failed_demo_puts_it_back(tmp_path, monkeypatch,
+                                                                 capsys) -> None:
+    """`make demo` twice in a row: `--force` replaces OUT (no stale file stays), refusing
+    without it; a demo that fails leaves OUT as it was. The stages are stubbed: this tests
+    the folder handling, `test_report_and_figures_written` the stages."""
+    from neuroblimp import demo as demo_mod
+    from neuroblimp.cli import main
+
+    runs: list[str] = []
+
+    def fake(cfg):
+        assert not cfg.out.exists() or not any(cfg.out.iterdir())
+        cfg.out.mkdir(parents=True, exist_ok=True)
+        (cfg.out / "report.md").write_text(f"run {len(runs)}\n")
+        runs.append(str(cfg.out))
+        if (tmp_path / "fail").exists():
+            raise RuntimeError("stage failed")
+        return {"summary": {}}
+
+    monkeypatch.setattr(demo_mod, "run_demo", fake)
+    monkeypatch.chdir(tmp_path)
+    out = tmp_path / "out"
+    assert main(["demo", "--out", "out", "--force"]) == 0       # missing: no --force needed
+    (out / "stale.csv").write_text("from an earlier run\n")
+    assert main(["demo", "--out", "out", "--force"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["report.md"]
+    assert (out / "report.md").read_text() == "run 1\n"
+    assert not (tmp_path / "out.previous").exists()
+    capsys.readouterr()
+    assert main(["demo", "--out", "out"]) == 2
+    assert "holds a report; use --force" in capsys.readouterr().err
+    (tmp_path / "fail").touch()
+    with pytest.raises(RuntimeError):
+        main(["demo", "--out", "out", "--force"])
+    assert (out / "report.md").read_text() == "run 1\n" and len(runs) == 3
+    assert not (tmp_path / "out.previous").exists()
+    assert "back as it was" in capsys.readouterr().err
+    # refusals, one line each, nothing moved
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "notes.txt").write_text("mine\n")
+    (tmp_path / "a-file").write_text("x\n")
+    (tmp_path / "out.previous").mkdir()
+    for argv, msg in ((["--out", "other"], "is not empty; use --force"),
+                      (["--out", "a-file", "--force"], "not a folder"),
+                      (["--out", ".", "--force"], "runs in"),
+                      (["--out", "out", "--force"], "interrupted")):
+        assert main(["demo", *argv]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and msg in err[0], err
+    assert (tmp_path / "other" / "notes.txt").read_text() == "mine\n"
+    assert (out / "report.md").read_text() == "run 1\n" and len(runs) == 3
+
+
+def test_make_demo_passes_force() -> None:
+    from conftest import ROOT
+
+    recipe = (ROOT / "Makefile").read_text().split("\ndemo:", 1)[1].split("\n\n", 1)[0]
+    assert "neuroblimp.cli demo --out out --force" in recipe
