@@ -224,10 +224,28 @@ def _op_counts(ops: dict[str, dict[str, float]]) -> list[str]:
     return lines + [""]
 
 
+def _du_verdict(max_du: float) -> str:
+    from neuroblimp.ir import MAX_DU
+
+    return (f"above the {MAX_DU:g} V at which `neuroblimp ir quantize` warns" if max_du > MAX_DU
+            else f"within the {MAX_DU:g} V at which `neuroblimp ir quantize` warns")
+
+
+def _references_link(out: str) -> str:
+    """docs/REFERENCES.md as a link that works from OUT/report.md wherever OUT is (plain text
+    where the package runs without its source tree)."""
+    import os
+
+    refs = Path(__file__).resolve().parent.parent / "docs" / "REFERENCES.md"
+    if not refs.exists():
+        return "docs/REFERENCES.md in the neuroblimp repository"
+    return f"[docs/REFERENCES.md]({os.path.relpath(refs, Path(out).resolve())})"
+
+
 def _energy_section(results: dict[str, Any], ops: dict[str, dict[str, float]]) -> list[str]:
     lines = ["## Energy per control step\n",
              "From the op counts above and the cited per-operation energies "
-             "([docs/REFERENCES.md](../docs/REFERENCES.md)): Loihi 1 figures (Davies et al. "
+             f"({_references_link(results['config']['out'])}): Loihi 1 figures (Davies et al. "
              "2018, **pre-silicon**) for the SNN on neuro-cores; 45 nm CMOS (Horowitz 2014) "
              "arithmetic and SRAM reads for each controller on a CPU datapath; the control "
              "loop's share of the Pi Zero W's power.\n",
@@ -289,7 +307,8 @@ def _lava(results: dict[str, Any]) -> list[str]:
         "",
         f"Quantization (8-bit weights, 12-bit decays, 24-bit state, 16-bit tanh table) over "
         f"{fixed['steps']} flight steps: u error RMS {fixed['u_rms_error']:.4f} V, max "
-        f"{fixed['u_max_error']:.4f} V; closed-loop RMSAE on the waypoints (SPEC episode, "
+        f"{fixed['u_max_error']:.4f} V ({_du_verdict(fixed['u_max_error'])}); closed-loop "
+        f"RMSAE on the waypoints (SPEC episode, "
         f"start 0 m) {fixed['closed_loop_rmsae_f64']:.3f} m in f64, "
         f"{fixed['closed_loop_rmsae_fixed']:.3f} m in fixed point. The CPU fixed kernel "
         f"equals the numpy fixed reference bit for bit: "

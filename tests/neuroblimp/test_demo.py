@@ -29,6 +29,12 @@ def test_report_and_figures_written(demo) -> None:
         assert section in text
     assert "0.29" in text and "0.27" in text  # the paper's real-flight figures beside ours
     assert "pre-silicon" in text
+    # the REFERENCES link resolves from OUT/report.md wherever OUT is
+    import re
+
+    link = re.search(r"\[docs/REFERENCES.md\]\(([^)]+)\)", text).group(1)
+    assert (out / link).resolve().read_text().startswith("#")
+    assert "at which `neuroblimp ir quantize` warns" in text
     for rel in summary["figures"]:
         assert (out / rel).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert (out / "build" / "snn.fixed.json").exists()
