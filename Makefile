@@ -1,4 +1,5 @@
-# make demo: the main job (evolve, compile, simulate, compare, report) on embedded defaults.
+# make demo: the main job (evolve, compile, simulate, compare, report) on embedded defaults;
+#   it replaces out/ (--force): `neuroblimp demo` alone refuses a folder that holds anything.
 # make test: every test (pytest and cargo test).
 # make wheels: dist/, the maturin wheel of this machine and the pure-Python wheel of the Pi.
 # make pi-check: the Pi install of hardware/README.md in an emulated Pi Zero (root, minutes).
@@ -13,7 +14,7 @@ RUST_SOURCES := Cargo.toml Cargo.lock $(shell find backends/cpu/kernel backends/
 .PHONY: demo test test-python test-rust lint fmt venv native clean wheels pi-check
 
 demo: venv native
-	$(PY) -m neuroblimp.cli demo --out out
+	$(PY) -m neuroblimp.cli demo --out out --force
 
 test: test-rust test-python
 

@@ -60,7 +60,8 @@ def soak(steps: int, controller: str, fault_rate: float, seed: int, folder: Path
     waypoints = ",".join(["3,2,1,2.5,1.5"] * cycles)
     log = folder / "soak.csv"
     # the watchdog stays on, with a timeout a shared, loaded build machine can keep (the
-    # production 0.35 s trips when other jobs starve the loop: that is measured separately)
+    # charged virtual clock computes flat out, at normal priority; false trips of the
+    # production timeout under load are measured by bench/watchdog_load.py)
     cfg = folder / "soak.toml"
     cfg.write_text(f"[watchdog]\ntimeout = {watchdog_timeout!r}\n")
     t_start = time.perf_counter()
@@ -111,6 +112,14 @@ def soak(steps: int, controller: str, fault_rate: float, seed: int, folder: Path
 def watchdog_latency(trials: int, controller: str, folder: Path) -> dict:
     from hardware.outputs import read_records
 
+    # The kill and the clock reading before it must not be delayed by other jobs: this
+    # process runs above the loop (SCHED_RR 10) and its watchdog (SCHED_FIFO 20) where
+    # permitted; the result says which.
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(30))
+        measurer = "SCHED_FIFO 30"
+    except (OSError, AttributeError):
+        measurer = "SCHED_OTHER (not permitted: the figures include this process's delays)"
     out: dict[str, list[float]] = {"SIGKILL": [], "SIGSTOP": []}
     for i in range(trials):
         for how in out:
@@ -134,8 +143,10 @@ def watchdog_latency(trials: int, controller: str, folder: Path) -> dict:
             p.kill()
             p.wait()
             out[how].append(math.inf if zero is None else zero["mono"] - t_kill)
-    return {how: {"trials": len(v), "mean_ms": round(1e3 * float(np.mean(v)), 1),
-                  "max_ms": round(1e3 * float(np.max(v)), 1)} for how, v in out.items()}
+    res: dict = {how: {"trials": len(v), "mean_ms": round(1e3 * float(np.mean(v)), 1),
+                       "max_ms": round(1e3 * float(np.max(v)), 1)} for how, v in out.items()}
+    res["measurer"] = measurer
+    return res
 
 
 def jitter(seconds: float, controller: str, folder: Path) -> dict:
@@ -162,7 +173,8 @@ def main() -> int:
     ap.add_argument("--watchdog", type=int, metavar="N", help="N latency trials of each kind")
     ap.add_argument("--jitter", type=float, metavar="S", help="a real-time flight of S seconds")
     ap.add_argument("--watchdog-timeout", type=float, default=5.0,
-                    help="watchdog timeout of the soak flight, s (5; production 0.35)")
+                    help="watchdog timeout of the soak flight, s (5; production: derived, "
+                    "0.45 at 5 Hz)")
     ap.add_argument("--out", help="also write the JSON here")
     ap.add_argument("--keep", help="folder for the logs (default: a temporary one)")
     args = ap.parse_args()
