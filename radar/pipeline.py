@@ -2,13 +2,24 @@
 
 Steps for one frame `iq` (rx, chirps, samples):
 
-1. Background: subtract a calibrated background (DC offset + self-clutter of gondola and
-   envelope, `radar.calibration`) when one is given. Nothing is estimated from the frame itself:
-   per-chirp mean removal takes the floor's own mean with it (a floor at 0.5 m is under one
-   range bin and loses a large share of its energy to the "DC"), and static-clutter (MTI)
-   removal would erase the floor, which is static too.
+1. Background: the DC offset and the self-clutter of gondola and envelope (rigid with the
+   radar, so the same in every chirp of every frame) are removed in one of three ways, chosen
+   by `background`:
+   - a calibration (`radar.calibration`, an array): subtracted; the rest of the pipeline is
+     the one of the first release, unchanged bit for bit (tests/radar/test_calibrated_regression);
+   - "self": a running background learned from the flight itself (`radar.background`): the
+     clutter keeps its phase while the floor's turns with every millimetre of motion. Until it
+     is learned (and after a reset) the frame is handled as with "none";
+   - "none": nothing is subtracted; the fit models the near range instead (step 5).
+   Nothing is estimated from the frame alone: per-chirp mean removal takes the floor's own mean
+   with it (a floor at 0.5 m is under one range bin and loses a large share of its energy to
+   the "DC"), and plain static-clutter (MTI) removal would erase the floor, which is static too
+   when the blimp hovers still (docs/REFERENCES.md#position2go); the self background stops
+   learning then.
 2. Hann window, zero-padded range FFT (`range_fft` points), Blackman window and Doppler FFT
-   over chirps, non-coherent sum of |.|^2 over RX: the range-Doppler power map.
+   over chirps, non-coherent sum of |.|^2 over RX: the range-Doppler power map. Without a
+   background the near-range subspace (below) is first projected out of every chirp, so that
+   DC and clutter do not hide the floor.
 3. CA-CFAR: the noise level is the mean over Doppler bins of at least `train_doppler_min`
    (fast, nothing indoors moves there) and over ranges up to `noise_range_max`; cells under test
    are the range bins of the gate and the Doppler bins within `max_speed`. The scale factor
@@ -17,25 +28,45 @@ Steps for one frame `iq` (rx, chirps, samples):
 5. Range: the chirps are summed coherently after removing the measured Doppler, then a
    weighted least-squares fit of tones {f (floor), 2f (multipath at 2R), optional DC} with free
    complex amplitudes per RX is maximised over f near the FFT peak ("fit"); "parabolic" and
-   "none" are the cheap alternatives. The range-Doppler coupling of FMCW (the Doppler shift
-   adds to the beat) is removed with the measured velocity: R = c f / 2S - v f0 / S.
+   "none" are the cheap alternatives. Without a learned background the fit is joint: the floor
+   and multipath tones plus `near_rank` components spanning every tone of 0..`near_range` (DC
+   and any clutter there, each with free amplitudes), so that clutter within a resolution cell
+   of the floor is estimated with it instead of pulling it. The range-Doppler coupling of FMCW
+   (the Doppler shift adds to the beat) is removed with the measured velocity:
+   R = c f / 2S - v f0 / S.
+6. Quality: `range_sd`, the range's standard deviation predicted from the curvature of the fit
+   at its maximum and the noise (inflated by the fit residual when the model leaves more than
+   noise); `near_db`, the energy left in the near-range subspace after the background and the
+   floor, re the floor's (the clutter-to-target ratio the fit has to live with); `residual_db`,
+   the fit's residual re the noise. A reading is valid only when `range_sd <= max_range_sd`
+   and `residual_db <= max_residual_db` (not with a calibration file, whose validity is the
+   first release's): a reading the pipeline cannot vouch for is invalid, with its reason.
 
-Output: `Detection(range, velocity, snr_db, valid, reason)`; `snr_db` is the peak-to-noise
-ratio of the integrated map (about 30 dB above the per-sample SNR for a Position2Go frame).
+Output: `Detection(range, velocity, snr_db, valid, reason, ..., range_sd, near_db,
+residual_db, background)`; `snr_db` is the peak-to-noise ratio of the integrated map (about
+30 dB above the per-sample SNR for a Position2Go frame). Reasons: "ok", "no_detection"
+(below the CFAR threshold), "outside_gate", "uncertain" (range_sd above the limit: the floor
+within a resolution cell of unremoved clutter, or too weak), "mismatch" (the model does not
+explain the frame), "warming_up" (uncertain while the self background is still being learned).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from nbcore.errors import UserError
+from radar.background import BackgroundConfig, SelfBackground
 from radar.frames import RadarParams
 
 REFINE_METHODS = ("fit", "parabolic", "none")
+BACKGROUNDS = ("self", "none")     # or an array: a calibration (radar.calibration)
 _FIT_OVERSAMPLE = 32   # fit grid points per padded range bin
+_CLIMBS = 4            # re-centred searches when the best point is on the window's edge
+_COARSE_STEP = 4       # grid points between the first looks of a wide search
+_RIDGE = 1e-9          # relative ridge: keeps f -> 0 (where f, 2f and DC coincide) solvable
 
 
 @dataclass(frozen=True)
@@ -50,6 +81,18 @@ class PipelineConfig:
     doppler_correction: bool = True
     train_doppler_min: int = 5               # Doppler bins |d| >= this train the CFAR
     noise_range_max: float = 8.0             # m, training cells span 0 .. this range
+    # without a calibration file (issue 16):
+    near_range: float = 0.35                 # m, the near-range subspace spans tones 0..this
+    near_rank: int = 3                       # its dimension (clutter left below -50 dB)
+    max_range_sd: float = 0.035              # m, a reading predicted worse is invalid
+    max_residual_db: float = 6.0             # dB, fit residual re noise above which: mismatch
+    ambiguous_range: float = 0.8            # m: a floor this close hides in the near range
+    max_near_db: float = 6.0                 # dB re floor: near-range energy (but DC) that
+    #                                          makes a reading under 2 ambiguous_range unsure
+    max_near_db_background: float = -12.0    # the same after a background (clutter removed)
+    max_multipath_db: float = -3.0           # dB re floor: a stronger echo at 2R is no fit
+    fit_taper: float = 0.0                   # Tukey taper of the fit's weights (1: Hann)
+    self_background: BackgroundConfig = field(default_factory=BackgroundConfig)
 
 
 @dataclass
@@ -58,9 +101,14 @@ class Detection:
     velocity: float    # range rate, m/s, positive when the floor recedes (blimp climbs)
     snr_db: float      # peak-to-noise ratio of the range-Doppler map, dB
     valid: bool
-    reason: str        # "ok", "no_detection", "outside_gate"
+    reason: str        # see the module docstring
     range_bin: int = -1
     doppler_bin: int = -1
+    range_sd: float = math.nan      # m, predicted standard deviation of the range
+    near_db: float = math.nan       # near-range energy left after background and floor, re floor
+    residual_db: float = math.nan   # fit residual re the noise expected of it
+    background: str = ""            # "file", "none", or the self background's state
+    estimate: float = math.nan      # m, the range whatever the validity (NaN: no detection)
 
 
 def cfar_scale(pfa_cell: float, n_train: float, k: int) -> float:
@@ -89,11 +137,32 @@ def cfar_scale(pfa_cell: float, n_train: float, k: int) -> float:
     return hi
 
 
+@dataclass
+class _Fit:
+    """What one fit leaves: the frequency, the derotated sum, and the quality measures."""
+
+    f: float
+    y: np.ndarray                  # (n, rx) the chirps summed coherently
+    range_sd: float = math.nan
+    near_db: float = math.nan
+    residual_db: float = math.nan
+    floor_amp: np.ndarray | None = None   # (rx,) complex amplitude of the floor tone
+    floor_model: np.ndarray | None = None  # (n, rx) floor + multipath in y
+    near_excess_db: float = math.nan      # near-range residual re noise (the reset statistic)
+    floor_snr_db: float = -math.inf       # |floor amplitude|^2 over its variance
+    near_ac_db: float = math.nan          # near-range energy but DC, re the floor (unweighted)
+
+
 class AltitudePipeline:
-    """Frames of one radar configuration in, `Detection`s out. Precomputes all it can."""
+    """Frames of one radar configuration in, `Detection`s out. Precomputes all it can.
+
+    `background`: a calibration array (rx, samples), "self" (`radar.background`) or "none"
+    (None means "none"). With "self" the pipeline keeps state between frames: feed it the
+    frames in order (`reset()` forgets them).
+    """
 
     def __init__(self, params: RadarParams, config: PipelineConfig | None = None,
-                 background: np.ndarray | None = None) -> None:
+                 background: np.ndarray | str | None = None) -> None:
         cfg = config or PipelineConfig()
         if cfg.refine not in REFINE_METHODS:
             raise UserError(f"unknown refinement {cfg.refine!r} (choose from "
@@ -106,6 +175,9 @@ class AltitudePipeline:
             raise UserError(f"range gate must satisfy 0 <= min < max, got {lo}..{hi} m")
         if not 0 < cfg.pfa < 1:
             raise UserError(f"pfa must lie in (0, 1), got {cfg.pfa}")
+        if not 0 <= cfg.near_rank < params.n_samples // 4 or cfg.near_range < 0:
+            raise UserError(f"near_rank must lie in 0..{params.n_samples // 4 - 1} and "
+                            f"near_range >= 0, got {cfg.near_rank}, {cfg.near_range}")
         self.params, self.config = params, cfg
         n, nf, nc = params.n_samples, cfg.range_fft, params.n_chirps
         self.bin_hz = params.fs / nf
@@ -135,7 +207,15 @@ class AltitudePipeline:
         n_cut = len(self.cut_d) * max((self.k_hi - self.k_lo + 1) / pad, 1.0)
         # Peaks are searched on the padded grid, which sees the noise between the bins.
         self.alpha = cfar_scale(cfg.pfa / (2.0 * n_cut), n_train, params.n_rx)
-        if background is not None:
+        if isinstance(background, str):
+            if background not in BACKGROUNDS:
+                raise UserError(f"unknown background {background!r} (choose from "
+                                f"{', '.join(BACKGROUNDS)}, or a calibration file)")
+            self.mode, background = background, None
+        elif background is None:
+            self.mode = "none"
+        else:
+            self.mode = "file"
             background = np.asarray(background)
             if background.shape != (params.n_rx, n):
                 raise UserError(f"background has shape {background.shape}, the frames need "
@@ -144,23 +224,99 @@ class AltitudePipeline:
         self.background = background
         self._nn = np.arange(n)
         self._chirp_t = np.arange(nc) * params.prt
+        if self.mode == "file":
+            self.w_fit, self.wd_fit = self.w_r, self.w_d
+        else:
+            self.w_fit, self.wd_fit = _tukey(n, cfg.fit_taper), _tukey(nc, cfg.fit_taper)
+        self._sw = float(self.w_fit.sum())
+        # map noise per cell = rx sigma_x^2 sum(w_r^2) sum(w_d^2); y's = sigma_x^2 sum(wd_fit^2)
+        self._noise_to_x = 1.0 / float(
+            params.n_rx * (self.w_r ** 2).sum() * (self.w_d ** 2).sum())
+        self._noise_to_y = float((self.wd_fit ** 2).sum()) * self._noise_to_x
+        self._last_noise = 0.0
+        self._build_near()
+        self._search: dict[bool, _ToneSearch] = {}
         if cfg.refine == "fit":
             self._build_fit_table()
+            if self.mode != "file":
+                for near in (True, False) if self.mode == "self" else (True,):
+                    f = self._fit_f
+                    self._search[near] = _ToneSearch(f, self._columns(f, near), self.w_fit,
+                                                     cfg.multipath, 10 ** (cfg.max_multipath_db / 10))
+        self.self_background = SelfBackground(params, cfg.self_background) \
+            if self.mode == "self" else None
+
+    def reset(self) -> None:
+        """Forget what the self background learned (a new flight, another recording)."""
+        if self.self_background is not None:
+            self.self_background.reset()
 
     # -- the stages -------------------------------------------------------------------------
 
     def range_doppler(self, iq: np.ndarray) -> np.ndarray:
-        """Power map (doppler, range bins 0..k_keep), Doppler centred (bin nc//2 is 0 m/s)."""
-        x = iq if self.background is None else iq - self.background
+        """Power map (doppler, range bins 0..k_keep), Doppler centred (bin nc//2 is 0 m/s).
+
+        With a calibration file, of the frame minus the calibration; otherwise of the frame
+        as the detector of `process` sees it when no background is in use (near range
+        projected out)."""
+        if self.mode == "file":
+            return self._power_map(iq - self.background)
+        return self._power_map(self._project_near(iq))
+
+    def _power_map(self, x: np.ndarray) -> np.ndarray:
         spec = np.fft.fft(x * self.w_r, n=self.config.range_fft, axis=-1)[..., : self.k_keep]
         rd = np.fft.fftshift(np.fft.fft(spec * self.w_d[None, :, None], axis=1), axes=1)
         return (rd.real ** 2 + rd.imag ** 2).sum(axis=0)
 
     def process(self, iq: np.ndarray) -> Detection:
-        p, cfg = self.params, self.config
+        p = self.params
         if iq.shape != (p.n_rx, p.n_chirps, p.n_samples):
             raise UserError(f"frame has shape {iq.shape}, expected "
                             f"({p.n_rx}, {p.n_chirps}, {p.n_samples})")
+        if self.mode == "file":
+            return self._process_file(iq)
+        bg = self.self_background
+        det, fit = self._detect(iq, self._project_near(iq), near=True)
+        if bg is None:
+            det.background = "none"
+            return det
+        # what the background learns from: the frame less the floor of a valid reading that
+        # needed no background (the floor it sees is all of the floor)
+        floor_model = self._chirp_mean_model(fit, det) if det.valid else None
+        floor_amp = fit.floor_amp if det.valid and fit is not None else None
+        excess = math.nan
+        if bg.usable:
+            x = iq - bg.value[:, None, :]
+            det2, fit2 = self._detect(x, x, near=False)
+            if fit2 is not None:
+                excess = fit2.near_excess_db
+                # a background that no longer explains the near range vouches for nothing
+                if det2.valid and not excess <= bg.config.reset_db:
+                    det2.valid, det2.reason, det2.range = False, "mismatch", math.nan
+                # nor one whose reading the frame alone contradicts (a floor it holds)
+                if det2.valid and math.isfinite(det.estimate) and \
+                        math.isfinite(det.range_sd) and abs(det2.estimate - det.estimate) > \
+                        3 * math.hypot(det.range_sd, det2.range_sd):
+                    det2.valid, det2.reason, det2.range = False, "mismatch", math.nan
+            if det2.valid and (not det.valid or det2.range_sd <= det.range_sd):
+                det, fit = det2, fit2
+                floor_amp = fit2.floor_amp if fit2 is not None else None
+            elif not det.valid and det.reason in ("uncertain", "no_detection", "outside_gate"):
+                det = det2                  # neither is valid: say why with the background
+        noise_x = self._last_noise * self._noise_to_x
+        c_ac = iq.mean(axis=1) @ self._near_ac.conj()
+        near_e = float((c_ac.real ** 2 + c_ac.imag ** 2).sum()) - \
+            noise_x / p.n_chirps * c_ac.size
+        bg.observe(iq, noise_var=noise_x, floor_amp=floor_amp, floor_model=floor_model,
+                   near_excess_db=excess, near_energy=near_e)
+        det.background = bg.state
+        if not det.valid and det.reason == "uncertain" and not bg.usable:
+            det.reason = "warming_up"
+        return det
+
+    def _process_file(self, iq: np.ndarray) -> Detection:
+        """The first release's pipeline with a calibration: output unchanged bit for bit."""
+        p, cfg = self.params, self.config
         pm = self.range_doppler(iq)
         noise = float(pm[self.train_d, : self.k_noise + 1].mean())
         cut = pm[self.cut_d, self.k_lo: self.k_hi + 1]
@@ -169,14 +325,17 @@ class AltitudePipeline:
         peak = float(pm[kd, kr])
         snr_db = 10 * math.log10(peak / noise) if noise > 0 and peak > 0 else -math.inf
         if not peak > self.alpha * noise:
-            return Detection(math.nan, math.nan, snr_db, False, "no_detection", kr, kd)
+            return Detection(math.nan, math.nan, snr_db, False, "no_detection", kr, kd,
+                             background="file")
         # a maximum on the gate's edge that keeps rising outside belongs to something else
         if (kr == self.k_lo and kr > 0 and pm[kd, kr - 1] > peak) or (
                 kr == self.k_hi and pm[kd, kr + 1] > peak):
-            return Detection(math.nan, math.nan, snr_db, False, "outside_gate", kr, kd)
+            return Detection(math.nan, math.nan, snr_db, False, "outside_gate", kr, kd,
+                             background="file")
         nc = p.n_chirps
         dd = _parabolic(pm[(kd - 1) % nc, kr], peak, pm[(kd + 1) % nc, kr])
         v = (kd - nc // 2 + dd) * self.dv
+        fit = None
         if cfg.refine == "none":
             f = kr * self.bin_hz
         elif cfg.refine == "parabolic" or kr == 0:
@@ -184,32 +343,143 @@ class AltitudePipeline:
                 * self.bin_hz
         else:
             f = self._fit(iq, kr * self.bin_hz, v)
+            fit = self._quality(self._derotated(iq - self.background, v), f, noise, False)
         r = float(p.range_of(f))
         if cfg.doppler_correction:
             r -= v * p.f0 / p.slope
+        q = {} if fit is None else dict(range_sd=fit.range_sd, near_db=fit.near_db,
+                                        residual_db=fit.residual_db)
         if not cfg.gate[0] <= r <= cfg.gate[1]:
-            return Detection(math.nan, v, snr_db, False, "outside_gate", kr, kd)
-        return Detection(r, v, snr_db, True, "ok", kr, kd)
+            return Detection(math.nan, v, snr_db, False, "outside_gate", kr, kd,
+                             background="file", estimate=r, **q)
+        return Detection(r, v, snr_db, True, "ok", kr, kd, background="file", estimate=r, **q)
+
+    def _detect(self, x: np.ndarray, x_map: np.ndarray, *, near: bool
+                ) -> tuple[Detection, _Fit | None]:
+        """Map of `x_map`, CFAR, velocity, then the fit to `x` (joint with the near-range
+        subspace when `near`) and the validity of the reading."""
+        p, cfg = self.params, self.config
+        pm = self._power_map(x_map)
+        noise = float(pm[self.train_d, : self.k_noise + 1].mean())
+        self._last_noise = noise
+        cut = pm[self.cut_d, self.k_lo: self.k_hi + 1]
+        i_d, i_r = np.unravel_index(int(np.argmax(cut)), cut.shape)
+        kd, kr = int(self.cut_d[i_d]), int(self.k_lo + i_r)
+        peak = float(pm[kd, kr])
+        snr_db = 10 * math.log10(peak / noise) if noise > 0 and peak > 0 else -math.inf
+        if not peak > self.alpha * noise:
+            return Detection(math.nan, math.nan, snr_db, False, "no_detection", kr, kd), None
+        if (kr == self.k_lo and kr > 0 and pm[kd, kr - 1] > peak) or (
+                kr == self.k_hi and pm[kd, kr + 1] > peak):
+            return Detection(math.nan, math.nan, snr_db, False, "outside_gate", kr, kd), None
+        nc = p.n_chirps
+        dd = _parabolic(pm[(kd - 1) % nc, kr], peak, pm[(kd + 1) % nc, kr])
+        v = (kd - nc // 2 + dd) * self.dv
+        fit = None
+        if cfg.refine == "none":
+            f = kr * self.bin_hz
+        elif cfg.refine == "parabolic" or kr == 0:
+            f = (kr + _parabolic(pm[kd, kr - 1] if kr else peak, peak, pm[kd, kr + 1])) \
+                * self.bin_hz
+        else:
+            y = self._derotated(x, v)
+            f, search, j_best = self._search[near].run(y, kr * self.bin_hz, wide=near)
+            fit = self._quality(y, f, noise, near, (search, j_best))
+        r = float(p.range_of(f))
+        if cfg.doppler_correction:
+            r -= v * p.f0 / p.slope
+        det = Detection(r, v, snr_db, True, "ok", kr, kd, estimate=r)
+        if fit is not None:
+            det.range_sd, det.near_db, det.residual_db = \
+                fit.range_sd, fit.near_db, fit.residual_db
+        if not cfg.gate[0] <= r <= cfg.gate[1]:
+            det.valid, det.reason = False, "outside_gate"
+        elif fit is not None and not fit.range_sd <= cfg.max_range_sd:
+            det.valid, det.reason = False, "uncertain"
+        elif fit is not None and not fit.residual_db <= cfg.max_residual_db:
+            det.valid, det.reason = False, "mismatch"
+        elif fit is not None and r < 2 * cfg.ambiguous_range and not fit.near_ac_db < (
+                cfg.max_near_db if near else cfg.max_near_db_background):
+            # so much near-range energy may be a floor at r/2, and this its echo at 2R
+            det.valid, det.reason = False, "uncertain"
+        if not det.valid:
+            det.range = math.nan
+        return det, fit
+
+    # -- the near-range subspace ------------------------------------------------------------
+
+    def _build_near(self) -> None:
+        """An orthonormal basis (n, K) of every tone 0..near_range (DC, gondola, envelope),
+        and the weighted projection that removes it from a chirp."""
+        cfg, p = self.config, self.params
+        k = cfg.near_rank
+        f_max = float(p.beat_frequency(cfg.near_range))
+        tones = np.exp(2j * np.pi * np.outer(self._nn, np.linspace(0.0, f_max, 4 * k + 8))
+                       / p.fs)
+        u = np.linalg.svd(tones, full_matrices=False)[0][:, :k] if k else \
+            np.zeros((p.n_samples, 0), complex)
+        self._near = u                                           # (n, K)
+        # the same subspace without its constant (DC) direction, orthonormal: no floor is DC
+        if k:
+            one = np.ones(p.n_samples) / math.sqrt(p.n_samples)
+            rest = u - np.outer(one, one @ u)
+            q, sv, _ = np.linalg.svd(rest, full_matrices=False)
+            self._near_ac = np.ascontiguousarray(q[:, sv > 1e-6 * sv.max()])
+        else:
+            self._near_ac = np.zeros((p.n_samples, 0), complex)
+        g = u.conj().T @ (self.w_r[:, None] * u)
+        ginv = np.linalg.inv(g) if k else np.zeros((0, 0), complex)
+        self._near_l = self.w_r[:, None] * u.conj()              # (n, K): x @ -> N^H W x
+        self._near_r = ginv.T @ u.T                              # (K, n)
+        # the same in the fit's weights, for the near-range energies of `_quality`
+        w = self.w_fit
+        self._near_g = u.conj().T @ (w[:, None] * u)
+        self._near_ginv = np.linalg.inv(self._near_g) if k else np.zeros((0, 0), complex)
+        # E[c^H G c] / sigma^2 of the projection c of white noise: tr(N^H W^2 N G^-1)
+        self._near_noise = float(np.trace(
+            (u.conj().T @ ((w * w)[:, None] * u)) @ self._near_ginv).real) if k else 1.0
+
+    def _project_near(self, x: np.ndarray) -> np.ndarray:
+        """`x` without its weighted projection on the near-range subspace (per chirp)."""
+        if not self.config.near_rank:
+            return x
+        return x - (x @ self._near_l) @ self._near_r
+
+    # -- the fit ----------------------------------------------------------------------------
 
     def _build_fit_table(self) -> None:
         """Basis of the fit on a fine frequency grid, so a frame costs two small matmuls."""
-        cfg, fs = self.config, self.params.fs
         self._fit_step = self.bin_hz / _FIT_OVERSAMPLE
+        self._fit_f, self._fit_bh, self._fit_ginv = self._fit_table(near=False)
+
+    def _columns(self, f: np.ndarray, near: bool) -> np.ndarray:
+        """The fit's basis at frequencies `f`: (F, K, n)."""
+        ph = np.exp(2j * np.pi * np.outer(f / self.params.fs, self._nn))     # (F, n)
+        cols = [ph]
+        if self.config.multipath:
+            cols.append(ph * ph)
+        if self.config.dc_term and not near:
+            cols.append(np.ones_like(ph))
+        if near:
+            cols.extend(np.broadcast_to(self._near[:, i], ph.shape)
+                        for i in range(self._near.shape[1]))
+        return np.stack(cols, axis=1)
+
+    def _fit_table(self, near: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         f = np.arange(max(self.k_lo - 2, 0.5 / _FIT_OVERSAMPLE) * _FIT_OVERSAMPLE,
                       (self.k_hi + 2) * _FIT_OVERSAMPLE) * self._fit_step
-        ph = np.exp(2j * np.pi * np.outer(f / fs, self._nn))            # (F, n)
-        cols = [ph]
-        if cfg.multipath:
-            cols.append(ph * ph)
-        if cfg.dc_term:
-            cols.append(np.ones_like(ph))
-        b = np.stack(cols, axis=1)                                      # (F, K, n)
-        g = np.einsum("fkn,n,fln->fkl", b.conj(), self.w_r, b)
+        b = self._columns(f, near)                                      # (F, K, n)
+        w = self.w_fit
+        g = np.einsum("fkn,n,fln->fkl", b.conj(), w, b)
         # a small ridge keeps f -> 0 (where f, 2f and DC coincide) solvable
-        g += 1e-9 * np.trace(g, axis1=1, axis2=2).real[:, None, None] * np.eye(len(cols))
-        self._fit_f = f
-        self._fit_bh = np.ascontiguousarray(b.conj() * self.w_r)        # (F, K, n)
-        self._fit_ginv = np.linalg.inv(g)
+        g += _RIDGE * np.trace(g, axis1=1, axis2=2).real[:, None, None] * np.eye(b.shape[1])
+        return f, np.ascontiguousarray(b.conj() * w), np.linalg.inv(g)
+
+    def _derotated(self, x: np.ndarray, v: float) -> np.ndarray:
+        """The chirps summed coherently after removing the Doppler of `v`: (n, rx)."""
+        derot = self.wd_fit * np.exp(-2j * np.pi * (2 * v / self.params.wavelength) *
+                                     self._chirp_t)
+        return np.einsum("rcn,c->nr", x, derot)
 
     def _fit(self, iq: np.ndarray, f_coarse: float, v: float) -> float:
         """Beat frequency maximising the weighted LS fit of {f, 2f, DC} tones to the frame."""
@@ -217,14 +487,185 @@ class AltitudePipeline:
         x = iq if self.background is None else iq - self.background
         derot = self.w_d * np.exp(-2j * np.pi * (2 * v / p.wavelength) * self._chirp_t)
         y = np.einsum("rcn,c->nr", x, derot)                  # (n, rx), coherent over chirps
-        i0 = int(round((f_coarse - self._fit_f[0]) / self._fit_step))
+        return self._fit_y(y, f_coarse, (self._fit_f, self._fit_bh, self._fit_ginv))
+
+    def _fit_y(self, y: np.ndarray, f_coarse: float,
+               table: tuple[np.ndarray, np.ndarray, np.ndarray]) -> float:
+        fgrid, bh, ginv = table
+        i0 = int(round((f_coarse - fgrid[0]) / self._fit_step))
         lo = max(i0 - _FIT_OVERSAMPLE, 0)
-        hi = min(i0 + _FIT_OVERSAMPLE + 1, len(self._fit_f))
-        h = self._fit_bh[lo:hi] @ y                            # (F, K, rx)
-        j = np.einsum("fkr,fkr->f", h.conj(), self._fit_ginv[lo:hi] @ h).real
+        hi = min(i0 + _FIT_OVERSAMPLE + 1, len(fgrid))
+        h = bh[lo:hi] @ y                                      # (F, K, rx)
+        j = np.einsum("fkr,fkr->f", h.conj(), ginv[lo:hi] @ h).real
         i = int(np.argmax(j))
         off = _parabolic(j[i - 1], j[i], j[i + 1], log=False) if 0 < i < len(j) - 1 else 0.0
-        return float(self._fit_f[lo + i] + off * self._fit_step)
+        return float(fgrid[lo + i] + off * self._fit_step)
+
+    def _quality(self, y: np.ndarray, f: float, noise: float, near: bool,
+                 search: tuple[list[tuple[np.ndarray, np.ndarray]], float] | None = None
+                 ) -> _Fit:
+        """Refit at `f`: the floor's amplitude, the predicted range sd, near-range energy and
+        residual (module docstring, step 6). The sd is the larger of the curvature's and a
+        third of the half-width of the region within 3 sd of the best criterion, among the
+        points `search` looked at, with or without the multipath rule, and `f` (a plateau,
+        or a second maximum nearly as good, is no sharp maximum)."""
+        p, w = self.params, self.w_fit
+        a = self._columns(np.array([f]), near)[0].T                     # (n, K)
+        g = a.conj().T @ (w[:, None] * a)
+        g += _RIDGE * np.trace(g).real * np.eye(a.shape[1])
+        ginv = np.linalg.inv(g)
+        theta = ginv @ (a.conj().T @ (w[:, None] * y))                 # (K, rx)
+        n_floor = 2 if self.config.multipath else 1
+        floor = a[:, :n_floor] @ theta[:n_floor]                        # (n, rx)
+        e = y - a @ theta
+        # noise variance per sample of y, per RX, from the CFAR training mean
+        sigma2 = noise * self._noise_to_y if noise > 0 else math.inf
+        dof = self._sw - float(np.trace(ginv @ (a.conj().T @ ((w * w)[:, None] * a))).real)
+        res = float((w[:, None] * np.abs(e) ** 2).sum())
+        ratio = res / (sigma2 * p.n_rx * max(dof, 1e-9))
+        # d(model)/df, then the part of it the other columns cannot take (weighted LS)
+        dn = 2j * np.pi * self._nn / p.fs
+        dm = (dn[:, None] * a[:, 0:1]) * theta[0][None, :]
+        if n_floor == 2:
+            dm = dm + (2 * dn[:, None] * a[:, 1:2]) * theta[1][None, :]
+        rd = dm - a @ (ginv @ (a.conj().T @ (w[:, None] * dm)))
+        curv = float((w[:, None] * np.abs(rd) ** 2).sum())
+        spread = float(((w * w)[:, None] * np.abs(rd) ** 2).sum())
+        var_f = sigma2 * max(ratio, 1.0) * spread / (2 * curv * curv) if curv > 0 else math.inf
+        sd_f = math.sqrt(var_f)
+        if search:
+            # 3 sd of one parameter: the criterion drops by 9/2 sigma^2 (rect weights)
+            drop = 4.5 * sigma2 * max(ratio, 1.0) * float((w * w).sum() / w.sum())
+            looked, best = search
+            region = np.concatenate([fq[j >= best - drop] for fq, j in looked] + [[f]])
+            half = 0.5 * (float(region.max() - region.min()) + self._fit_step)
+            sd_f = max(sd_f, half / 3)
+        sd = float(p.range_of(sd_f)) if math.isfinite(sd_f) else math.inf
+        # near-range energy not explained by the floor (clutter left), re the floor's energy
+        rest = y - floor
+        if self._near.shape[1]:
+            c = self._near_ginv @ (self._near.conj().T @ (w[:, None] * rest))
+            e_near = float(np.einsum("kr,kl,lr->", c.conj(), self._near_g, c).real)
+            c_ac = self._near_ac.conj().T @ rest
+            e_near_ac = float((c_ac.real ** 2 + c_ac.imag ** 2).sum())
+            c_e = self._near_ginv @ (self._near.conj().T @ (w[:, None] * e))
+            e_near_res = float(np.einsum("kr,kl,lr->", c_e.conj(), self._near_g, c_e).real)
+            excess = e_near_res / (sigma2 * p.n_rx * self._near_noise)
+        else:
+            e_near, e_near_ac, excess = 0.0, 0.0, 0.0
+        e_floor = float((w[:, None] * np.abs(floor) ** 2).sum())
+        amp_var = sigma2 * max(ratio, 1.0) * float(ginv[0, 0].real) * p.n_rx
+        amp_snr = float((np.abs(theta[0]) ** 2).sum()) / amp_var if amp_var > 0 else 0.0
+        e_floor_raw = float((np.abs(floor) ** 2).sum())
+        return _Fit(f, y, sd, _db(e_near / e_floor) if e_floor > 0 else math.inf,
+                    _db(ratio), theta[0].copy(), floor, _db(excess), _db(amp_snr),
+                    _db(e_near_ac / e_floor_raw) if e_floor_raw > 0 else math.inf)
+
+    def _chirp_mean_model(self, fit: _Fit | None, det: Detection) -> np.ndarray | None:
+        """The fitted floor + multipath as it appears in the chirp mean: (rx, n)."""
+        if fit is None or fit.floor_model is None:
+            return None
+        p = self.params
+        v = det.velocity
+        ph = np.exp(2j * np.pi * (2 * v / p.wavelength) * self._chirp_t)
+        # y sums w_d * derotated chirps: a steady tone a*b becomes a*b*sum(w_d)
+        gain = ph.mean() / self.wd_fit.sum()
+        return (fit.floor_model * gain).T
+
+
+class _ToneSearch:
+    """The fit's criterion J(f) = max over the amplitudes of the weighted energy the basis
+    at f explains, on the fine grid `f` (F,), with every basis (F, K, n) orthonormalised
+    once: a frame costs one matrix product per looked-at stretch of the grid.
+
+    Rules of the search: grid points whose multipath amplitude would exceed the floor's are
+    out (a floor at short range is otherwise as well "explained" as a floor elsewhere plus a
+    strong echo at twice that); `wide` looks from the grid's start to a padded bin above
+    `f_coarse` (with the near range projected out of the map, the map's peak lies above the
+    floor), first at every `_COARSE_STEP`-th point, then around the best one."""
+
+    def __init__(self, f: np.ndarray, basis: np.ndarray, w: np.ndarray,
+                 multipath: bool, mp_max: float = 1.0) -> None:
+        self.mp_max = mp_max
+        g = np.einsum("fkn,n,fln->fkl", basis.conj(), w, basis)
+        g += _RIDGE * np.trace(g, axis1=1, axis2=2).real[:, None, None] * np.eye(basis.shape[1])
+        linv = np.linalg.inv(np.linalg.cholesky(g))            # G = L L^H
+        self.f, self.k = f, basis.shape[1]
+        self.step = float(f[1] - f[0])
+        q = linv @ (basis.conj() * w)                          # (F, K, n): J = |q y|^2
+        self.q = np.ascontiguousarray(q.reshape(-1, q.shape[-1]))
+        self.q_coarse = np.ascontiguousarray(q[::_COARSE_STEP].reshape(-1, q.shape[-1]))
+        # amplitudes theta = G^-1 h = L^-H (L^-1 h): the floor's and multipath's rows
+        self.r = np.ascontiguousarray(np.swapaxes(linv.conj(), 1, 2)[:, :2 if multipath else 1])
+        self.multipath = multipath
+
+    def _crit(self, q: np.ndarray, lo: int, hi: int, stride: int, y: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """J on grid points lo..hi of `q` (every `stride`-th of the fine grid): the
+        criterion with the multipath rule applied (-inf where it fails), and without."""
+        hp = (q[lo * self.k: hi * self.k] @ y).reshape(hi - lo, self.k, -1)
+        j = (hp.real ** 2 + hp.imag ** 2).sum(axis=(1, 2))
+        if not self.multipath:
+            return j, j
+        th = np.einsum("fkl,flr->fkr", self.r[lo * stride: hi * stride: stride], hp)
+        p = th.real ** 2 + th.imag ** 2
+        bad = p[:, 1].sum(axis=1) > self.mp_max * p[:, 0].sum(axis=1)
+        return np.where(bad, -np.inf, j), j
+
+    def run(self, y: np.ndarray, f_coarse: float, wide: bool
+            ) -> tuple[float, list[tuple[np.ndarray, np.ndarray]], float]:
+        """The best frequency, the (frequencies, J without the multipath rule) looked at,
+        and the best J."""
+        n = len(self.f)
+        i0 = int(round((f_coarse - self.f[0]) / self.step))
+        looked = []
+        if wide:
+            top = -(-min(i0 + _FIT_OVERSAMPLE + 1, n) // _COARSE_STEP)
+            j, j_all = self._crit(self.q_coarse, 0, top, _COARSE_STEP, y)
+            looked.append((self.f[: top * _COARSE_STEP: _COARSE_STEP], j))
+            i0 = int(np.argmax(j)) * _COARSE_STEP
+            half = _COARSE_STEP + 1
+        else:
+            half = _FIT_OVERSAMPLE
+        for _ in range(_CLIMBS):
+            lo, hi = max(i0 - half, 0), min(i0 + half + 1, n)
+            j, j_all = self._crit(self.q, lo, hi, 1, y)
+            i = int(np.argmax(j))
+            # a maximum on the window's edge is no maximum: look again around it
+            if not ((i == 0 and lo > 0) or (i == len(j) - 1 and hi < n)):
+                break
+            i0, half = lo + i, _FIT_OVERSAMPLE
+        looked.append((self.f[lo:hi], j))
+        if (i == 0 and lo > 0) or (i == len(j) - 1 and hi < n):
+            looked.append((self.f[[0, -1]], np.full(2, np.inf)))    # unresolved: no sd
+        # the best plausible point next to an implausible better one: the data would rather
+        # have a floor elsewhere with a strong echo; that is no measurement of the floor
+        edge = (i > 0 and j_all[i - 1] > j[i] and not np.isfinite(j[i - 1])) or (
+            i < len(j) - 1 and j_all[i + 1] > j[i] and not np.isfinite(j[i + 1]))
+        if edge:
+            looked.append((self.f[lo:hi], np.where(np.isfinite(j), j, j_all)))
+        off = _parabolic(j[i - 1], j[i], j[i + 1], log=False) \
+            if 0 < i < len(j) - 1 and np.isfinite(j[i - 1] + j[i + 1]) else 0.0
+        return float(self.f[lo + i] + off * self.step), looked, float(j[i])
+
+
+def _tukey(n: int, taper: float) -> np.ndarray:
+    """Tukey window of `n` points: flat, with cosine tapers over `taper` of it (1: Hann)."""
+    if taper <= 0:
+        return np.ones(n)
+    if taper >= 1:
+        return np.hanning(n + 2)[1:-1]
+    x = (np.arange(n) + 1) / (n + 1)
+    w = np.ones(n)
+    edge = x < taper / 2
+    w[edge] = 0.5 * (1 - np.cos(2 * np.pi * x[edge] / taper))
+    edge = x > 1 - taper / 2
+    w[edge] = 0.5 * (1 - np.cos(2 * np.pi * (1 - x[edge]) / taper))
+    return w
+
+
+def _db(x: float) -> float:
+    return 10 * math.log10(x) if x > 0 else -math.inf
 
 
 def _parabolic(a: float, b: float, c: float, *, log: bool = True) -> float:

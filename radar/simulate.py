@@ -12,18 +12,28 @@ The scene:
 - floor: `n_scatterers` random-phase scatterers over the footprint; polar angles are Rayleigh
   with `footprint_deg` (the two-way beam weighted by quasi-specular backscatter of an indoor
   floor), at range h / cos(theta), with per-RX phase from a half-wavelength baseline plus a fixed
-  per-RX hardware phase;
-- the floor's power per complex sample is exactly `snr_db` above the complex noise variance
-  (realised power over the frame, so speckle fading does not blur what the SNR means); with
-  `snr_ref_range` set, `snr_db` holds at that range and the power falls as 1/R^2 (a flat floor
-  behaves like an image source);
+  per-RX hardware phase. With `floor_memory` 0 (the default) every frame draws a new floor;
+  with `floor_memory` rho > 0 the scatterers are drawn once and their amplitudes change as
+  a_k <- rho a_k + sqrt(1 - rho^2) new_k per frame (slow horizontal drift), so that a blimp
+  hovering still sees a floor that keeps its phase, as a real one does;
+- the floor's power per complex sample is exactly `snr_db + floor_db` above the complex noise
+  variance (realised power over the frame, so speckle fading does not blur what the SNR
+  means; `floor_db` is the floor's reflectivity re nominal, clutter levels stay re nominal);
+  with `snr_ref_range` set, this holds at that range and the power falls as 1/R^2 (a flat
+  floor behaves like an image source);
 - multipath: a second echo at 2R (floor -> gondola/envelope -> floor), `multipath_db` below the
   floor, moving at 2v;
 - near clutter: fixed scatterers that move with the sensor (gondola, envelope), each at
-  `clutter` (range m, level dB re the floor return), with a small per-frame jitter
+  `clutter` (range m, level dB re the nominal floor return), with a small per-frame jitter
   (`clutter_jitter`, relative complex rms) so that a calibration is never exact;
 - a DC offset per RX (`dc_codes`), thermal noise (`noise_codes` rms per I and Q), and a
   12-bit ADC (rounding, clipping at the rails, mid-scale removed).
+
+`random_scene(seed)` draws the scene of one recording (issue 16): the gondola's clutter at a
+random range 3-15 cm and strength -12..0 dB, a second clutter tone (the envelope and frame) at
+15-35 cm and 6-18 dB below the first, the floor's reflectivity +-6 dB, a persistent floor.
+`Scene()` itself keeps the fixed scene of the first benchmarks (8 cm at 0 dB, 22 cm at -12 dB,
+a new floor every frame), so that figures made with it stay reproducible.
 
 Uses numpy only, so it can also stand in for the sensor (`SimulatedRadar`).
 """
@@ -56,9 +66,34 @@ class Scene:
     adc: bool = True                     # quantize to `adc_bits` and clip
     floor: bool = True                   # False: a calibration scene (nothing in view)
     hardware_seed: int = 0               # fixes DC, RX phases, clutter phases
+    floor_db: float = 0.0                # floor reflectivity re nominal (clutter stays put)
+    floor_memory: float = 0.0            # per-frame correlation of the floor's scatterers
 
     def without_floor(self) -> Scene:
         return replace(self, floor=False)
+
+
+#: what `random_scene` draws, per recording (documented in FORMATS.md)
+CLUTTER_RANGE = (0.03, 0.15)      # m, the gondola's reflection
+CLUTTER_DB = (-12.0, 0.0)         # dB re the nominal floor return
+CLUTTER2_RANGE = (0.15, 0.35)     # m, envelope and frame
+CLUTTER2_BELOW = (6.0, 18.0)      # dB below the first tone
+FLOOR_DB = (-6.0, 6.0)            # floor reflectivity re nominal
+FLOOR_MEMORY = 0.98               # speckle decorrelates over ~50 frames (7.5 s) of drift
+
+
+def random_scene(seed: int, **fixed: object) -> Scene:
+    """The scene of one recording, drawn from `seed` (ranges and levels above); `fixed`
+    overrides any field (e.g. `snr_db`, `multipath_db`) after the draw."""
+    rng = np.random.default_rng([int(seed), 0xC1A7])
+    r1, db1 = rng.uniform(*CLUTTER_RANGE), rng.uniform(*CLUTTER_DB)
+    r2, db2 = rng.uniform(*CLUTTER2_RANGE), db1 - rng.uniform(*CLUTTER2_BELOW)
+    drawn: dict[str, object] = dict(
+        clutter=((float(r1), float(db1)), (float(r2), float(db2))),
+        floor_db=float(rng.uniform(*FLOOR_DB)), floor_memory=FLOOR_MEMORY,
+        hardware_seed=int(rng.integers(2**31)))
+    drawn.update(fixed)
+    return Scene(**drawn)  # type: ignore[arg-type]
 
 
 @dataclass(frozen=True)
@@ -98,19 +133,40 @@ class FrameSimulator:
         self.k_carrier = 2 * np.pi * 2 * p.f0 / C                 # rad/m
         self.noise_var = 2 * scene.noise_codes ** 2               # complex noise variance
         self.rx_pos = np.arange(p.n_rx) * p.wavelength / 2
+        if not 0.0 <= scene.floor_memory < 1.0:
+            raise UserError(f"floor_memory must lie in [0, 1), got {scene.floor_memory}")
+        self._floors: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def _motion(self, v: float) -> np.ndarray:
         """Phase of the range change v*tau, common to every scatterer: (chirps, samples)."""
         dr = v * self.tau
         return np.exp(1j * (self.k_fast[None, :] * dr + self.k_carrier * dr))
 
-    def _floor(self, r: float, v: float, rng: np.random.Generator, mult: float) -> np.ndarray:
-        s, p = self.scene, self.params
+    def _scatterers(self, rng: np.random.Generator, mult: float
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Polar angle, azimuth and amplitude of each floor scatterer (of the echo `mult`)."""
+        s = self.scene
         k = s.n_scatterers
-        theta = np.deg2rad(s.footprint_deg) * np.sqrt(-np.log(1 - rng.random(k)))
-        psi = rng.uniform(0, 2 * np.pi, k)
+
+        def amplitudes() -> np.ndarray:
+            return (rng.standard_normal(k) + 1j * rng.standard_normal(k)) / np.sqrt(2 * k)
+
+        rho = s.floor_memory
+        if rho > 0 and mult in self._floors:
+            theta, psi, a = self._floors[mult]
+            a = rho * a + np.sqrt(1 - rho * rho) * amplitudes()
+        else:
+            theta = np.deg2rad(s.footprint_deg) * np.sqrt(-np.log(1 - rng.random(k)))
+            psi = rng.uniform(0, 2 * np.pi, k)
+            a = amplitudes()
+        if rho > 0:
+            self._floors[mult] = (theta, psi, a)
+        return theta, psi, a
+
+    def _floor(self, r: float, v: float, rng: np.random.Generator, mult: float) -> np.ndarray:
+        p = self.params
+        theta, psi, a = self._scatterers(rng, mult)
         rk = mult * r / np.cos(theta)
-        a = (rng.standard_normal(k) + 1j * rng.standard_normal(k)) / np.sqrt(2 * k)
         # per-RX geometric phase of each scatterer (baseline along x), plus the hardware offset
         geo = (2 * np.pi / p.wavelength) * self.rx_pos[:, None] * (np.sin(theta) * np.cos(psi))
         g = a[None, :] * np.exp(1j * (geo + self.hw.rx_phase[:, None]))        # (rx, k)
@@ -125,6 +181,8 @@ class FrameSimulator:
         power = 10 ** (s.snr_db / 10) * self.noise_var
         if s.snr_ref_range is not None:
             power *= (s.snr_ref_range / max(r, 1e-3)) ** 2
+        if s.floor_db:
+            power *= 10 ** (s.floor_db / 10)
         x = np.zeros(shape, dtype=np.complex128)
         if s.floor:
             if not r > 0:

@@ -1,0 +1,165 @@
+"""Self-calibration: a running background of the static near-range clutter, from the flight.
+
+The DC offset and the reflections of gondola and envelope are rigid with the radar: they keep
+their phase from frame to frame. The floor's phase turns by 4 pi / lambda per metre (a full
+turn per 6.25 mm at 24 GHz) with every motion of the blimp. So the mean of the frames over a
+few seconds holds the clutter and (when the blimp moves) little of the floor: that mean is
+the background the pipeline subtracts (`AltitudePipeline(background="self")`).
+
+The running mean (per RX and sample, of the chirp mean of each frame):
+
+    B <- (1 - a) B + a (xbar - F),    a = frame_period / tau     (tau: `tau`, 3 s)
+
+normalised by the sum of the weights, so it is a mean from the first frame on. F is the floor
+(and its multipath) as the joint fit of the frame without a background estimated it, when
+that reading is valid; otherwise 0 (the floor then averages out by its own motion).
+
+- Warm-up: the background is used after `warm_frames` frames have gone into it (10: 1.5 s at
+  150 ms). Before, and whenever it cannot help, the pipeline works without one (the joint fit
+  of floor and near-range components), so a floor beyond about 0.8 m is measured from the
+  first frame on.
+- Still hover: a blimp that hovers still (bob under ~1 mm) shows a floor that keeps its phase
+  too, and a mean would erase it. The floor's complex amplitude of the valid readings is
+  followed over `still_tau` (1.5 s); while its coherence |mean(a)| / mean(|a|) is above
+  `still_coherence` (0.5; a floor moving by more than ~2 mm over that time stays below) the
+  background stops learning and holds what it had (state "frozen"). The clutter is rigid, so
+  a held background stays right for as long as the hover lasts. After `unfreeze_frames`
+  frames without a valid reading it learns again (a floor that is not measured cannot be
+  protected, and the mean must be free to follow the clutter).
+- Reset: the background must explain the near-range cells. When the frame minus the
+  background, after the floor's fit, leaves more than `reset_db` (10 dB) above noise in the
+  near-range subspace (0..near_range, `radar.pipeline`) for `reset_frames` (5) frames in a
+  row, it is forgotten and learned again (state "cold"): the gondola was touched, the radar
+  re-mounted. The blimp's own motion never resets it (the floor is fitted out first).
+
+States (the `background` column): "cold" (warming up), "learning", "frozen".
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from nbcore.errors import UserError
+from radar.frames import RadarParams
+
+
+@dataclass(frozen=True)
+class BackgroundConfig:
+    tau: float = 3.0               # s, time constant of the running mean
+    warm_frames: int = 20          # frames learned before the background is used
+    still_tau: float = 1.5         # s, time constant of the floor's coherence
+    still_coherence: float = 0.2   # coherence above which the floor is still: hold
+    hold_frames: int = 10          # valid readings this recent decide; older: the change test
+    motion_lag: int = 5            # frames between the two chirp means the change test compares
+    motion_ratio: float = 3.0      # their difference re its noise that shows motion ...
+    motion_share: float = 0.5      # ... and re the near-range energy (but DC) of the frame
+    reset_db: float = 10.0         # near-range residual re noise: not explained any more
+    reset_frames: int = 5          # consecutive frames above reset_db before a reset
+
+
+class SelfBackground:
+    """The running background of one radar (rx, samples); `observe` after every frame."""
+
+    def __init__(self, params: RadarParams, config: BackgroundConfig | None = None) -> None:
+        cfg = config or BackgroundConfig()
+        if not (cfg.tau > 0 and cfg.still_tau > 0 and cfg.warm_frames >= 1 and
+                0 < cfg.still_coherence <= 1 and cfg.reset_frames >= 1 and
+                cfg.hold_frames >= 1 and cfg.motion_ratio > 1 and cfg.motion_lag >= 1):
+            raise UserError("background: tau and still_tau must be > 0, warm_frames, "
+                            "reset_frames and hold_frames >= 1, motion_ratio > 1, "
+                            "0 < still_coherence <= 1")
+        self.params, self.config = params, cfg
+        self.alpha = min(params.frame_period / cfg.tau, 1.0)
+        self.alpha_still = min(params.frame_period / cfg.still_tau, 1.0)
+        self.resets = 0              # resets by the near-range residual, in total
+        self.reset()
+        self.resets = 0
+
+    def reset(self) -> None:
+        p = self.params
+        self._sum = np.zeros((p.n_rx, p.n_samples), complex)
+        self._weight = 0.0
+        self._coh = np.zeros(p.n_rx, complex)
+        self._coh_abs = 0.0
+        self._since_valid = 1 << 30
+        self._over = 0
+        self._prev: deque[np.ndarray] = deque(maxlen=self.config.motion_lag)
+        self.change = math.nan       # the last frame-to-frame change re its noise
+        self.learned = 0
+        self.state = "cold"
+        self.resets += 1
+
+    @property
+    def usable(self) -> bool:
+        return self.learned >= self.config.warm_frames
+
+    @property
+    def value(self) -> np.ndarray:
+        """The background (rx, samples), complex128 (zeros before the first frame)."""
+        return self._sum / self._weight if self._weight > 0 else self._sum
+
+    @property
+    def coherence(self) -> float:
+        """|mean(a)| / mean(|a|) of the floor's recent amplitudes (1: still, 0: moving)."""
+        return float(np.linalg.norm(self._coh) / self._coh_abs) if self._coh_abs > 0 \
+            else 1.0
+
+    def observe(self, iq: np.ndarray, *, noise_var: float, floor_amp: Any = None,
+                floor_model: Any = None, near_excess_db: float = math.nan,
+                near_energy: float = math.inf) -> None:
+        """Learn from frame `iq` (rx, chirps, samples) whose complex noise variance per
+        sample is `noise_var`.
+
+        `floor_amp` (rx,): the floor's amplitude of a valid reading (the still test);
+        `floor_model` (rx, samples): the floor in the chirp mean of a valid reading that
+        needed no background (taken out before learning); `near_excess_db`: the reset
+        statistic of the frame minus this background (NaN: not computed); `near_energy`:
+        the energy of the chirp mean in the near-range subspace but DC, noise removed."""
+        cfg, p = self.config, self.params
+        if self.usable and math.isfinite(near_excess_db):
+            self._over = self._over + 1 if near_excess_db > cfg.reset_db else 0
+            if self._over >= cfg.reset_frames:
+                self.reset()
+                return
+        xbar = iq.mean(axis=1)
+        moved = False
+        if len(self._prev) == cfg.motion_lag and noise_var > 0:
+            d = xbar - self._prev[0]
+            expect = 2 * noise_var / p.n_chirps * d.size
+            e = float((d.real ** 2 + d.imag ** 2).sum())
+            self.change = e / expect
+            # a floor that moved by a good part of a wavelength changed by a good part of
+            # itself, and it is no more than the near-range energy (a floor in view there)
+            moved = self.change > cfg.motion_ratio and \
+                e - expect >= cfg.motion_share * near_energy
+        self._prev.append(xbar)
+        if floor_amp is not None:
+            a = np.asarray(floor_amp)
+            b = self.alpha_still
+            self._coh = (1 - b) * self._coh + b * a
+            self._coh_abs = (1 - b) * self._coh_abs + b * float(np.linalg.norm(a))
+            self._since_valid = 0
+        else:
+            self._since_valid += 1
+        if self._since_valid < cfg.hold_frames:
+            moving = self.coherence <= cfg.still_coherence
+        else:
+            # no floor seen lately: a warm background holds; a cold one learns only on
+            # a change of the chirp mean far above noise (the floor moves)
+            moving = not self.usable and moved
+        if not moving:
+            if self.usable:
+                self.state = "frozen"
+            return
+        if floor_model is not None:
+            xbar = xbar - floor_model
+        a = self.alpha
+        self._sum = (1 - a) * self._sum + a * xbar
+        self._weight = (1 - a) * self._weight + a
+        self.learned += 1
+        self.state = "learning" if self.usable else "cold"
