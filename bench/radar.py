@@ -26,7 +26,12 @@ from radar.calibration import background_from  # noqa: E402
 from radar.filters import AltitudeFilter, filter_track  # noqa: E402
 from radar.frames import RadarParams  # noqa: E402
 from radar.pipeline import AltitudePipeline, authors_range  # noqa: E402
-from radar.simulate import Scene, altitude_profile, simulate_recording  # noqa: E402
+from radar.simulate import (  # noqa: E402
+    Scene,
+    altitude_profile,
+    random_scene,
+    simulate_recording,
+)
 
 SNRS = (-10.0, -5.0, 0.0, 10.0)
 BANDS = ((0.8, 4.0), (0.3, 0.8))
@@ -78,19 +83,106 @@ def accuracy(params: RadarParams, n_frames: int, seed: int) -> list[dict]:
     return rows
 
 
-def timing(params: RadarParams, n: int = 2000) -> dict:
+UNCAL_SEEDS = 5
+HOVER_ALTITUDES = (0.5, 1.0, 2.0)
+BASELINE_REV = "72505af"   # the pipeline before issue 16 (the first release's)
+
+
+def baseline_pipeline(rev: str):
+    """`AltitudePipeline` of radar/pipeline.py at git revision `rev` (today's, to compare)."""
+    import importlib.util
+    import subprocess
+    import tempfile
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    src = subprocess.run(["git", "-C", root, "show", f"{rev}:radar/pipeline.py"],
+                         check=True, capture_output=True, text=True).stdout
+    with tempfile.NamedTemporaryFile("w", suffix=".py", delete=False) as fh:
+        fh.write(src)
+    spec = importlib.util.spec_from_file_location(f"radar_pipeline_{rev}", fh.name)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod          # dataclasses look their module up
+    spec.loader.exec_module(mod)
+    os.unlink(fh.name)
+    return mod.AltitudePipeline
+
+
+def _uncal_trajectory(params: RadarParams, band: tuple[float, float], seed: int,
+                      n_frames: int, bob: float):
+    lo, hi = band
+    if lo == hi:      # a still hover
+        t = np.arange(n_frames) * params.frame_period
+        w = 2 * np.pi / 7.0
+        return t, lo + bob * np.sin(w * t), bob * w * np.cos(w * t)
+    rng = np.random.default_rng([seed, 16, int(lo * 100)])
+    way = rng.uniform(lo + 0.03, hi - 0.03, 40)
+    t, h, v = altitude_profile(way, dwell=3.0, climb_rate=0.3,
+                               frame_period=params.frame_period, wobble=bob)
+    return t[:n_frames], h[:n_frames], v[:n_frames]
+
+
+def uncalibrated(params: RadarParams, n_frames: int, seeds: int, baseline: str) -> list[dict]:
+    """The issue-16 scene: `random_scene` per recording (clutter 3-15 cm at -12..0 dB, a
+    second tone, floor +-6 dB), multipath at 2R -12 dB, -5 dB per complex sample; no
+    calibration file for the uncalibrated rows, a calibration for the calibrated one."""
+    old = baseline_pipeline(baseline)
+    cases = [(f"{lo}-{hi} m", (lo, hi), 0.005) for lo, hi in BANDS] + \
+        [(f"still {a} m", (a, a), None) for a in HOVER_ALTITUDES]
+    rows = []
+    for name, band, bob in cases:
+        acc: dict[str, list] = {k: [] for k in ("calibrated", "today_none", "self", "none",
+                                                "authors")}
+        for s in range(seeds):
+            scene = random_scene(1600 + s, snr_db=-5.0, multipath_db=-12.0)
+            b = bob if bob is not None else 0.001 * s / max(seeds - 1, 1)   # 0..1 mm
+            t, h, v = _uncal_trajectory(params, band, s, n_frames, b)
+            rec = simulate_recording(params, scene, h, v, t, seed=16000 + s)
+            cal = simulate_recording(params, scene.without_floor(), np.ones(100),
+                                     np.zeros(100), seed=16500 + s)
+            pipes = {"calibrated": AltitudePipeline(params, background=background_from(cal)),
+                     "today_none": old(params),
+                     "self": AltitudePipeline(params, background="self"),
+                     "none": AltitudePipeline(params, background="none")}
+            for key, pipe in pipes.items():
+                dets = [pipe.process(f) for f in rec.iq]
+                r = np.array([d.range if d.valid else np.nan for d in dets])
+                acc[key].append(r - h)
+            acc["authors"].append(np.array([authors_range(f, params) for f in rec.iq]) - h)
+        for key, errs in acc.items():
+            e = np.concatenate(errs)
+            ok = np.isfinite(e)
+            rmse, mx = _stats(e)
+            rows.append({"case": name, "pipeline": key, "frames": int(len(e)),
+                         "valid": float(ok.mean()), "rmse_cm": 100 * rmse, "max_cm": 100 * mx,
+                         "over_15cm": int((np.abs(e[ok]) > 0.15).sum())})
+    return rows
+
+
+def timing(params: RadarParams, n: int = 2000, baseline: str | None = None) -> dict:
     scene = Scene(snr_db=-5.0)
     rec = simulate_recording(params, scene, np.full(50, 2.0), np.full(50, 0.1), seed=7)
     bg = background_from(simulate_recording(params, scene.without_floor(), np.ones(20),
                                             np.zeros(20), seed=8))
     out = {}
-    for name, fn in (("ours_fit", AltitudePipeline(params, background=bg).process),
-                     ("authors", lambda f: authors_range(f, params))):
-        for f in rec.iq[:20]:
+    scene16 = random_scene(1600, snr_db=-5.0, multipath_db=-12.0)
+    t16, h16, v16 = _uncal_trajectory(params, BANDS[0], 0, 50, 0.005)
+    rec16 = simulate_recording(params, scene16, h16, v16, t16, seed=7)
+    cases = [("ours_fit (calibrated)", AltitudePipeline(params, background=bg).process,
+              rec.iq),
+             ("ours self (no calibration)",
+              AltitudePipeline(params, background="self").process, rec16.iq),
+             ("ours none (no calibration)",
+              AltitudePipeline(params, background="none").process, rec16.iq),
+             ("authors", lambda f: authors_range(f, params), rec.iq)]
+    if baseline:
+        cases.insert(1, (f"today {baseline} (no calibration)", baseline_pipeline(baseline)(
+            params).process, rec16.iq))
+    for name, fn, frames in cases:
+        for f in frames[:20]:
             fn(f)
         ts = np.empty(n)
         for i in range(n):
-            f = rec.iq[i % len(rec)]
+            f = frames[i % len(frames)]
             t0 = time.perf_counter()
             fn(f)
             ts[i] = time.perf_counter() - t0
@@ -104,24 +196,42 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--frames", type=int, default=400)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", help="also write the figures as JSON")
+    ap.add_argument("--seeds", type=int, default=UNCAL_SEEDS,
+                    help="recordings (random scenes) per uncalibrated case")
+    ap.add_argument("--baseline", default=BASELINE_REV,
+                    help="git revision whose radar/pipeline.py gives the 'today' rows")
+    ap.add_argument("--only", choices=("calibrated", "uncalibrated", "timing"),
+                    help="run one part only")
     args = ap.parse_args(argv)
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})   # one core
     params = RadarParams()
-    rows = accuracy(params, args.frames, args.seed)
-    tm = timing(params)
-    print("| band | SNR/sample | valid | ours RMSE / max (cm) | authors RMSE / max (cm) | "
-          "ours filtered RMSE / max | authors filtered RMSE / max | filtered, hovering: ours / "
-          "authors |")
-    print("|---|---|---|---|---|---|---|---|")
-    for r in rows:
-        print(f"| {r['band']} | {r['snr_db']:+.0f} dB | {100 * r['valid']:.1f} % | "
-              f"{r['ours_rmse_cm']:.2f} / {r['ours_max_cm']:.1f} | "
-              f"{r['authors_rmse_cm']:.2f} / {r['authors_max_cm']:.1f} | "
-              f"{r['ours_filtered_rmse_cm']:.2f} / {r['ours_filtered_max_cm']:.1f} | "
-              f"{r['authors_filtered_rmse_cm']:.2f} / {r['authors_filtered_max_cm']:.1f} | "
-              f"{r['ours_filtered_hover_rmse_cm']:.2f} / "
-              f"{r['authors_filtered_hover_rmse_cm']:.2f} |")
+    rows = accuracy(params, args.frames, args.seed) if args.only in (None, "calibrated") \
+        else []
+    unc = uncalibrated(params, args.frames, args.seeds, args.baseline) \
+        if args.only in (None, "uncalibrated") else []
+    tm = timing(params, baseline=args.baseline) if args.only in (None, "timing") else {}
+    if rows:
+        print("| band | SNR/sample | valid | ours RMSE / max (cm) | authors RMSE / max (cm) | "
+              "ours filtered RMSE / max | authors filtered RMSE / max | filtered, hovering: ours / "
+              "authors |")
+        print("|---|---|---|---|---|---|---|---|")
+        for r in rows:
+            print(f"| {r['band']} | {r['snr_db']:+.0f} dB | {100 * r['valid']:.1f} % | "
+                  f"{r['ours_rmse_cm']:.2f} / {r['ours_max_cm']:.1f} | "
+                  f"{r['authors_rmse_cm']:.2f} / {r['authors_max_cm']:.1f} | "
+                  f"{r['ours_filtered_rmse_cm']:.2f} / {r['ours_filtered_max_cm']:.1f} | "
+                  f"{r['authors_filtered_rmse_cm']:.2f} / {r['authors_filtered_max_cm']:.1f} | "
+                  f"{r['ours_filtered_hover_rmse_cm']:.2f} / "
+                  f"{r['authors_filtered_hover_rmse_cm']:.2f} |")
+    if unc:
+        print()
+        print("| case (no calibration file unless calibrated) | pipeline | valid | "
+              "RMSE over valid (cm) | max over valid (cm) | valid > 15 cm off |")
+        print("|---|---|---|---|---|---|")
+        for r in unc:
+            print(f"| {r['case']} | {r['pipeline']} | {100 * r['valid']:.1f} % | "
+                  f"{r['rmse_cm']:.2f} | {r['max_cm']:.1f} | {r['over_15cm']} |")
     print()
     for name, t in tm.items():
         print(f"time per frame, one core, {name}: median {t['median_ms']:.3f} ms, "
@@ -130,7 +240,7 @@ def main(argv: list[str] | None = None) -> int:
         from nbcore.fileio import write_json
         from nbcore.provenance import provenance
 
-        write_json(args.json, {"accuracy": rows, "timing": tm,
+        write_json(args.json, {"accuracy": rows, "uncalibrated": unc, "timing": tm,
                                "provenance": provenance(seed=args.seed)})
     return 0
 
