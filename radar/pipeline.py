@@ -191,6 +191,13 @@ class AltitudePipeline:
         self.k_noise = max(int(math.ceil(min(cfg.noise_range_max, r_max) / self.bin_m)),
                            self.k_hi)
         self.k_keep = self.k_noise + 2
+        # without a calibration the near range is projected out of the map's chirps, which
+        # takes noise with it there (within a native resolution cell c/2B of near_range):
+        # those cells do not train the CFAR
+        res_m = float(params.range_of(params.fs / n))
+        self.k_train_lo = 0 if background is not None and not isinstance(background, str) \
+            else min(int(math.ceil((cfg.near_range + 1.5 * res_m) / self.bin_m)),
+                     self.k_noise - 4)
         self.w_r = np.hanning(n + 2)[1:-1]
         self.w_d = np.blackman(nc + 2)[1:-1]
         self.dv = params.wavelength / (2 * nc * params.prt)   # m/s per Doppler bin
@@ -360,7 +367,7 @@ class AltitudePipeline:
         subspace when `near`) and the validity of the reading."""
         p, cfg = self.params, self.config
         pm = self._power_map(x_map)
-        noise = float(pm[self.train_d, : self.k_noise + 1].mean())
+        noise = float(pm[self.train_d, self.k_train_lo: self.k_noise + 1].mean())
         self._last_noise = noise
         cut = pm[self.cut_d, self.k_lo: self.k_hi + 1]
         i_d, i_r = np.unravel_index(int(np.argmax(cut)), cut.shape)

@@ -42,9 +42,19 @@ def test_velocity_sign_and_size(params, clean_scene):
     assert np.max(np.abs(vel - v)) < 0.1
 
 
-def test_clean_point_target_is_sub_millimetre(params, clean_scene):
-    err, ok, *_ = _errors(params, clean_scene(snr_db=40.0), 0.3, 4.0, 20, seed=7)
+def test_clean_point_target_is_sub_millimetre(params, clean_scene, background_for):
+    err, ok, *_ = _errors(params, clean_scene(snr_db=40.0), 0.3, 4.0, 20, seed=7,
+                          background_for=background_for)
     assert ok.all() and np.max(np.abs(err)) < 1e-3
+
+
+def test_clean_point_target_without_background_is_within_its_range_sd(params, clean_scene):
+    # no background: the near-range components are fitted with the floor, which costs a
+    # floor within a resolution cell of them some of its accuracy, and range_sd says so
+    err, ok, dets, *_ = _errors(params, clean_scene(snr_db=40.0), 0.3, 4.0, 30, seed=7)
+    sd = np.array([d.range_sd for d in dets])
+    assert ok[np.array([d.estimate for d in dets]) > 0.8].all()
+    assert np.all(np.abs(err[ok]) <= np.maximum(3 * sd[ok], 1e-3))
 
 
 def test_authors_method_is_bin_quantized(params, clean_scene):
