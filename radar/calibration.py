@@ -65,3 +65,22 @@ def load_calibration(path: str | os.PathLike[str], params: RadarParams) -> np.nd
             raise UserError(f"calibration taken with {k}={float(data[k])!r}, the recording "
                             f"has {getattr(params, k)!r}", where=where)
     return bg.astype(np.complex64)
+
+
+BACKGROUND_CHOICES = ("self", "none")
+
+
+def resolve_background(background: str | None, calibration: str | os.PathLike[str] | None,
+                       params: RadarParams) -> np.ndarray | str:
+    """What `AltitudePipeline` takes for `--background self|none|CAL.npz` and
+    `--calibration CAL.npz`: the calibration file when one is named (either way), else
+    "self" (the default) or "none"."""
+    if background is not None and calibration is not None and \
+            str(background) != str(calibration):
+        raise UserError(f"--background {background} and --calibration {calibration}: "
+                        "name one background")
+    spec = str(calibration) if calibration is not None else \
+        ("self" if background is None else str(background))
+    if spec in BACKGROUND_CHOICES:
+        return spec
+    return load_calibration(spec, params)

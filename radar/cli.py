@@ -6,7 +6,8 @@ import argparse
 import math
 from typing import Any
 
-ALTITUDE_COLUMNS = ("frame", "t", "range", "velocity", "snr_db", "valid", "altitude")
+ALTITUDE_COLUMNS = ("frame", "t", "range", "velocity", "snr_db", "valid", "altitude",
+                    "reason", "range_sd", "near_db", "residual_db", "background")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -101,8 +102,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _pipeline_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("pipeline")
+    g.add_argument("--background", metavar="self|none|CAL.npz",
+                   help="self: learn the static near-range clutter from the recording itself "
+                   "(the default without --calibration); none: fit it with the floor in "
+                   "every frame; CAL.npz: subtract a calibration (radar calibrate)")
     g.add_argument("--calibration", metavar="CAL.npz",
-                   help="background to subtract (radar calibrate); default none")
+                   help="background to subtract (radar calibrate): the same as --background "
+                   "CAL.npz, output as before self-calibration")
     g.add_argument("--refine", default="fit", choices=("fit", "parabolic", "none"))
     g.add_argument("--gate", type=float, nargs=2, default=(0.2, 4.0), metavar=("MIN", "MAX"),
                    help="range gate, m (0.2 4.0)")
@@ -113,11 +119,11 @@ def _pipeline_args(p: argparse.ArgumentParser) -> None:
 
 
 def _build(args: argparse.Namespace, params: Any) -> tuple[Any, Any]:
-    from radar.calibration import load_calibration
+    from radar.calibration import resolve_background
     from radar.filters import AltitudeFilter
     from radar.pipeline import AltitudePipeline, PipelineConfig
 
-    bg = load_calibration(args.calibration, params) if args.calibration else None
+    bg = resolve_background(args.background, args.calibration, params)
     cfg = PipelineConfig(refine=args.refine, gate=tuple(args.gate), pfa=args.pfa)
     flt = AltitudeFilter(args.filter, max_climb_rate=args.max_climb_rate,
                          stale_timeout=args.stale_timeout, gate=tuple(args.gate))
@@ -212,11 +218,14 @@ def cmd_altitude(args: argparse.Namespace) -> int:
 
     rec, out, _, reasons = _run_altitude(args)
     rows = [(i, float(rec.t[i]), _num(out["range"][i]), _num(out["velocity"][i]),
-             _num(out["snr_db"][i]), int(out["valid"][i]), _num(out["altitude"][i]))
+             _num(out["snr_db"][i]), int(out["valid"][i]), _num(out["altitude"][i]),
+             str(out["reason"][i]), _num(out["range_sd"][i]), _num(out["near_db"][i]),
+             _num(out["residual_db"][i]), str(out["background"][i]))
             for i in range(len(rec))]
     write_csv(args.output, ALTITUDE_COLUMNS, rows,
               meta={"source": str(args.frames), "refine": args.refine,
-                    "filter": args.filter, "calibration": args.calibration})
+                    "filter": args.filter, "calibration": args.calibration,
+                    "background": args.calibration or args.background or "self"})
     if args.json:
         summary: dict[str, Any] = {
             "output": args.output, "frames": len(rec),

@@ -711,4 +711,8 @@ def process_recording(frames: np.ndarray, pipeline: AltitudePipeline) -> dict[st
         "snr_db": np.array([d.snr_db for d in dets]),
         "valid": np.array([d.valid for d in dets]),
         "reason": np.array([d.reason for d in dets]),
+        "range_sd": np.array([d.range_sd for d in dets]),
+        "near_db": np.array([d.near_db for d in dets]),
+        "residual_db": np.array([d.residual_db for d in dets]),
+        "background": np.array([d.background for d in dets]),
     }

@@ -38,9 +38,32 @@ def test_altitude_csv_and_json(sim):
     summary = json.loads(r.stdout)
     assert summary["valid"] == summary["frames"] and summary["range_rmse_m"] < 0.05
     lines = [ln for ln in (sim / "a.csv").read_text().splitlines() if not ln.startswith("#")]
-    assert lines[0] == "frame,t,range,velocity,snr_db,valid,altitude"
-    assert lines[1].endswith(",")                 # no filtered altitude yet: empty cell
+    # the first release's columns first, unchanged; quality and reason appended (issue 16)
+    assert lines[0] == ("frame,t,range,velocity,snr_db,valid,altitude,"
+                        "reason,range_sd,near_db,residual_db,background")
+    first = lines[1].split(",")
+    assert first[6] == ""                         # no filtered altitude yet: empty cell
+    assert first[7] == "ok" and first[11] == "file"
     assert len(lines) == summary["frames"] + 1
+
+
+def test_altitude_background_choices(sim):
+    def csv(*extra):
+        r = run("radar", "altitude", str(sim / "f.npz"), "-o", str(sim / "b.csv"), *extra)
+        assert r.returncode == 0, r.stderr
+        rows = [ln.split(",") for ln in (sim / "b.csv").read_text().splitlines()
+                if not ln.startswith("#")][1:]
+        return {row[11] for row in rows}, {row[7] for row in rows}
+
+    states, _ = csv()                             # self is the default without a calibration
+    assert states <= {"cold", "learning", "frozen"} and "cold" in states
+    states, _ = csv("--background", "none")
+    assert states == {"none"}
+    states, reasons = csv("--background", str(sim / "cal.npz"))
+    assert states == {"file"} and reasons == {"ok"}
+    r = run("radar", "altitude", str(sim / "f.npz"), "-o", str(sim / "b.csv"),
+            "--background", "none", "--calibration", str(sim / "cal.npz"))
+    _one_line_error(r)
 
 
 def test_plot_writes_png(sim):
