@@ -61,6 +61,7 @@ class ServoConfig:
 class RadarConfig:
     port: str = "auto"               # "auto": /dev/serial/by-id/*IFX_CDC*
     calibration: str | None = None   # background .npz (neuroblimp radar calibrate)
+    background: str = "self"         # without a calibration: self (learned in flight) | none
     refine: str = "fit"
     pfa: float = 1e-3
     gate: tuple[float, float] = (0.2, 4.0)

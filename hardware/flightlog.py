@@ -1,8 +1,8 @@
 """The flight log: an append-only CSV, one line per control tick.
 
     # neuroblimp_version: ...            provenance, as `nbcore.fileio.write_csv` writes it
-    t,h_ref,h_true,altitude,valid,u,servo_deg,duty,loop_time_s
-    0.200,3.0000,,,0,0.0000,0.0,0.0000,0.200012
+    t,h_ref,h_true,altitude,valid,u,servo_deg,duty,loop_time_s,radar_reason,radar_range_sd,radar_background
+    0.200,3.0000,,,0,0.0000,0.0,0.0000,0.200012,warming_up,,cold
     # event 12.400: mode fly -> zero: radar invalid or stale for more than 0.5 s
     ...
     # summary: {"exit_code": 0, "ticks": 1500, ...}
@@ -27,7 +27,9 @@ from typing import Any
 from nbcore.errors import UserError
 
 COLUMNS = ("t", "h_ref", "h_true", "altitude", "valid", "u", "servo_deg", "duty",
-           "loop_time_s")
+           "loop_time_s",
+           # the last radar frame before the tick (issue 16; radar.pipeline's reasons)
+           "radar_reason", "radar_range_sd", "radar_background")
 
 
 def _num(x: float | None, fmt: str) -> str:
@@ -78,10 +80,13 @@ class FlightLog:
         self._last_sync = self._wall()
 
     def row(self, t: float, h_ref: float, h_true: float | None, altitude: float | None,
-            valid: bool, u: float, servo_deg: float, duty: float, loop_time_s: float) -> None:
+            valid: bool, u: float, servo_deg: float, duty: float, loop_time_s: float,
+            radar_reason: str = "", radar_range_sd: float | None = None,
+            radar_background: str = "") -> None:
         self._write(f"{t:.3f},{_num(h_ref, '.4f')},{_num(h_true, '.4f')},"
                     f"{_num(altitude, '.4f')},{int(bool(valid))},{u:.4f},{servo_deg:.1f},"
-                    f"{duty:.4f},{loop_time_s:.6f}\n")
+                    f"{duty:.4f},{loop_time_s:.6f},{radar_reason},"
+                    f"{_num(radar_range_sd, '.4f')},{radar_background}\n")
         self.lines += 1
 
     def raw_row(self, cells: list[str]) -> None:

@@ -52,6 +52,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="the simulated blimp (default: the authors' 30 Hz model)")
     g.add_argument("--sim-h0", type=float, default=1.0, help="initial altitude, m (1.0)")
     g.add_argument("--sim-snr", type=float, default=10.0, help="floor SNR per sample, dB (10)")
+    g.add_argument("--sim-scene", choices=("random", "fixed"), default="random",
+                   help="random: gondola clutter, a second tone and floor reflectivity drawn "
+                   "from --seed (radar.simulate.random_scene); fixed: the first release's "
+                   "scene (8 cm at 0 dB)")
+    g.add_argument("--sim-calibration", action="store_true",
+                   help="give the pipeline a calibration of the simulated sensor (default: "
+                   "none, the radar.background of the config, self by default)")
     g.add_argument("--sim-faults", default="", metavar="KIND:T0-T1,...",
                    help="radar faults in time windows: drop (silence), noise (no floor), "
                    "spike (wrong range), e.g. drop:20-24")
@@ -118,15 +125,17 @@ def run(args: argparse.Namespace) -> int:
         if args.sim:
             from blimp.model import load_plant
             from hardware.sim import FaultPlan, SimOutputs, SimRadar, SimWorld, parse_faults
-            from radar.simulate import Scene
+            from radar.simulate import Scene, random_scene
 
             plant = load_plant(args.plant) if args.plant else None
             world = SimWorld(clock, h0=args.sim_h0, plant=plant,
                              actuator=cfg.actuator_config())
             faults = FaultPlan(parse_faults(args.sim_faults), args.sim_fault_rate, args.seed)
-            source = SimRadar(world, clock, scene=Scene(snr_db=args.sim_snr), seed=args.seed,
-                              faults=faults)
-            pipeline, flt = build_pipeline(cfg, source.params, source.background())
+            scene = random_scene(args.seed, snr_db=args.sim_snr) \
+                if args.sim_scene == "random" else Scene(snr_db=args.sim_snr)
+            source = SimRadar(world, clock, scene=scene, seed=args.seed, faults=faults)
+            pipeline, flt = build_pipeline(
+                cfg, source.params, source.background() if args.sim_calibration else None)
             outputs = SimOutputs(outputs, world)
         else:
             source = open_device(cfg, args.radar)
@@ -146,6 +155,7 @@ def run(args: argparse.Namespace) -> int:
                 "duration_s": duration}
         if args.sim:
             meta.update(seed=args.seed, sim_h0=args.sim_h0, sim_faults=args.sim_faults,
+                        sim_scene=args.sim_scene, sim_calibration=bool(args.sim_calibration),
                         sim_fault_rate=args.sim_fault_rate)
         log = FlightLog(log_path, meta=meta, fsync_interval=cfg.loop.fsync_interval,
                         overwrite=args.force)

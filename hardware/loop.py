@@ -308,7 +308,9 @@ class FlightLoop:
             self.mode_ticks[mode] = self.mode_ticks.get(mode, 0) + 1
             h_true = self.world.altitude if self.world is not None else None
             self.log.row(self.t, self.h_ref, h_true, self.altitude, fresh, cmd.u, cmd.servo_deg,
-                         cmd.duty[0], dt if period is None else period)
+                         cmd.duty[0], dt if period is None else period,
+                         self.radar.last_reason, self.radar.last_range_sd,
+                         self.radar.last_background)
             if self.watchdog is not None:
                 self.watchdog.beat()
             if self.notify:

@@ -29,7 +29,9 @@ class RadarInput:
         self.valid_frames = 0
         self.errors = 0                          # frames the pipeline could not process
         self.ended: str | None = None            # why the source ended, when it did
-        self.last_reason = "none"
+        self.last_reason = "none"                # of the last frame (radar.pipeline's)
+        self.last_range_sd: float | None = None
+        self.last_background = ""
 
     def poll_until(self, deadline: float, on_wake: Callable[[], None] | None = None) -> None:
         """Process frames until `deadline` (clock time); `on_wake` runs at every wake-up."""
@@ -59,11 +61,15 @@ class RadarInput:
             det = self.pipeline.process(iq)
         except (UserError, ValueError, FloatingPointError):
             self.errors += 1
-            self.last_reason = "error"
+            self.last_reason, self.last_range_sd = "error", None
             rng, ok = math.nan, False
         else:
+            # every invalid reason (uncertain, mismatch, warming_up, ...) is a missing reading
             rng, ok = det.range, bool(det.valid)
             self.last_reason = det.reason
+            sd = getattr(det, "range_sd", math.nan)
+            self.last_range_sd = float(sd) if math.isfinite(sd) else None
+            self.last_background = getattr(det, "background", "")
         alt = self.filter.update(t, rng, ok)
         if ok:
             self.valid_frames += 1
@@ -85,15 +91,18 @@ class RadarInput:
 
 
 def build_pipeline(cfg: BlimpConfig, params: Any, background: Any = None) -> tuple[Any, Any]:
-    """The radar issue's pipeline and filter with this blimp's settings."""
+    """The radar issue's pipeline and filter with this blimp's settings; `background`: a
+    calibration array or "self"/"none" (default: radar.calibration, else radar.background)."""
     from radar.filters import AltitudeFilter
     from radar.pipeline import AltitudePipeline, PipelineConfig
 
     r = cfg.radar
-    if background is None and r.calibration:
-        from radar.calibration import load_calibration
+    if background is None:
+        from radar.calibration import resolve_background
 
-        background = load_calibration(r.calibration, params)
+        # radar.calibration, when set, wins over radar.background (default "self")
+        background = resolve_background(None if r.calibration else r.background,
+                                        r.calibration, params)
     pcfg = PipelineConfig(refine=r.refine, gate=tuple(r.gate), pfa=r.pfa)
     flt = AltitudeFilter(r.filter, window=r.window, keep=r.keep, min_readings=r.min_readings,
                          max_climb_rate=r.max_climb_rate, margin=r.margin,

@@ -83,4 +83,6 @@ def resolve_background(background: str | None, calibration: str | os.PathLike[st
         ("self" if background is None else str(background))
     if spec in BACKGROUND_CHOICES:
         return spec
+    if not spec.endswith(".npz"):
+        raise UserError(f"unknown background {spec!r}: self, none or a calibration .npz")
     return load_calibration(spec, params)

@@ -145,3 +145,22 @@ def test_bad_inputs_are_one_line_errors(tmp, capsys):
     (tmp / "exists.csv").write_text("x\n")
     rc = main(["fly", "--sim", "--controller", ANN, "--log", str(tmp / "exists.csv")])
     assert rc == 2 and "append-only" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("h0", [0.5, 1.0])
+def test_self_background_takeoff_without_calibration(tmp, h0):
+    # the default: a random scene of --seed and no calibration (the self background learns
+    # in flight); the loop waits (motors off) for valid readings, and warming up never
+    # reads as a lost radar
+    rc, d, _ = fly(tmp, "--duration", "20", "--waypoints", "1.5", "--hold", "20",
+                   "--sim-h0", str(h0), "--seed", "3", name=f"take{h0}.csv")
+    assert rc == 0 and d["summary"]["exit_code"] == 0
+    ev = [text for _, text in d["events"] if "mode" in text]
+    assert ev and ev[0].startswith("mode wait -> fly")
+    assert not any("-> zero" in text for text in ev)
+    assert not any("radar lost" in text for _, text in d["events"])
+    states = set(d["radar_background"].tolist())
+    assert "cold" in states and states & {"learning", "frozen"}
+    reasons = set(d["radar_reason"].tolist())
+    assert "ok" in reasons and reasons <= {"ok", "warming_up", "uncertain", "mismatch",
+                                           "no_detection", "outside_gate", "none"}
