@@ -85,6 +85,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--packing", default="lsb", choices=("lsb", "msb", "u16le"),
                    help="sample bit packing (radar/PROTOCOL.md; lsb)")
     p.add_argument("--timeout", type=float, default=2.0, help="s without a frame to give up")
+    p.add_argument("--fake-disconnect", type=int, metavar="N",
+                   help="with --fake: the device is unplugged before frame N (a test)")
     p.add_argument("-o", "--output", required=True, metavar="FRAMES.npz")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_record)
@@ -290,7 +292,9 @@ def cmd_record(args: argparse.Namespace) -> int:
     from nbcore.console import print_json
     from radar.device import Position2Go
     from radar.frames import save_recording
-    from radar.record import record
+    import sys
+
+    from radar.record import record_until
 
     fake = None
     if args.fake:
@@ -302,20 +306,25 @@ def cmd_record(args: argparse.Namespace) -> int:
 
         sim = FrameSimulator(RadarParams(), Scene(clutter=(), dc_codes=0.0))
         rng = np.random.default_rng(0)
+        faults = {} if args.fake_disconnect is None else {args.fake_disconnect: "disconnect"}
         fake = FakePosition2Go(lambda n: sim.frame(1.5 + 0.5 * math.sin(0.1 * n), 0.0, rng),
-                               packing=args.packing)
+                               packing=args.packing, faults=faults)
     try:
         with Position2Go(fake.port if fake else args.port, packing=args.packing) as dev:
             dev.start(args.period)
-            rec = record(dev, args.frames, timeout=args.timeout)
-            dev.stop()
+            rec, stopped = record_until(dev, args.frames, timeout=args.timeout)
+            if stopped is None:
+                dev.stop()
     finally:
         if fake is not None:
             fake.close()
     save_recording(args.output, rec)
+    if stopped is not None:
+        print(f"neuroblimp: warning: recording stopped early ({stopped}): {len(rec)} of "
+              f"{args.frames} frames saved to {args.output}", file=sys.stderr)
     if args.json:
-        print_json({"output": args.output, "frames": len(rec),
-                    "skipped": int(rec.extra["skipped"])})
+        print_json({"output": args.output, "frames": len(rec), "requested": args.frames,
+                    "stopped_early": stopped, "skipped": int(rec.extra["skipped"])})
     return 0
 
 

@@ -83,6 +83,19 @@ def test_record_fake_then_replay(sim):
     assert json.loads(r.stdout)["frames"] == 5
 
 
+def test_record_keeps_frames_on_disconnect(sim):
+    r = run("radar", "record", "--fake", "-n", "20", "--period", "0.05",
+            "--fake-disconnect", "5", "-o", str(sim / "cut.npz"), "--json")
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout)
+    # frames before the disconnect (a loaded machine may lose one of them on the pty)
+    n = s["frames"]
+    assert 1 <= n <= 5 and s["requested"] == 20 and s["stopped_early"]
+    assert "stopped early" in r.stderr and f"{n} of 20 frames" in r.stderr
+    with np.load(sim / "cut.npz") as z:
+        assert z["iq"].shape[0] == n
+
+
 def _one_line_error(r):
     assert r.returncode == 2
     assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
