@@ -37,7 +37,8 @@ from nbcore.fileio import finite
 EXIT_OK = 0            # schedule or --duration done, or landed
 EXIT_USAGE = 2         # bad input (UserError)
 EXIT_STOPPED = 4       # `stop` from the command port
-EXIT_RADAR_LOST = 5    # the radar source ended (unplugged) and the safe descent is over
+EXIT_RADAR_LOST = 5    # the radar ended (unplugged, a read raised) or hung (no frame through
+#                        the safe descent), and the safe descent is over
 EXIT_WATCHDOG = 6      # the watchdog process is gone
 EXIT_INTERNAL = 70     # an unexpected exception (a bug): traceback on stderr
 #: exit code -> meaning (SIGINT 130, SIGTERM 143, SIGHUP 129: 128 + the signal)
@@ -321,6 +322,12 @@ class FlightLoop:
                     return EXIT_OK, done
             if self.radar.ended is not None and mode == "off":
                 return EXIT_RADAR_LOST, f"radar lost: {self.radar.ended}"
+            # a radar that hangs (no frame at all, valid or not, through the whole safe
+            # descent) is lost too; one that sends frames without a floor is waited for
+            hung = self.cfg.safety.zero_s + self.cfg.safety.descent_s
+            if mode == "off" and self.radar.silent_for(start) >= hung - 1e-9:
+                return EXIT_RADAR_LOST, f"radar lost: no frame for " \
+                    f"{self.radar.silent_for(start):.1f} s (hung)"
 
     def _landed(self, mode: str) -> str | None:
         c = self.cfg.safety

@@ -25,6 +25,8 @@ class RadarInput:
         self.stale_timeout = float(stale_timeout)
         self.altitude: float | None = None
         self.t_valid: float | None = None        # clock time of the last valid detection
+        self.t_frame: float | None = None        # clock time of the last frame, any
+        self.t_start = clock.now()
         self.frames = 0
         self.valid_frames = 0
         self.errors = 0                          # frames the pipeline could not process
@@ -49,14 +51,24 @@ class RadarInput:
                 self.ended = str(exc) or exc.__class__.__name__
                 self.altitude = None
                 continue
+            except Exception as exc:  # noqa: BLE001 - a read that raises (EIO, a driver's
+                # SerialException) is a lost radar too: the loop lands blind, never crashes
+                self.ended = f"read failed: {exc.__class__.__name__}: {exc}"
+                self.altitude = None
+                continue
             if on_wake is not None:
                 on_wake()
             if frame is None:
                 continue
             self.feed(frame.iq, clock.now())
 
+    def silent_for(self, t: float) -> float:
+        """Seconds since the last frame arrived (valid or not; since the start before one)."""
+        return t - (self.t_frame if self.t_frame is not None else self.t_start)
+
     def feed(self, iq: Any, t: float) -> None:
         self.frames += 1
+        self.t_frame = t
         try:
             det = self.pipeline.process(iq)
         except (UserError, ValueError, FloatingPointError):

@@ -23,7 +23,9 @@ from typing import Any
 
 import numpy as np
 
-FAULT_KINDS = ("drop", "noise", "spike")
+FAULT_KINDS = ("drop", "noise", "spike")          # also drawn at random (--sim-fault-rate)
+# only in --sim-faults windows: the device is unplugged (the source ends) or a read raises
+WINDOW_KINDS = (*FAULT_KINDS, "unplug", "raise")
 
 
 class SimWorld:
@@ -73,7 +75,7 @@ class FaultPlan:
     windows: list[tuple[float, float, str]] = field(default_factory=list)
     rate: float = 0.0
     seed: int = 0
-    counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(FAULT_KINDS, 0))
+    counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(WINDOW_KINDS, 0))
 
     def __post_init__(self) -> None:
         self._rng = np.random.default_rng([self.seed, 0xFA17])
@@ -110,9 +112,9 @@ def parse_faults(text: str) -> list[tuple[float, float, str]]:
             a, b = (float(x) for x in span.split("-"))
         except ValueError:
             raise UserError(f"--sim-faults: expected KIND:START-END, got {part!r}") from None
-        if kind not in FAULT_KINDS:
+        if kind not in WINDOW_KINDS:
             raise UserError(f"--sim-faults: unknown fault {kind!r} (one of "
-                            f"{', '.join(FAULT_KINDS)})")
+                            f"{', '.join(WINDOW_KINDS)})")
         if not (math.isfinite(a) and math.isfinite(b) and a < b):
             raise UserError(f"--sim-faults: need START < END, got {part!r}")
         out.append((a, b, kind))
@@ -166,6 +168,12 @@ class SimRadar:
             if fault == "drop":
                 self.skipped += 1
                 continue
+            if fault == "unplug":
+                from radar.source import SourceEnded
+
+                raise SourceEnded("radar port vanished (simulated unplug)")
+            if fault == "raise":
+                raise OSError(5, "Input/output error (simulated read fault)")
             h = self.world.advance_to(max(t_next, clock.now()))
             v = self.world.v
             if fault == "noise":

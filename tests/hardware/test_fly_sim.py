@@ -99,13 +99,33 @@ def test_stale_radar_zero_then_descent_then_resume(tmp, kind):
 
 
 def test_long_outage_turns_motors_off(tmp):
+    # frames keep coming (no floor in them): the motors go off and the loop waits
     cfg = "[safety]\ndescent_s = 3.0\n"
     rc, d, _ = fly(tmp, "--duration", "30", "--waypoints", "1.5", "--hold", "30",
-                   "--sim-faults", "drop:8-25", config=cfg)
+                   "--sim-faults", "noise:8-25", config=cfg)
     assert rc == 0
     t_off = next(t for t, text in d["events"] if "descent -> off" in text)
     off = _window(d, t_off, 25.0)
     assert off.sum() > 10 and np.all(d["duty"][off] == 0.0)
+
+
+@pytest.mark.parametrize("kind", ["drop", "unplug", "raise"])
+def test_lost_or_hung_radar_exits_radar_lost_after_the_descent(tmp, kind):
+    # hung (no frame at all), unplugged (the source ends) or a read that raises: the safe
+    # descent runs, then the flight ends with the documented "radar lost" code, never 0
+    from hardware.loop import EXIT_RADAR_LOST
+
+    cfg = "[safety]\ndescent_s = 3.0\n"
+    rc, d, _ = fly(tmp, "--duration", "40", "--waypoints", "1.5", "--hold", "40",
+                   "--sim-faults", f"{kind}:8-40", config=cfg, name=f"{kind}.csv")
+    assert rc == EXIT_RADAR_LOST and d["summary"]["exit_code"] == EXIT_RADAR_LOST
+    ev = [(t, text) for t, text in d["events"] if "mode" in text]
+    t_desc = next(t for t, text in ev if "zero -> descent" in text)
+    t_off = next(t for t, text in ev if "descent -> off" in text)
+    assert t_off == pytest.approx(t_desc + 3.0, abs=0.21)
+    assert np.all(d["u"][_window(d, t_desc, t_off)] == -0.35)
+    assert d["t"][-1] == pytest.approx(t_off, abs=0.45) and d["duty"][-1] == 0.0
+    assert any("radar lost" in text for _, text in d["events"])
 
 
 def test_spikes_are_filtered_not_faults(tmp):
