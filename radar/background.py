@@ -14,23 +14,28 @@ normalised by the sum of the weights, so it is a mean from the first frame on. F
 (and its multipath) as the joint fit of the frame without a background estimated it, when
 that reading is valid; otherwise 0 (the floor then averages out by its own motion).
 
-- Warm-up: the background is used after `warm_frames` frames have gone into it (10: 1.5 s at
+- Warm-up: the background is used after `warm_frames` frames have gone into it (20: 3 s at
   150 ms). Before, and whenever it cannot help, the pipeline works without one (the joint fit
   of floor and near-range components), so a floor beyond about 0.8 m is measured from the
-  first frame on.
+  first frame on; a lower one reads "warming_up" or "no_detection" (invalid) until then. The
+  on-board loop starts in its "wait" mode (motors off until `resume_valid` valid readings in
+  a row), so warm-up is never a stale radar in flight (tests/hardware/test_fly_sim.py).
+  While cold and with no valid reading, it learns only from frames whose chirp mean changed
+  far above noise over `motion_lag` frames (`motion_ratio`, `motion_share`): the floor moved.
 - Still hover: a blimp that hovers still (bob under ~1 mm) shows a floor that keeps its phase
   too, and a mean would erase it. The floor's complex amplitude of the valid readings is
   followed over `still_tau` (1.5 s); while its coherence |mean(a)| / mean(|a|) is above
-  `still_coherence` (0.5; a floor moving by more than ~2 mm over that time stays below) the
+  `still_coherence` (0.2; a floor moving by more than ~2 mm over that time stays below) the
   background stops learning and holds what it had (state "frozen"). The clutter is rigid, so
-  a held background stays right for as long as the hover lasts. After `unfreeze_frames`
-  frames without a valid reading it learns again (a floor that is not measured cannot be
-  protected, and the mean must be free to follow the clutter).
+  a held background stays right for as long as the hover lasts. Without a valid reading in
+  the last `hold_frames` (10) frames a warm background holds too (a floor that is not
+  measured cannot be told from clutter, so nothing is learned that might be floor).
 - Reset: the background must explain the near-range cells. When the frame minus the
   background, after the floor's fit, leaves more than `reset_db` (10 dB) above noise in the
   near-range subspace (0..near_range, `radar.pipeline`) for `reset_frames` (5) frames in a
   row, it is forgotten and learned again (state "cold"): the gondola was touched, the radar
-  re-mounted. The blimp's own motion never resets it (the floor is fitted out first).
+  re-mounted. The blimp's own motion never resets it (the floor is fitted out first). Until
+  then such frames read "mismatch".
 
 States (the `background` column): "cold" (warming up), "learning", "frozen".
 """
