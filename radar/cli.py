@@ -289,11 +289,11 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def cmd_record(args: argparse.Namespace) -> int:
+    import sys
+
     from nbcore.console import print_json
     from radar.device import Position2Go
     from radar.frames import save_recording
-    import sys
-
     from radar.record import record_until
 
     fake = None

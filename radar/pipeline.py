@@ -248,8 +248,9 @@ class AltitudePipeline:
             if self.mode != "file":
                 for near in (True, False) if self.mode == "self" else (True,):
                     f = self._fit_f
-                    self._search[near] = _ToneSearch(f, self._columns(f, near), self.w_fit,
-                                                     cfg.multipath, 10 ** (cfg.max_multipath_db / 10))
+                    self._search[near] = _ToneSearch(
+                        f, self._columns(f, near), self.w_fit, cfg.multipath,
+                        10 ** (cfg.max_multipath_db / 10))
         self.self_background = SelfBackground(params, cfg.self_background) \
             if self.mode == "self" else None
 
