@@ -261,3 +261,21 @@ def test_sd_notify(tmp_path, monkeypatch):
         assert not sd_notify("READY=1")
     finally:
         s.close()
+
+
+def test_radar_background_setting(tmp_path):
+    from hardware.config import load_config
+    from hardware.radar_input import build_pipeline
+    from nbcore.errors import UserError
+    from radar.frames import RadarParams
+
+    params = RadarParams()
+    assert build_pipeline(load_config(None), params)[0].mode == "self"     # the default
+    for value, mode in (("none", "none"), ("self", "self")):
+        cfg = tmp_path / f"{value}.toml"
+        cfg.write_text(f'[radar]\nbackground = "{value}"\n')
+        assert build_pipeline(load_config(cfg), params)[0].mode == mode
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[radar]\nbackground = "selff"\n')
+    with pytest.raises(UserError, match="unknown background"):
+        build_pipeline(load_config(bad), params)
