@@ -296,7 +296,11 @@ class AltitudePipeline:
         if bg.usable:
             x = iq - bg.value[:, None, :]
             det2, fit2 = self._detect(x, x, near=False)
-            if fit2 is not None:
+            if fit2 is None:
+                # no reading to fit the floor out first (the map's peak may be the clutter
+                # the background misses): the near range of the chirp mean against noise
+                excess = self._near_excess_db(x)
+            else:
                 excess = fit2.near_excess_db
                 # a background that no longer explains the near range vouches for nothing
                 if det2.valid and not excess <= bg.config.reset_db:
@@ -568,6 +572,17 @@ class AltitudePipeline:
         return _Fit(f, y, sd, _db(e_near / e_floor) if e_floor > 0 else math.inf,
                     _db(ratio), theta[0].copy(), floor, _db(excess), _db(amp_snr),
                     _db(e_near_ac / e_floor_raw) if e_floor_raw > 0 else math.inf)
+
+    def _near_excess_db(self, x: np.ndarray) -> float:
+        """Energy of the chirp mean of `x` in the near-range subspace re its noise, dB."""
+        if not self._near.shape[1] or not self._last_noise > 0:
+            return math.nan
+        p, w = self.params, self.w_fit
+        xbar = x.mean(axis=1).T                                       # (n, rx)
+        c = self._near_ginv @ (self._near.conj().T @ (w[:, None] * xbar))
+        e = float(np.einsum("kr,kl,lr->", c.conj(), self._near_g, c).real)
+        sigma2 = self._last_noise * self._noise_to_x / p.n_chirps
+        return _db(e / (sigma2 * p.n_rx * self._near_noise))
 
     def _chirp_mean_model(self, fit: _Fit | None, det: Detection) -> np.ndarray | None:
         """The fitted floor + multipath as it appears in the chirp mean: (rx, n)."""
