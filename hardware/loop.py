@@ -44,7 +44,8 @@ from nbcore.fileio import finite
 EXIT_OK = 0            # schedule or --duration done, or landed
 EXIT_USAGE = 2         # bad input (UserError)
 EXIT_STOPPED = 4       # `stop` from the command port
-EXIT_RADAR_LOST = 5    # the radar source ended (unplugged) and the safe descent is over
+EXIT_RADAR_LOST = 5    # the radar ended (unplugged, a read raised) or hung (no frame through
+#                        the safe descent), and the safe descent is over
 EXIT_WATCHDOG = 6      # the watchdog process is gone
 EXIT_INTERNAL = 70     # an unexpected exception (a bug): traceback on stderr
 #: exit code -> meaning (SIGINT 130, SIGTERM 143, SIGHUP 129: 128 + the signal)
@@ -357,7 +358,9 @@ class FlightLoop:
             h_true = self.world.altitude if self.world is not None else None
             self.tracking.add(self.h_ref, h_true if self.world is not None else self.altitude)
             self.log.row(self.t, self.h_ref, h_true, self.altitude, fresh, cmd.u, cmd.servo_deg,
-                         cmd.duty[0], dt if period is None else period)
+                         cmd.duty[0], dt if period is None else period,
+                         self.radar.last_reason, self.radar.last_range_sd,
+                         self.radar.last_background)
             if self.telemetry is not None:
                 self.telemetry.step(self, cmd, h_true=h_true, fresh=fresh,
                                     stepped=override is None, lateness=lateness, period=period)
@@ -372,6 +375,12 @@ class FlightLoop:
                     return EXIT_OK, done
             if self.radar.ended is not None and mode == "off":
                 return EXIT_RADAR_LOST, f"radar lost: {self.radar.ended}"
+            # a radar that hangs (no frame at all, valid or not, through the whole safe
+            # descent) is lost too; one that sends frames without a floor is waited for
+            hung = self.cfg.safety.zero_s + self.cfg.safety.descent_s
+            if mode == "off" and self.radar.silent_for(start) >= hung - 1e-9:
+                return EXIT_RADAR_LOST, f"radar lost: no frame for " \
+                    f"{self.radar.silent_for(start):.1f} s (hung)"
 
     def _landed(self, mode: str) -> str | None:
         c = self.cfg.safety

@@ -25,11 +25,15 @@ class RadarInput:
         self.stale_timeout = float(stale_timeout)
         self.altitude: float | None = None
         self.t_valid: float | None = None        # clock time of the last valid detection
+        self.t_frame: float | None = None        # clock time of the last frame, any
+        self.t_start = clock.now()
         self.frames = 0
         self.valid_frames = 0
         self.errors = 0                          # frames the pipeline could not process
         self.ended: str | None = None            # why the source ended, when it did
-        self.last_reason = "none"
+        self.last_reason = "none"                # of the last frame (radar.pipeline's)
+        self.last_range_sd: float | None = None
+        self.last_background = ""
 
     def poll_until(self, deadline: float, on_wake: Callable[[], None] | None = None) -> None:
         """Process frames until `deadline` (clock time); `on_wake` runs at every wake-up."""
@@ -47,23 +51,37 @@ class RadarInput:
                 self.ended = str(exc) or exc.__class__.__name__
                 self.altitude = None
                 continue
+            except Exception as exc:  # noqa: BLE001 - a read that raises (EIO, a driver's
+                # SerialException) is a lost radar too: the loop lands blind, never crashes
+                self.ended = f"read failed: {exc.__class__.__name__}: {exc}"
+                self.altitude = None
+                continue
             if on_wake is not None:
                 on_wake()
             if frame is None:
                 continue
             self.feed(frame.iq, clock.now())
 
+    def silent_for(self, t: float) -> float:
+        """Seconds since the last frame arrived (valid or not; since the start before one)."""
+        return t - (self.t_frame if self.t_frame is not None else self.t_start)
+
     def feed(self, iq: Any, t: float) -> None:
         self.frames += 1
+        self.t_frame = t
         try:
             det = self.pipeline.process(iq)
         except (UserError, ValueError, FloatingPointError):
             self.errors += 1
-            self.last_reason = "error"
+            self.last_reason, self.last_range_sd = "error", None
             rng, ok = math.nan, False
         else:
+            # every invalid reason (uncertain, mismatch, warming_up, ...) is a missing reading
             rng, ok = det.range, bool(det.valid)
             self.last_reason = det.reason
+            sd = getattr(det, "range_sd", math.nan)
+            self.last_range_sd = float(sd) if math.isfinite(sd) else None
+            self.last_background = getattr(det, "background", "")
         alt = self.filter.update(t, rng, ok)
         if ok:
             self.valid_frames += 1
@@ -85,15 +103,18 @@ class RadarInput:
 
 
 def build_pipeline(cfg: BlimpConfig, params: Any, background: Any = None) -> tuple[Any, Any]:
-    """The radar issue's pipeline and filter with this blimp's settings."""
+    """The radar issue's pipeline and filter with this blimp's settings; `background`: a
+    calibration array or "self"/"none" (default: radar.calibration, else radar.background)."""
     from radar.filters import AltitudeFilter
     from radar.pipeline import AltitudePipeline, PipelineConfig
 
     r = cfg.radar
-    if background is None and r.calibration:
-        from radar.calibration import load_calibration
+    if background is None:
+        from radar.calibration import resolve_background
 
-        background = load_calibration(r.calibration, params)
+        # radar.calibration, when set, wins over radar.background (default "self")
+        background = resolve_background(None if r.calibration else r.background,
+                                        r.calibration, params)
     pcfg = PipelineConfig(refine=r.refine, gate=tuple(r.gate), pfa=r.pfa)
     flt = AltitudeFilter(r.filter, window=r.window, keep=r.keep, min_readings=r.min_readings,
                          max_climb_rate=r.max_climb_rate, margin=r.margin,

@@ -6,7 +6,8 @@ import argparse
 import math
 from typing import Any
 
-ALTITUDE_COLUMNS = ("frame", "t", "range", "velocity", "snr_db", "valid", "altitude")
+ALTITUDE_COLUMNS = ("frame", "t", "range", "velocity", "snr_db", "valid", "altitude",
+                    "reason", "range_sd", "near_db", "residual_db", "background")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -84,6 +85,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--packing", default="lsb", choices=("lsb", "msb", "u16le"),
                    help="sample bit packing (radar/PROTOCOL.md; lsb)")
     p.add_argument("--timeout", type=float, default=2.0, help="s without a frame to give up")
+    p.add_argument("--fake-disconnect", type=int, metavar="N",
+                   help="with --fake: the device is unplugged before frame N (a test)")
     p.add_argument("-o", "--output", required=True, metavar="FRAMES.npz")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_record)
@@ -101,8 +104,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _pipeline_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("pipeline")
+    g.add_argument("--background", metavar="self|none|CAL.npz",
+                   help="self: learn the static near-range clutter from the recording itself "
+                   "(the default without --calibration); none: fit it with the floor in "
+                   "every frame; CAL.npz: subtract a calibration (radar calibrate)")
     g.add_argument("--calibration", metavar="CAL.npz",
-                   help="background to subtract (radar calibrate); default none")
+                   help="background to subtract (radar calibrate): the same as --background "
+                   "CAL.npz, output as before self-calibration")
     g.add_argument("--refine", default="fit", choices=("fit", "parabolic", "none"))
     g.add_argument("--gate", type=float, nargs=2, default=(0.2, 4.0), metavar=("MIN", "MAX"),
                    help="range gate, m (0.2 4.0)")
@@ -113,11 +121,11 @@ def _pipeline_args(p: argparse.ArgumentParser) -> None:
 
 
 def _build(args: argparse.Namespace, params: Any) -> tuple[Any, Any]:
-    from radar.calibration import load_calibration
+    from radar.calibration import resolve_background
     from radar.filters import AltitudeFilter
     from radar.pipeline import AltitudePipeline, PipelineConfig
 
-    bg = load_calibration(args.calibration, params) if args.calibration else None
+    bg = resolve_background(args.background, args.calibration, params)
     cfg = PipelineConfig(refine=args.refine, gate=tuple(args.gate), pfa=args.pfa)
     flt = AltitudeFilter(args.filter, max_climb_rate=args.max_climb_rate,
                          stale_timeout=args.stale_timeout, gate=tuple(args.gate))
@@ -212,11 +220,14 @@ def cmd_altitude(args: argparse.Namespace) -> int:
 
     rec, out, _, reasons = _run_altitude(args)
     rows = [(i, float(rec.t[i]), _num(out["range"][i]), _num(out["velocity"][i]),
-             _num(out["snr_db"][i]), int(out["valid"][i]), _num(out["altitude"][i]))
+             _num(out["snr_db"][i]), int(out["valid"][i]), _num(out["altitude"][i]),
+             str(out["reason"][i]), _num(out["range_sd"][i]), _num(out["near_db"][i]),
+             _num(out["residual_db"][i]), str(out["background"][i]))
             for i in range(len(rec))]
     write_csv(args.output, ALTITUDE_COLUMNS, rows,
               meta={"source": str(args.frames), "refine": args.refine,
-                    "filter": args.filter, "calibration": args.calibration})
+                    "filter": args.filter, "calibration": args.calibration,
+                    "background": args.calibration or args.background or "self"})
     if args.json:
         summary: dict[str, Any] = {
             "output": args.output, "frames": len(rec),
@@ -278,10 +289,12 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def cmd_record(args: argparse.Namespace) -> int:
+    import sys
+
     from nbcore.console import print_json
     from radar.device import Position2Go
     from radar.frames import save_recording
-    from radar.record import record
+    from radar.record import record_until
 
     fake = None
     if args.fake:
@@ -293,20 +306,25 @@ def cmd_record(args: argparse.Namespace) -> int:
 
         sim = FrameSimulator(RadarParams(), Scene(clutter=(), dc_codes=0.0))
         rng = np.random.default_rng(0)
+        faults = {} if args.fake_disconnect is None else {args.fake_disconnect: "disconnect"}
         fake = FakePosition2Go(lambda n: sim.frame(1.5 + 0.5 * math.sin(0.1 * n), 0.0, rng),
-                               packing=args.packing)
+                               packing=args.packing, faults=faults)
     try:
         with Position2Go(fake.port if fake else args.port, packing=args.packing) as dev:
             dev.start(args.period)
-            rec = record(dev, args.frames, timeout=args.timeout)
-            dev.stop()
+            rec, stopped = record_until(dev, args.frames, timeout=args.timeout)
+            if stopped is None:
+                dev.stop()
     finally:
         if fake is not None:
             fake.close()
     save_recording(args.output, rec)
+    if stopped is not None:
+        print(f"neuroblimp: warning: recording stopped early ({stopped}): {len(rec)} of "
+              f"{args.frames} frames saved to {args.output}", file=sys.stderr)
     if args.json:
-        print_json({"output": args.output, "frames": len(rec),
-                    "skipped": int(rec.extra["skipped"])})
+        print_json({"output": args.output, "frames": len(rec), "requested": args.frames,
+                    "stopped_early": stopped, "skipped": int(rec.extra["skipped"])})
     return 0
 
 

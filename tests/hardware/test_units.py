@@ -410,3 +410,21 @@ def test_teleop_script_runs_on_the_virtual_clock_and_bad_scripts_are_one_line(tm
         assert main(["teleop", "--log", str(tmp_path / "x.csv"), *bad]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and msg in err[0], err
+
+
+def test_radar_background_setting(tmp_path):
+    from hardware.config import load_config
+    from hardware.radar_input import build_pipeline
+    from nbcore.errors import UserError
+    from radar.frames import RadarParams
+
+    params = RadarParams()
+    assert build_pipeline(load_config(None), params)[0].mode == "self"     # the default
+    for value, mode in (("none", "none"), ("self", "self")):
+        cfg = tmp_path / f"{value}.toml"
+        cfg.write_text(f'[radar]\nbackground = "{value}"\n')
+        assert build_pipeline(load_config(cfg), params)[0].mode == mode
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[radar]\nbackground = "selff"\n')
+    with pytest.raises(UserError, match="unknown background"):
+        build_pipeline(load_config(bad), params)
