@@ -45,7 +45,9 @@ def steps(data: dict[str, Any]) -> list[dict[str, Any]]:
     for i in range(n):
         rec: dict[str, Any] = {"type": "step"}
         for c in cols:
-            rec[c] = float(data[c][i])
+            v = data[c][i]
+            # text columns (radar_reason, radar_background) stay text
+            rec[c] = v if isinstance(v, str) else float(v)
         if "valid" in rec:
             rec["valid"] = bool(rec["valid"] > 0)
         if "loop_time_s" in rec:
