@@ -11,7 +11,7 @@ RUST_SOURCES := Cargo.toml Cargo.lock $(shell find backends/cpu/kernel backends/
 .PHONY: demo test test-python test-rust lint fmt venv native clean
 
 demo: venv native
-	$(PY) -m neuroblimp.cli demo --out out
+	$(PY) -m neuroblimp.cli demo --out out --force
 
 test: test-rust test-python
 

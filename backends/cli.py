@@ -7,10 +7,18 @@ against the blimp model (`blimp.sim`), on any executor.
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 from typing import Any
 
 from nbcore.errors import UserError
+from nbcore.outputs import add_force
+
+#: Bytes `simulate` holds per control step at its peak: the (R, T) arrays, the trajectory's
+#: Python rows and CSV text, the figure (generous: see nbcore.resources).
+SIMULATE_BYTES_PER_STEP = 1024
+#: ... and per step of radar delay (the reading history).
+DELAY_BYTES_PER_STEP = 32
 
 #: Target options of `neuroblimp compile`: dest -> (flag, help). A target lists the dests it
 #: accepts in its registry entry; any other given option is refused in one line.
@@ -33,7 +41,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--errors", required=True, help="CSV with an `error` column")
     p.add_argument("--backend", default="reference", choices=executors,
                    help="executor (default: reference, the numpy oracle)")
-    p.add_argument("-o", "--output", required=True, help="CSV to write")
+    p.add_argument("-o", "--output", required=True, help="CSV to write ('-': stdout)")
+    add_force(p, "output")
     p.add_argument("--json", action="store_true", help="print a summary as JSON")
     p.set_defaults(func=cmd_infer)
 
@@ -42,6 +51,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("network", help="network file (snnir JSON)")
     p.add_argument("--target", required=True, choices=registry.names(registry.TARGET))
     p.add_argument("-o", "--output", required=True, help="file or folder to write")
+    add_force(p, "output")
     for dest, (flag, text) in TARGET_OPTIONS.items():
         p.add_argument(flag, dest=dest, help=text)
     p.add_argument("--json", action="store_true", help="print a summary as JSON")
@@ -54,6 +64,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "metrics.json and simulate.png into the output folder.")
     p.add_argument("network", help="network file (snnir JSON)")
     p.add_argument("-o", "--output", required=True, help="output folder")
+    add_force(p, "trajectory.csv, metrics.json and simulate.png")
     p.add_argument("--plant", help="plant.json (default: the authors' model at 5 Hz in volts)")
     p.add_argument("--waypoints", default=waypoints_text(),
                    help=f"comma-separated altitudes [m] (default {waypoints_text()})")
@@ -95,7 +106,12 @@ def cmd_infer(args: argparse.Namespace) -> int:
     from backends import registry
     from nbcore.console import print_json
     from nbcore.fileio import read_csv, write_csv
+    from nbcore.outputs import claim, is_stdout
 
+    to_stdout = is_stdout(args.output)
+    if to_stdout and args.json:
+        raise UserError("-o - and --json both write on stdout: choose one")
+    claim([args.output], force=args.force, inputs=[args.network, args.errors], stdout=True)
     net = snnir.load(args.network, fixed=True)
     table = read_csv(args.errors, required=["error"])
     errors = table["error"]
@@ -120,7 +136,7 @@ def cmd_infer(args: argparse.Namespace) -> int:
                "counters": {k: int(v) for k, v in controller.counters().items()}}
     if args.json:
         print_json(summary)
-    else:
+    elif not to_stdout:
         print(f"wrote {args.output} ({summary['steps']} steps, backend {args.backend})")
     return 0
 
@@ -130,6 +146,8 @@ def cmd_compile(args: argparse.Namespace) -> int:
     from backends import registry
     from nbcore.console import print_json
 
+    claim_compile_output(args.output, force=args.force,
+                         inputs=[args.network, *(getattr(args, d) for d in TARGET_OPTIONS)])
     net = snnir.load(args.network, fixed=True)
     options = {dest: getattr(args, dest) for dest in TARGET_OPTIONS}
     if "plant" in registry.get(registry.TARGET, args.target).accepts:
@@ -142,6 +160,21 @@ def cmd_compile(args: argparse.Namespace) -> int:
     else:
         print(f"wrote {args.output} (target {args.target})")
     return 0
+
+
+def claim_compile_output(output: str, *, force: bool, inputs: list[Any]) -> None:
+    """A target writes a file (nir) or a folder (lava, c): an existing file, or a folder that
+    holds anything, is refused without --force (`nbcore.outputs`' rule)."""
+    from nbcore.outputs import claim, claim_folder
+
+    out = Path(output)
+    if out.is_dir():
+        claim_folder(out, (), force=force, inputs=inputs)
+        if any(out.iterdir()) and not force:
+            raise UserError("the folder exists and is not empty; pass --force to write into "
+                            "it (the target's files are replaced)", where=str(out))
+    else:
+        claim([output], force=force, inputs=inputs)
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -162,18 +195,36 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         waypoint_schedule,
     )
     from nbcore.console import print_json
-    from nbcore.fileio import write_csv, write_json
+    from nbcore.errors import Diverged
+    from nbcore.fileio import finite, write_csv, write_json
+    from nbcore.outputs import claim_folder
     from nbcore.provenance import provenance
+    from nbcore.resources import require_memory, steps
 
+    files = ["trajectory.csv", "metrics.json"] + ([] if args.no_png else ["simulate.png"])
+    out = claim_folder(args.output, files, force=args.force, inputs=[args.network, args.plant])
     net = snnir.load(args.network)
     plant = load_plant(args.plant)
     check_dt(net, plant, where=args.network)
     dt = plant.dt
+    # sizes from the arguments, refused before anything is allocated
     if args.training:
         if args.setpoints < 1:
             raise UserError(f"--setpoints must be >= 1, got {args.setpoints}")
-        if round(args.setpoint_hold / dt) < 1:
+        if steps(args.setpoint_hold, dt, "--setpoint-hold") < 1:
             raise UserError(f"--setpoint-hold must be at least one step ({dt:g} s)")
+        n_steps = args.setpoints * steps(args.setpoint_hold, dt, "--setpoint-hold")
+        flag, value = "--setpoint-hold", args.setpoint_hold
+    else:
+        n_steps = len(parse_waypoints(args.waypoints)) * steps(args.hold, dt, "--hold")
+        flag, value = "--hold", args.hold
+    require_memory(n_steps * SIMULATE_BYTES_PER_STEP, flag, value, f"{n_steps} steps")
+    if args.delay < 0:
+        raise UserError(f"--delay must be >= 0, got {args.delay}")
+    delay_steps = steps(args.delay, dt, "--delay")
+    require_memory(n_steps * SIMULATE_BYTES_PER_STEP + delay_steps * DELAY_BYTES_PER_STEP,
+                   "--delay", args.delay, f"a reading history of {delay_steps} steps")
+    if args.training:
         refs = training_schedule(args.seed, dt=dt, n_setpoints=args.setpoints,
                                  hold_s=args.setpoint_hold)
         schedule: dict[str, Any] = {"kind": "training", "setpoints": args.setpoints,
@@ -184,9 +235,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         schedule = {"kind": "waypoints", "waypoints": list(wp), "hold_s": args.hold}
     if not (args.noise >= 0 and np.isfinite(args.noise)):
         raise UserError(f"--noise must be >= 0, got {args.noise}")
-    if args.delay < 0:
-        raise UserError(f"--delay must be >= 0, got {args.delay}")
-    sensor = SensorConfig(noise_std=args.noise, delay_steps=int(round(args.delay / dt)),
+    sensor = SensorConfig(noise_std=args.noise, delay_steps=delay_steps,
                           dropout_p=args.dropout, outlier_p=args.outliers)
     actuator = (ActuatorConfig(duty_levels=args.duty_levels, servo_flip_s=args.servo_flip,
                                hysteresis=args.hysteresis) if args.actuator else None)
@@ -194,8 +243,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     res = simulate(ctrl, plant, refs, seed=args.seed, sensor=sensor, actuator=actuator)
     t = np.arange(refs.shape[1]) * dt
     h_ref, h, alt, u = res["h_ref"][0], res["h"][0], res["altitude"][0], res["u"][0]
-    scores = metrics.compute(h_ref, h, u, dt)
-    out = Path(args.output)
+    diverged_at = int(res["diverged_step"][0])
+    with np.errstate(all="ignore"):
+        scores = metrics.compute(h_ref, h, u, dt)
+    if diverged_at >= 0:
+        scores["rmsae"] = math.inf            # SPEC section 5: a diverged episode scores +inf
     header = ["t", "h_ref", "h_true", "altitude", "u"]
     cols = [t, h_ref, h, alt, u]
     if actuator is not None:
@@ -216,7 +268,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         "provenance": provenance(seed=args.seed),
     }
     doc["plant"].pop("provenance", None)
-    write_json(out / "metrics.json", doc)
+    if diverged_at >= 0:
+        doc.update(diverged=True, diverged_at_s=diverged_at * dt)
+    write_json(out / "metrics.json", finite(doc))
+    if diverged_at >= 0:
+        raise Diverged(f"the closed loop diverged at t = {diverged_at * dt:g} s (the altitude "
+                       f"left float64, SPEC section 5): RMSAE +inf; {out} holds the trajectory "
+                       "up to there and metrics.json", where=str(args.network))
     if not args.no_png:
         episode_figure(t, h_ref, h, alt, u, scores, net.kind, out / "simulate.png")
     if args.json:

@@ -8,6 +8,7 @@ from typing import Any
 
 from nbcore.errors import UserError
 from nbcore.fileio import finite
+from nbcore.outputs import add_force
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -19,7 +20,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "h (or altitude), by minimizing the simulated-output NRMSAE; errors on a held-out "
         "tail. See FORMATS.md, 'Logs for neuroblimp identify'.")
     p.add_argument("log", help="CSV log: t [s], u [V], h or altitude [m]")
-    p.add_argument("-o", "--output", help="plant.json to write")
+    p.add_argument("-o", "--output", help="plant.json to write ('-': stdout)")
     p.add_argument("--structure", choices=["full", "paper"], default="full",
                    help="which fit goes into plant.json (default full)")
     p.add_argument("--dt", default="0.2",
@@ -33,6 +34,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-resample", action="store_true",
                    help="refuse unevenly sampled logs instead of resampling them")
     p.add_argument("--png", help="write a figure like the paper's Fig. 5")
+    add_force(p, "outputs")
     p.add_argument("--json", action="store_true", help="print the fit as JSON")
     p.set_defaults(func=cmd_identify)
 
@@ -45,7 +47,14 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
     from blimp import sysid
     from nbcore.console import print_json
+    from nbcore.outputs import claim, is_stdout
 
+    to_stdout = is_stdout(args.output)
+    if to_stdout and args.json:
+        raise UserError("-o - and --json both write on stdout: choose one")
+    if is_stdout(args.png):
+        raise UserError("--png -: a figure cannot go to stdout; give a file name")
+    claim([args.output, args.png], force=args.force, inputs=[args.log], stdout=True)
     log = sysid.read_log(args.log, resample=not args.no_resample)
     for note in log.notes:
         print(f"neuroblimp: warning: {args.log}: {note}", file=sys.stderr)
@@ -86,15 +95,20 @@ def cmd_identify(args: argparse.Namespace) -> int:
     if args.json:
         print_json(finite(result))
     else:
+        print_fit = print if not to_stdout else _stderr
         for name in ("paper", "full"):
             s = result[name]
-            print(f"{name:5s}: d1 {s['d1']:.6f} d2 {s['d2']:.6f} n1 {s['n1']:.6g} "
+            print_fit(f"{name:5s}: d1 {s['d1']:.6f} d2 {s['d2']:.6f} n1 {s['n1']:.6g} "
                   f"n2 {s['n2']:.6g} op {s['operating_point']:.3f} m  RMSAE fit "
                   f"{s['rmsae_fit']:.3f} m, held-out {s['rmsae_holdout']:.3f} m "
                   f"(NRMSAE {s['nrmsae_holdout']:.3f})")
-        if args.output:
+        if args.output and not to_stdout:
             print(f"wrote {args.output} ({chosen.structure}, dt {plant.dt:g} s)")
     return 0
+
+
+def _stderr(text: str) -> None:
+    print(text, file=sys.stderr)
 
 
 def _parse_dt(text: str, log_dt: float) -> float | None:

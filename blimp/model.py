@@ -18,11 +18,9 @@ perturbs: the discrete coefficients are far too sensitive (1 + d1 + d2 is 6e-4 a
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -38,6 +36,9 @@ SPEED_PER_VOLT = SPEED_MAX / U_MAX
 
 INPUT_UNITS = ("V", "speed")
 PLANT_FORMAT = "neuroblimp-plant"
+#: A pole may sit this far outside the unit circle and still count as on it (rounding of
+#: identified or resampled coefficients); further out, the plant is refused as unstable.
+POLE_TOLERANCE = 1e-9
 PLANT_VERSION = 1
 
 #: The authors' identified range model at 30 Hz, input in motor speed units (docs/REFERENCES.md).
@@ -130,6 +131,32 @@ class Plant:
     def poles(self) -> np.ndarray:
         """Roots of z^2 + d1 z + d2."""
         return np.roots([1.0, self.d1, self.d2])
+
+    def pole_magnitudes(self) -> tuple[float, float]:
+        """|z| of both poles, in closed form (np.roots is off by ~1e-8 at a double pole such as
+        the double integrator's z = 1, too much for a 1e-9 tolerance)."""
+        d1, d2 = self.d1, self.d2
+        disc = d1 * d1 - 4.0 * d2
+        if disc < 0:                              # a complex pair: |z|^2 = z z* = d2
+            r = math.sqrt(d2)
+            return (r, r)
+        s = math.sqrt(disc)
+        big = (-d1 - s) / 2.0 if d1 > 0 else (-d1 + s) / 2.0   # no cancellation
+        small = d2 / big if big != 0.0 else 0.0
+        return (abs(big), abs(small))
+
+    def check_poles(self, what: str = "plant") -> Plant:
+        """Refuse a pole outside the unit circle (|z| > 1 + POLE_TOLERANCE): an unstable plant,
+        whose open loop leaves float64 within a flight. Poles on the circle (the paper's double
+        integrator, z = 1 twice) are accepted: a marginally stable plant is the paper's."""
+        mags = self.pole_magnitudes()
+        if max(mags) > 1.0 + POLE_TOLERANCE:
+            bad = max(self.poles(), key=abs)
+            z = f"{bad.real:.9g}" if abs(bad.imag) < 1e-12 else f"{bad:.9g}"
+            raise UserError(f"the {what} is unstable: pole z = {z} lies outside the unit "
+                            f"circle (|z| = {max(mags):.9g} > 1; d1 {self.d1:.9g}, d2 "
+                            f"{self.d2:.9g})")
+        return self
 
     def is_stable(self) -> bool:
         """Both poles strictly inside the unit circle (the Jury conditions, exact for order 2).
@@ -282,34 +309,29 @@ class Plant:
         if "structure" in obj and obj["structure"] != plant.structure:
             raise UserError(f"says {obj['structure']!r} but the coefficients are "
                             f"{plant.structure!r}", where=where("$.structure"))
-        return plant
+        try:
+            return plant.check_poles()
+        except UserError as exc:
+            raise UserError(exc.message, where=where("$.d1, $.d2")) from None
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> Plant:
-        from nbcore.fileio import read_text
+        """plant.json: strict JSON (`nbcore.fileio.read_json`), fields checked, and a pole
+        outside the unit circle refused (`check_poles`)."""
+        from nbcore.fileio import read_json
 
-        p = Path(path)
-        text = read_text(p)
-        try:
-            obj = json.loads(text, parse_constant=_reject_constant)
-        except json.JSONDecodeError as exc:
-            raise UserError(f"invalid JSON: {exc.msg} (line {exc.lineno}, column "
-                            f"{exc.colno})", where=f"{p}: $") from None
-        except ValueError as exc:
-            raise UserError(str(exc), where=f"{p}: $") from None
-        return cls.from_dict(obj, source=str(p))
+        return cls.from_dict(read_json(path), source=str(path))
 
     def save(self, path: str | os.PathLike[str], *, seed: int | None = None,
              **extra: Any) -> None:
-        """Write plant.json atomically with this run's provenance."""
+        """Write plant.json atomically with this run's provenance (an unstable plant is refused:
+        nothing writes a plant.json that `load` would refuse)."""
         from nbcore.fileio import write_json
+
+        self.check_poles()
         from nbcore.provenance import provenance
 
         write_json(path, self.to_dict(provenance(seed=seed, **extra)))
-
-
-def _reject_constant(name: str) -> Any:
-    raise ValueError(f"{name} is not a valid number (NaN/Infinity are not allowed)")
 
 
 def _tf_of_ss(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[tuple[float, float],

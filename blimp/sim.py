@@ -73,7 +73,9 @@ def simulate(controller: Any, plant: Plant, references: Any, noise_std: float = 
              actuator: ActuatorConfig | None = None) -> dict[str, np.ndarray]:
     """Closed-loop episodes (controller reset before each): returns `rmsae` (R,) and (R, T)
     arrays `h_ref`, `h` (true), `altitude` (what the controller saw), `u` (controller output)
-    and `u_applied` (what reached the plant).
+    and `u_applied` (what reached the plant), and `diverged_step` (R,): the first step whose
+    squared error is not finite, where the episode stopped (SPEC section 5: RMSAE +inf, the
+    rest NaN), or -1.
 
     `sensor` replaces `noise_std` when given (its own noise_std counts)."""
     from snnir.episode import as_references
@@ -89,8 +91,9 @@ def simulate(controller: Any, plant: Plant, references: Any, noise_std: float = 
     sens = SensorModel(scfg, seed)
     noise = sens.noise(n_ep, n_steps)
     act = ActuatorModel(actuator) if actuator is not None else None
-    out = {k: np.empty((n_ep, n_steps)) for k in ("h", "altitude", "u", "u_applied")}
+    out = {k: np.full((n_ep, n_steps), np.nan) for k in ("h", "altitude", "u", "u_applied")}
     rms = np.empty(n_ep)
+    diverged = np.full(n_ep, -1, dtype=np.int64)
     for r in range(n_ep):
         ctrl.reset()
         sens.reset(r)
@@ -99,19 +102,25 @@ def simulate(controller: Any, plant: Plant, references: Any, noise_std: float = 
         h = h_prev = v_prev = 0.0
         sq = 0.0
         for k in range(n_steps):
+            d = refs[r, k] - h
+            if not math.isfinite(sq + d * d):
+                # SPEC section 5: the episode diverged; the controller is never stepped on a
+                # non-finite error, the rest of the episode stays NaN, the RMSAE is +inf
+                diverged[r] = k
+                break
+            sq = sq + d * d
             measured = sens.measure(h, noise[r, k])
             u = float(ctrl.step(refs[r, k] - measured))
             v = act.step(u, plant.dt) if act is not None else u
-            d = refs[r, k] - h
-            sq = sq + d * d
             out["h"][r, k] = h
             out["altitude"][r, k] = measured
             out["u"][r, k] = u
             out["u_applied"][r, k] = v
             h, h_prev = lin.step(h, h_prev, v, v_prev), h
             v_prev = v
-        rms[r] = np.sqrt(sq / n_steps)
+        rms[r] = np.sqrt(sq / n_steps) if diverged[r] < 0 else np.inf
     out["rmsae"] = rms
+    out["diverged_step"] = diverged
     out["h_ref"] = refs.copy()
     return out
 

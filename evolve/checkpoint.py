@@ -106,10 +106,12 @@ def load(run_dir: str | Path) -> tuple[int, dict[str, Any], list[PopState]]:
         raise UserError("no checkpoint to resume from", where=where) from None
     except (OSError, UnicodeDecodeError) as exc:
         raise bad(f"cannot read ({exc.__class__.__name__})") from None
+    from nbcore.fileio import JSONInputError, loads_json
+
     try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise bad(f"invalid JSON at line {exc.lineno}") from None
+        doc = loads_json(text)
+    except JSONInputError as exc:
+        raise bad(f"{exc.path}: {exc.message}") from None
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise bad(f"not a {FORMAT} file")
     if doc.get("version") != VERSION:

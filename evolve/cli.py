@@ -67,6 +67,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="progress display (auto: tqdm on a terminal)")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.add_argument("-o", "--out", metavar="RUN_DIR", help="run folder (required)")
+    p.add_argument("--force", action="store_true", help="start afresh in an existing run "
+                   "folder: its checkpoint and results are replaced (nothing else in it)")
     p.set_defaults(func=_cmd_evolve)
 
 
@@ -82,12 +84,25 @@ def _seeds(text: str) -> list[int]:
     return seeds
 
 
+def _keep_if_resumable(out: Any, seeds: list[int] | None, seeds_text: str | None) -> None:
+    """A run that failed after a checkpoint keeps its folder, and the error line says how to
+    continue it; without a checkpoint its partial outputs are removed (nbcore.boundary)."""
+    from evolve import checkpoint
+    from nbcore.outputs import keep
+
+    dirs = [out] if seeds is None else [out / f"seed-{s}" for s in seeds]
+    if any(checkpoint.exists(d) for d in dirs):
+        extra = f" --seeds {seeds_text}" if seeds is not None else ""
+        keep(out, f"the run folder is left resumable: neuroblimp evolve --resume -o {out}"
+                  f"{extra}")
+
+
 def _cmd_evolve(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from evolve import checkpoint
     from evolve.config import EvolveConfig
-    from evolve.runner import run, sweep
+    from evolve.runner import RUN_ENTRIES, run, sweep
     from nbcore.errors import UserError
 
     opts = vars(args)
@@ -102,6 +117,13 @@ def _cmd_evolve(args: argparse.Namespace) -> int:
     if resume and opts["resume"] and opts.get("out") and opts["resume"] != opts["out"]:
         raise UserError("--resume and -o name different run folders")
     out = Path(out_arg)
+    if opts.get("force") and resume:
+        raise UserError("give --resume or --force, not both")
+    if not resume:
+        from nbcore.outputs import claim_run_folder
+
+        claim_run_folder(out, force=bool(opts.get("force")), entries=RUN_ENTRIES,
+                         inputs=[given.get("plant")], hint=" (or --resume to continue it)")
     if resume:
         ck_dir = out / f"seed-{seeds[0]}" if seeds else out
         _, saved, _ = checkpoint.load(ck_dir)
@@ -112,10 +134,14 @@ def _cmd_evolve(args: argparse.Namespace) -> int:
         config = EvolveConfig(**given)
     progress = opts.get("progress", "auto")
     dask = opts.get("dask")
-    if seeds is None:
-        results = [run(config, out, resume=resume, dask=dask, progress=progress)]
-    else:
-        results = sweep(config, seeds, out, resume=resume, dask=dask, progress=progress)
+    try:
+        if seeds is None:
+            results = [run(config, out, resume=resume, dask=dask, progress=progress)]
+        else:
+            results = sweep(config, seeds, out, resume=resume, dask=dask, progress=progress)
+    except BaseException:
+        _keep_if_resumable(out, seeds, opts.get("seeds"))
+        raise
     summary: dict[str, Any] = {
         "out": str(out),
         "runs": [{"seed": r.settings["seed"], "fitness": r.fitness,

@@ -31,6 +31,10 @@ from evolve.ga import (
 from nbcore.errors import UserError
 
 LOG_COLUMNS = ("gen", "pop", "nevals", "min", "mean", "std", "max", "hof", "diverged")
+#: What a run (or sweep) writes into its folder (FORMATS.md): a folder holding any of these
+#: holds a run; `evolve --force` removes these and nothing else.
+RUN_ENTRIES = ("best.json", "hall_of_fame", "logbook.csv", "final.csv", "fitness.png",
+               "robustness.json", "run.json", "checkpoint", "sweep.json", "seed-*")
 
 
 @dataclass
@@ -114,7 +118,25 @@ def sweep(config: EvolveConfig, seeds: list[int], out_dir: str | Path | None = N
         results.append(res)
     if out_dir is not None and not _single:
         _write_sweep(Path(out_dir), config, results)
+    _refuse_diverged(results)
     return results
+
+
+def _refuse_diverged(results: list[Result]) -> None:
+    """A run whose best scored +inf (every candidate's final episodes diverged, SPEC section
+    5) has no controller to give: say so, exit non-zero (its diagnostics are kept)."""
+    from nbcore.errors import Diverged
+
+    bad = [r for r in results if not np.isfinite(r.fitness)]
+    if not bad:
+        return
+    seeds = ", ".join(str(r.settings["seed"]) for r in bad)
+    where = bad[0].out_dir
+    held = (f"; {where} holds logbook.csv, final.csv and run.json (no best.json)"
+            if where is not None else "")
+    raise Diverged(f"no controller found (seed {seeds}): every candidate's final episodes "
+                   f"diverged, best fitness +inf (SPEC section 5); the plant or the search "
+                   f"domains cannot give a stable loop{held}")
 
 
 # ------------------------------------------------------------------------------- stages
@@ -142,7 +164,8 @@ def _prepare(config: EvolveConfig, out_dir: Path | None, resume: bool) -> _Job:
             raise UserError("corrupt checkpoint: population records do not match its settings",
                             where=str(checkpoint.path_of(out_dir)))
         return _Job(config, str(engine), settings, out_dir, states, resumed_from=generation)
-    if out_dir is not None and out_dir.exists() and any(out_dir.iterdir()):
+    if out_dir is not None and out_dir.exists() and any(
+            any(out_dir.glob(name)) for name in RUN_ENTRIES):
         raise UserError("the run folder exists; pass --resume to continue it, or choose a new "
                         "folder", where=str(out_dir))
     engine = resolve_name(config.engine)
@@ -272,15 +295,19 @@ def _versions(engine: str) -> dict[str, Any]:
 
 def _write_run(job: _Job, res: Result) -> None:
     import snnir
-    from nbcore.fileio import write_csv, write_json
+    from nbcore.fileio import finite, write_csv, write_json
     from nbcore.provenance import provenance
 
     d = job.out_dir
     if d is None:
         return
     cfg = job.config
-    snnir.save(res.best_net, d / "best.json", provenance=provenance(seed=cfg.seed))
-    for net, _ in res.hall_of_fame:
+    found = bool(np.isfinite(res.fitness))     # else: no controller (see _refuse_diverged)
+    if found:
+        snnir.save(res.best_net, d / "best.json", provenance=provenance(seed=cfg.seed))
+    for net, fit in res.hall_of_fame:
+        if not np.isfinite(fit):
+            continue
         snnir.save(net, d / "hall_of_fame" / f"{net.meta['name'].removeprefix('hof-')}.json",
                    provenance=provenance(seed=cfg.seed))
     # records of checkpoints written before 0.2 have no "diverged" count
@@ -293,11 +320,12 @@ def _write_run(job: _Job, res: Result) -> None:
                          float(f.train_fitness[i]), float(f.final_fitness[i])))
     write_csv(d / "final.csv", ("pop", "candidate", "source", "train_fitness", "final_fitness"),
               rows, seed=cfg.seed)
-    _plot(d / "fitness.png", res, cfg)
+    if found:
+        _plot(d / "fitness.png", res, cfg)
     if res.robustness is not None:
-        write_json(d / "robustness.json", {"provenance": provenance(seed=cfg.seed),
-                                           **res.robustness})
-    write_json(d / "run.json", {
+        write_json(d / "robustness.json", finite({"provenance": provenance(seed=cfg.seed),
+                                                  **res.robustness}))
+    write_json(d / "run.json", finite({
         "format": "neuroblimp-evolve-run", "version": 1,
         "provenance": provenance(seed=cfg.seed),
         "settings": job.settings,
@@ -312,8 +340,9 @@ def _write_run(job: _Job, res: Result) -> None:
                                                 for r in res.logbook)
                    + sum(int(np.isinf(f.final_fitness).sum()) for f in res.finals),
                    "final_best_per_population": [float(f.final_fitness[f.best])
-                                                 for f in res.finals]},
-    })
+                                                 for f in res.finals],
+                   "diverged": not found},
+    }))
 
 
 def _plot(path: Path, res: Result, cfg: EvolveConfig) -> None:
@@ -345,12 +374,12 @@ def _plot(path: Path, res: Result, cfg: EvolveConfig) -> None:
 
 
 def _write_sweep(out_dir: Path, config: EvolveConfig, results: list[Result]) -> None:
-    from nbcore.fileio import write_json
+    from nbcore.fileio import finite, write_json
     from nbcore.provenance import provenance
 
     fit = np.array([r.fitness for r in results])
     wp = np.array([r.waypoint_rmsae for r in results])
-    write_json(out_dir / "sweep.json", {
+    write_json(out_dir / "sweep.json", finite({
         "provenance": provenance(),
         "seeds": [r.settings["seed"] for r in results],
         "fitness": fit.tolist(), "waypoint_rmsae": wp.tolist(),
@@ -358,7 +387,7 @@ def _write_sweep(out_dir: Path, config: EvolveConfig, results: list[Result]) -> 
         len(fit) > 1 else 0.0,
         "waypoint_mean": float(wp.mean()), "waypoint_sd": float(wp.std(ddof=1)) if
         len(wp) > 1 else 0.0,
-    })
+    }))
 
 
 # ------------------------------------------------------------------------------- progress

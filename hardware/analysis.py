@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from nbcore.errors import UserError, require
+from nbcore.outputs import claim, is_stdout
 
 _TIME_NAMES = ("time (seconds)", "time", "t", "time_s", "timestamp")
 _HEIGHT_NAMES = ("height", "h", "altitude", "z", "y", "height_m")
@@ -161,6 +162,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from nbcore.console import print_json
     from nbcore.fileio import write_csv
 
+    claim([args.output], force=args.force, inputs=[args.log, args.mocap], stdout=True)
+    if is_stdout(args.output) and args.json:
+        raise UserError("-o - and --json both write on stdout: choose one")
     log = read_flight_log(args.log)
     tm, hm = read_optitrack(args.mocap, axis=args.axis, body=args.body)
     res = compare(log["t"], log["altitude"], log["valid"], tm, hm, offset=args.offset,
@@ -175,7 +179,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     out.update(log=str(args.log), mocap=str(args.mocap))
     if args.json:
         print_json(out)
-    else:
+    elif not is_stdout(args.output):
         print(f"radar altitude vs motion capture: RMSE {res['rmse_m']:.3f} m, bias "
               f"{res['bias_m']:+.3f} m over {res['samples']} samples (time offset "
               f"{res['offset_s']:+.2f} s{', aligned' if res['aligned'] else ''})")
@@ -187,6 +191,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from nbcore.console import print_json
     from nbcore.fileio import savefig
 
+    claim([args.output], force=args.force, inputs=[args.log, args.mocap])
     require("matplotlib", "sim")
     import matplotlib
 

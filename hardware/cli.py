@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from nbcore.outputs import add_force
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add this package's commands to the `neuroblimp` parser."""
@@ -15,7 +17,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "controller -> actuator mapping -> motors and servo, with the safety supervisor, the "
         "watchdog process, the command port on 127.0.0.1 and an append-only flight log. "
         "Exit codes: 0 done/landed, 2 bad input, 4 stopped by command, 5 radar lost, "
-        "6 watchdog lost, 70 internal error, 128+N signal N (130 SIGINT, 143 SIGTERM).")
+        "6 watchdog lost, 7 simulation diverged (--sim), 70 internal error, 128+N signal N "
+        "(130 SIGINT, 143 SIGTERM).")
     fly.add_arguments(p)
     p.set_defaults(func=fly.run)
 
@@ -35,6 +38,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                       "set-point over time, with the motor command below.")
     q.add_argument("log", metavar="FLIGHT.csv")
     q.add_argument("-o", "--output", required=True, metavar="PNG")
+    add_force(q, "output")
     q.add_argument("--mocap", metavar="OPTITRACK.csv", help="add motion-capture height")
     q.add_argument("--axis", default="y", choices=("x", "y", "z"),
                    help="up axis of the OptiTrack export (Motive default: y)")
@@ -57,7 +61,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="search range of the automatic time alignment, s (30)")
     q.add_argument("--height-offset", type=float, default=0.0,
                    help="metres added to the mocap height (marker above the radar)")
-    q.add_argument("-o", "--output", metavar="CSV", help="write the aligned samples")
+    q.add_argument("-o", "--output", metavar="CSV", help="write the aligned samples ('-': "
+                   "stdout)")
+    add_force(q, "output")
     q.add_argument("--json", action="store_true")
     q.set_defaults(func=_cmd_log_compare)
 

@@ -97,7 +97,15 @@ def run(args: argparse.Namespace) -> int:
     if note:
         print(f"neuroblimp: warning: {note}", file=sys.stderr)
 
+    port_arg = getattr(args, "port", None)
+    if port_arg is not None and not -1 <= port_arg <= 65535:
+        raise UserError(f"--port must be -1 (off), 0 (any free port) or 1..65535, got "
+                        f"{port_arg}")
     log_path = default_log_path(args.log)
+    from nbcore.outputs import claim
+
+    # the log is not an input, a folder or a special file (its own exists-rule is below)
+    claim([log_path], force=True, inputs=[args.controller, args.config, args.plant])
     if log_path.exists() and not args.force:
         raise UserError("flight log exists; logs are append-only, choose a new name or --force",
                         where=str(log_path))

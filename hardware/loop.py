@@ -39,10 +39,12 @@ EXIT_USAGE = 2         # bad input (UserError)
 EXIT_STOPPED = 4       # `stop` from the command port
 EXIT_RADAR_LOST = 5    # the radar source ended (unplugged) and the safe descent is over
 EXIT_WATCHDOG = 6      # the watchdog process is gone
+EXIT_DIVERGED = 7      # --sim: the simulated blimp's altitude left float64 (SPEC section 5)
 EXIT_INTERNAL = 70     # an unexpected exception (a bug): traceback on stderr
 #: exit code -> meaning (SIGINT 130, SIGTERM 143, SIGHUP 129: 128 + the signal)
 EXIT_CODES = {EXIT_OK: "done", EXIT_USAGE: "bad input", EXIT_STOPPED: "stopped by command",
               EXIT_RADAR_LOST: "radar lost", EXIT_WATCHDOG: "watchdog lost",
+              EXIT_DIVERGED: "simulation diverged",
               EXIT_INTERNAL: "internal error", 128 + signal.SIGINT: "SIGINT",
               128 + signal.SIGTERM: "SIGTERM", 128 + signal.SIGHUP: "SIGHUP"}
 
@@ -233,9 +235,16 @@ class FlightLoop:
             code, reason = 128 + sig.signum, f"signal {sig}"
         except Exception as exc:  # noqa: BLE001 - every failure ends in the safe state
             from hardware.watchdog import WatchdogLost
+            from nbcore.errors import Diverged
 
             if isinstance(exc, WatchdogLost):
                 code, reason = EXIT_WATCHDOG, str(exc)
+            elif isinstance(exc, Diverged):
+                code, reason = EXIT_DIVERGED, str(exc)
+            elif isinstance(exc, OSError):       # the log's disk full, a device gone: no bug
+                from nbcore.boundary import os_error_line
+
+                code, reason = EXIT_USAGE, os_error_line(exc)
             else:
                 code, reason = EXIT_INTERNAL, f"{exc.__class__.__name__}: {exc}"
                 traceback.print_exc(file=sys.stderr)

@@ -47,6 +47,13 @@ class SimWorld:
         if dt > 0:
             h0 = self.h
             h = self.sim.advance(self.u, dt)
+            if not math.isfinite(h * h):
+                # SPEC section 5's rule: the squared error of the altitude left float64
+                from nbcore.errors import Diverged
+
+                raise Diverged(f"the simulated flight diverged at t = {self.sim.t:.1f} s: its "
+                               "altitude (squared) left float64, SPEC section 5; check the "
+                               "plant")
             if h < self.floor:       # resting on the floor: the linear model knows no floor
                 self.sim.reset(h0=self.floor)
                 h = self.floor

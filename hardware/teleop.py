@@ -40,6 +40,9 @@ def run(args: argparse.Namespace) -> int:
     if not 0.01 <= args.dt <= 5 or not 0 < args.step <= cfg.motors.u_max:
         raise UserError("need 0.01 <= --dt <= 5 and 0 < --step <= u_max")
     log_path = default_log_path(args.log)
+    from nbcore.outputs import claim
+
+    claim([log_path], force=True, inputs=[args.config])
     if log_path.exists() and not args.force:
         raise UserError("log exists; choose a new name or --force", where=str(log_path))
     clock = MonotonicClock()

@@ -1,8 +1,9 @@
 """Errors a user can act on.
 
-Every package raises `UserError` (or a subclass) for bad input: the CLI prints its one-line
-message on stderr and exits with `exit_code`, without a traceback. Anything else that escapes
-is a bug and keeps its traceback.
+Every package raises `UserError` (or a subclass) for bad input: the CLI's error boundary
+(`nbcore.boundary`) prints its one-line message on stderr and exits with `exit_code`, without
+a traceback, and removes the command's partial outputs. Anything else that escapes is a bug
+and keeps its traceback (OS, memory and overflow errors are mapped by the boundary too).
 """
 
 from __future__ import annotations
@@ -12,11 +13,21 @@ class UserError(Exception):
     """Bad input or bad use: printed as one line, exit code 2 unless said otherwise."""
 
     exit_code = 2
+    #: True: the boundary keeps what the command wrote (the outputs show what went wrong)
+    keep_outputs = False
 
     def __init__(self, message: str, *, where: str | None = None) -> None:
         self.message = message
         self.where = where
         super().__init__(f"{where}: {message}" if where else message)
+
+
+class Diverged(UserError):
+    """The command ran, but its result is a failure: a closed loop that diverged (SPEC
+    section 5), an evolution whose best scored +inf. One line, exit 2; the outputs written
+    so far are kept for inspection."""
+
+    keep_outputs = True
 
 
 class MissingExtra(UserError):

@@ -41,6 +41,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "OUT/FAMILY.md.")
     p.add_argument("family", choices=sorted(FAMILIES))
     p.add_argument("-o", "--out", default="out/bench", help="output folder (out/bench)")
+    p.add_argument("--force", action="store_true",
+                   help="replace existing FAMILY.json and FAMILY.md (an input is never "
+                   "overwritten)")
     p.add_argument("--json", action="store_true", help="also print the results as JSON")
     p.add_argument("--args", default="", metavar="'ARGS'",
                    help="arguments for the family's script, quoted (e.g. --args '--frames 100')")
@@ -49,9 +52,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     from nbcore.fileio import write_json, write_text
+    from nbcore.outputs import claim_folder, make_folder
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = claim_folder(args.out, [f"{args.family}.json", f"{args.family}.md"],
+                       force=args.force)
+    make_folder(out)
     script, mode = FAMILIES[args.family]
     import shlex
 

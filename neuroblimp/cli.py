@@ -2,8 +2,10 @@
 
 Each package contributes its subcommands through a `register(subparsers)` function in its
 own `cli.py`; heavy imports happen inside the command functions, so `neuroblimp --help` stays
-fast on a Pi Zero. A `UserError` (or the IR's `IRError`) becomes one line on stderr and its
-exit code; nothing a user does wrong shows a traceback.
+fast on a Pi Zero. Every command runs inside `nbcore.boundary`: a `UserError`, the IR's
+`IRError`, an OS error (read-only file system, disk full, ...), a `MemoryError` or an overflow
+becomes one line on stderr and its exit code, and a failed command's partial outputs are
+removed; nothing a user does wrong shows a traceback.
 """
 
 from __future__ import annotations
@@ -13,8 +15,7 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-from nbcore import __version__
-from nbcore.errors import UserError
+from nbcore import __version__, boundary
 from snnir.errors import IRError
 
 #: Modules whose `register(subparsers)` adds commands, in the order `--help` lists them.
@@ -58,23 +59,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if func is None:
         parser.print_help()
         return 2
-    try:
-        rc = func(args)
-    except (UserError, IRError) as exc:
-        print(f"neuroblimp: error: {exc}", file=sys.stderr)
-        return exc.exit_code
-    except KeyboardInterrupt:
-        print("neuroblimp: interrupted", file=sys.stderr)
-        return 130
-    except BrokenPipeError:
-        return 0
-    except FileNotFoundError as exc:
-        print(f"neuroblimp: error: {exc.filename}: file not found", file=sys.stderr)
-        return 2
-    except (IsADirectoryError, PermissionError, NotADirectoryError) as exc:
-        print(f"neuroblimp: error: {exc.filename}: {exc.strerror}", file=sys.stderr)
-        return 2
-    return int(rc or 0)
+    return boundary.run(func, args, prog="neuroblimp", user_errors=(IRError,))
 
 
 if __name__ == "__main__":  # pragma: no cover

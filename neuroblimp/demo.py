@@ -31,6 +31,11 @@ from nbcore.errors import UserError
 from neuroblimp.claims import CONTROLLERS
 from snnir.paper import PAPER_WAYPOINTS, waypoints_text
 
+#: What the demo writes into OUT: what `--force` replaces (and nothing else).
+DEMO_ENTRIES = ("runs", "build", "flights", "figures", "report.md", "results.json")
+#: Bytes the demo holds per step of one evaluation flight (logs read back, episodes).
+DEMO_BYTES_PER_STEP = 4096
+
 
 @dataclass
 class DemoConfig:
@@ -70,7 +75,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--quick", action="store_true",
                    help="a reduced configuration (seconds, for tests): same stages")
     p.add_argument("--no-callgrind", action="store_true", help="skip the valgrind stage")
-    p.add_argument("--force", action="store_true", help="replace an existing output folder")
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing demo (its files in OUT, nothing else)")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.set_defaults(func=cmd_demo)
 
@@ -94,16 +100,43 @@ def cmd_demo(args: argparse.Namespace) -> int:
         cfg.hold_s = args.hold
     if args.no_callgrind:
         cfg.callgrind = False
-    if out.exists() and any(out.iterdir()):
-        if not args.force and (out / "report.md").exists():
-            raise UserError("output folder holds a report; use --force to replace it",
-                            where=str(out))
+    from nbcore.resources import require_memory, steps
+
+    n_steps = len(PAPER_WAYPOINTS) * steps(cfg.hold_s, 0.2, "--hold")
+    require_memory(n_steps * DEMO_BYTES_PER_STEP, "--hold", cfg.hold_s,
+                   f"flights of {n_steps} steps")
+    claim_demo_folder(out, force=args.force)
+    from nbcore.outputs import keep
+
+    keep(out, f"the demo folder {out} is kept: rerun the same command to redo it, or add "
+              "--force to start afresh")
     results = run_demo(cfg)
     if args.json:
         from nbcore.console import print_json
 
         print_json(results["summary"])
     return 0
+
+
+def claim_demo_folder(out: Path, *, force: bool) -> None:
+    """The demo's `--force` rule: a folder with a finished report, or one that holds anything
+    but the demo's own files, is refused without --force; --force removes the demo's files
+    (DEMO_ENTRIES, nothing else); a demo that was cut short (no report yet) is continued."""
+    from nbcore.outputs import claim_folder, clear
+
+    claim_folder(out, (), force=force)
+    if not out.exists() or not any(out.iterdir()):
+        return
+    if force:
+        clear(out, DEMO_ENTRIES)
+        return
+    if (out / "report.md").exists():
+        raise UserError("output folder holds a report; use --force to replace it",
+                        where=str(out))
+    if not any((out / name).exists() for name in DEMO_ENTRIES):
+        raise UserError("the folder exists and holds other files; choose a new folder or use "
+                        "--force (which replaces only the demo's files)", where=str(out))
+    print(f"[demo] continuing the unfinished demo in {out}", file=sys.stderr)
 
 
 class Progress:
@@ -165,10 +198,10 @@ def stage_compile(cfg: DemoConfig, snn: Any) -> dict[str, Any]:
     import snnir
     from backends import registry
     from blimp.model import default_plant
+    from nbcore.outputs import make_folder
     from snnir import quantize
 
-    build = cfg.out / "build"
-    build.mkdir(parents=True, exist_ok=True)
+    build = make_folder(cfg.out / "build")
     from nbcore.provenance import provenance
 
     snnir.save(snn, build / "snn.json", provenance=provenance())
@@ -189,6 +222,7 @@ def stage_fly(cfg: DemoConfig, runs: dict[str, list[Any]]) -> dict[str, list[dic
     from blimp import metrics
     from hardware import fly
     from nbcore.fileio import read_csv
+    from nbcore.outputs import make_folder
 
     flights: dict[str, list[dict[str, Any]]] = {}
     for kind, kind_runs in runs.items():
@@ -197,7 +231,7 @@ def stage_fly(cfg: DemoConfig, runs: dict[str, list[Any]]) -> dict[str, list[dic
             seed = int(run.settings["seed"])
             net_path = cfg.out / "runs" / f"{kind}-s{seed}" / "best.json"
             log = cfg.out / "flights" / f"{kind}-s{seed}.csv"
-            log.parent.mkdir(parents=True, exist_ok=True)
+            make_folder(log.parent)
             if log.exists():
                 log.unlink()
             parser = argparse.ArgumentParser()
@@ -400,10 +434,11 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
     import numpy as np
 
     from nbcore.fileio import finite, read_csv, write_json
+    from nbcore.outputs import make_folder
     from nbcore.provenance import provenance
     from neuroblimp import report
 
-    cfg.out.mkdir(parents=True, exist_ok=True)
+    make_folder(cfg.out)
     prog = Progress()
     with prog.stage("evolve SNN, ANN and PID"):
         runs = stage_evolve(cfg)

@@ -8,9 +8,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from typing import Any
 
 from nbcore.errors import UserError
+from nbcore.outputs import add_force, claim, is_stdout
 
 #: Backends that add `ir` subcommands through a `register_ir(irs)` function: `ir from-nir`,
 #: `ir from-torch`.
@@ -32,7 +34,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--u-max", type=float, default=3.3, help="output limit [V] (default 3.3)")
     p.add_argument("--hidden", type=int, default=None,
                    help="SNN hidden neurons (default 5; the genome length must match)")
-    p.add_argument("-o", "--output", required=True, help="network file to write")
+    p.add_argument("-o", "--output", required=True, help="network file to write ('-': stdout)")
+    add_force(p, "output")
     p.set_defaults(func=cmd_from_genome)
 
     p = irs.add_parser("validate", help="check a network file",
@@ -52,7 +55,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Rewrite a network file in the newest format version "
                        "(version 1 files are validated and rewritten unchanged).")
     p.add_argument("network")
-    p.add_argument("-o", "--output", required=True)
+    p.add_argument("-o", "--output", required=True, help="network file to write ('-': stdout)")
+    add_force(p, "output")
     p.set_defaults(func=cmd_upgrade)
 
     p = irs.add_parser("to-genome", help="print the genome of a network, one number per line",
@@ -83,15 +87,12 @@ def read_genome(path: str) -> list[float]:
     """A genome file: a JSON list, or one number per line (blank lines and # comments skipped)."""
     import sys
 
-    from nbcore.fileio import read_text
+    from nbcore.fileio import loads_json, read_text
 
     text = sys.stdin.read() if path == "-" else read_text(path)
     stripped = text.strip()
     if stripped.startswith("["):
-        try:
-            values = json.loads(stripped)
-        except json.JSONDecodeError as exc:
-            raise UserError(f"invalid JSON list: {exc.msg}", where=f"{path}:{exc.lineno}") from None
+        values = loads_json(stripped, source=path)
         if not isinstance(values, list):
             raise UserError("expected a JSON list of numbers", where=path)
         out = []
@@ -106,9 +107,14 @@ def read_genome(path: str) -> list[float]:
         if not line:
             continue
         try:
-            out.append(float(line))
+            value = float(line)
         except ValueError:
-            raise UserError(f"not a number: {line!r}", where=f"{path}:{lineno}") from None
+            raise UserError(f"not a number: {line[:40]!r}", where=f"{path}:{lineno}") from None
+        if not math.isfinite(value):
+            what = "is not finite" if line.lstrip("+-").lower() in ("inf", "infinity", "nan") \
+                else "does not fit float64"
+            raise UserError(f"number {what}: {line[:40]!r}", where=f"{path}:{lineno}")
+        out.append(value)
     if not out:
         raise UserError("the genome is empty", where=path)
     return out
@@ -118,6 +124,7 @@ def cmd_from_genome(args: argparse.Namespace) -> int:
     import snnir
     from snnir.errors import IRError
 
+    claim([args.output], force=args.force, inputs=[args.genome], stdout=True)
     genome = read_genome(args.genome)
     hidden = args.hidden
     if args.kind == "snn" and hidden is None:
@@ -131,8 +138,14 @@ def cmd_from_genome(args: argparse.Namespace) -> int:
     from nbcore.provenance import provenance
 
     snnir.save(net, args.output, provenance=provenance())
-    print(f"wrote {args.output} ({args.kind}, {len(genome)} genes)")
+    _wrote(args.output, f"{args.kind}, {len(genome)} genes")
     return 0
+
+
+def _wrote(output: str, what: str) -> None:
+    """'wrote OUT (...)' on stdout, unless the output itself went there."""
+    if not is_stdout(output):
+        print(f"wrote {output} ({what})")
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
@@ -223,11 +236,12 @@ def cmd_show(args: argparse.Namespace) -> int:
 def cmd_upgrade(args: argparse.Namespace) -> int:
     import snnir
 
+    claim([args.output], force=args.force, inputs=[args.network], stdout=True)
     net = snnir.load(args.network)
     from nbcore.provenance import provenance
 
     snnir.save(net, args.output, provenance=provenance(upgraded_from=args.network))
-    print(f"wrote {args.output} (format snnir, version {snnir.VERSION})")
+    _wrote(args.output, f"format snnir, version {snnir.VERSION}")
     return 0
 
 
@@ -248,7 +262,9 @@ def _register_quantize(irs: argparse._SubParsersAction) -> None:
                        "--backend cpu-fixed, reference-fixed and lava-fixed (Lava's integer "
                        "arithmetic; SPEC.md, 'Fixed point'; FORMATS.md, 'Quantized networks').")
     p.add_argument("network", help="float SNN file (snnir JSON)")
-    p.add_argument("-o", "--output", required=True, help="quantized network file to write")
+    p.add_argument("-o", "--output", required=True,
+                   help="quantized network file to write ('-': stdout)")
+    add_force(p, "output")
     p.add_argument("--json", action="store_true",
                    help="print a JSON summary (groups, shifts, quantization error of u)")
     p.set_defaults(func=cmd_quantize)
@@ -260,8 +276,16 @@ def cmd_quantize(args: argparse.Namespace) -> int:
     import snnir
     from snnir import fixed, quantize, reference
 
+    if is_stdout(args.output) and args.json:
+        raise UserError("-o - and --json both write on stdout: choose one")
+    claim([args.output], force=args.force, inputs=[args.network], stdout=True)
+    from snnir.errors import IRError
+
     net = snnir.load(args.network)
-    qnet = quantize.quantize(net)
+    try:
+        qnet = quantize.quantize(net)
+    except IRError as exc:
+        raise exc.located(args.network) from None
     # Quantization error of u against float64 on a fixed error sequence (seeded, 5000 steps).
     errors = np.random.default_rng(0).normal(0.0, 0.4, 5000)
     du = fixed.compile(qnet).run(errors) - reference.compile(net).run(errors)
@@ -275,6 +299,6 @@ def cmd_quantize(args: argparse.Namespace) -> int:
 
         print_json({"output": args.output, **qnet.summary(), "u_error": err})
     else:
-        print(f"wrote {args.output} ({len(qnet.hidden)} hidden groups, {len(qnet.traces)} trace "
-              f"groups; u error rms {err['rms']:.3g} V, max {err['max']:.3g} V)")
+        _wrote(args.output, f"{len(qnet.hidden)} hidden groups, {len(qnet.traces)} trace "
+               f"groups; u error rms {err['rms']:.3g} V, max {err['max']:.3g} V")
     return 0

@@ -65,9 +65,9 @@ def write(out: Path, results: dict[str, Any], runs: dict[str, list[Any]], compil
           errors: np.ndarray) -> dict[str, Any]:
     """Write report.md and the figures; return the summary the report's numbers come from."""
     from nbcore.fileio import write_text
+    from nbcore.outputs import make_folder
 
-    figs = out / "figures"
-    figs.mkdir(parents=True, exist_ok=True)
+    figs = make_folder(out / "figures")
     tracking = tracking_table(results["flights"])
     ops = ops_per_step(results["counters"])
     fig_files = _figures(out, figs, results, runs, compiled, errors)

@@ -6,7 +6,12 @@ import argparse
 import math
 from typing import Any
 
+from nbcore.outputs import add_force, claim
+
 ALTITUDE_COLUMNS = ("frame", "t", "range", "velocity", "snr_db", "valid", "altitude")
+#: Bytes per frame a recording holds in memory while it is simulated or recorded and saved:
+#: the complex64 frame (2 x 16 x 64 x 8 B), its copy in the npz buffer, the truth arrays.
+FRAME_BYTES = 3 * 2 * 16 * 64 * 8
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -45,6 +50,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--hardware-seed", type=int, default=0,
                    help="fixes DC offset, RX phases and clutter phases (0)")
     p.add_argument("-o", "--output", required=True, metavar="FRAMES.npz")
+    add_force(p, "outputs")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(func=cmd_simulate)
 
@@ -53,6 +59,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                       "in the gate (or with the floor moving many wavelengths).")
     p.add_argument("frames", metavar="FRAMES.npz")
     p.add_argument("-o", "--output", required=True, metavar="CAL.npz")
+    add_force(p, "output")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_calibrate)
 
@@ -60,7 +67,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                       description="Run the range-Doppler pipeline and the altitude filter "
                       "over a recording; CSV columns " + ",".join(ALTITUDE_COLUMNS) + ".")
     p.add_argument("frames", metavar="FRAMES.npz")
-    p.add_argument("-o", "--output", required=True, metavar="OUT.csv")
+    p.add_argument("-o", "--output", required=True, metavar="OUT.csv", help="'-': stdout")
+    add_force(p, "output")
     _pipeline_args(p)
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(func=cmd_altitude)
@@ -68,6 +76,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = rs.add_parser("plot", help="range-Doppler map and altitude track as PNG")
     p.add_argument("frames", metavar="FRAMES.npz")
     p.add_argument("-o", "--output", required=True, metavar="PNG")
+    add_force(p, "output")
     p.add_argument("--frame", type=int, default=0, help="frame whose map is shown (0)")
     _pipeline_args(p)
     p.set_defaults(func=cmd_plot)
@@ -85,6 +94,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="sample bit packing (radar/PROTOCOL.md; lsb)")
     p.add_argument("--timeout", type=float, default=2.0, help="s without a frame to give up")
     p.add_argument("-o", "--output", required=True, metavar="FRAMES.npz")
+    add_force(p, "output")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_record)
 
@@ -137,7 +147,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from radar.frames import RadarParams, save_recording
     from radar.simulate import Scene, altitude_profile, simulate_recording
 
+    claim([args.output, args.calibration_out], force=args.force)
     params = RadarParams()
+    _check_frames(args, params.frame_period)
     clutter = () if args.no_clutter else ((0.08, args.clutter_db), (0.22, args.clutter_db - 12))
     scene = Scene(snr_db=args.snr_db, snr_ref_range=args.snr_ref_range,
                   multipath_db=None if args.no_multipath else args.multipath_db,
@@ -174,6 +186,27 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_frames(args: argparse.Namespace, frame_period: float) -> None:
+    """The number of frames the arguments ask for, refused before allocation when memory
+    cannot hold the recording (`nbcore.resources`)."""
+    from nbcore.errors import UserError
+    from nbcore.resources import require_memory
+
+    if args.frames is not None:
+        if args.frames < 1:
+            raise UserError(f"--frames must be positive, got {args.frames}")
+        require_memory(args.frames * FRAME_BYTES, "--frames", args.frames,
+                       f"{args.frames} frames")
+    if args.altitudes and not args.calibration_scene and args.climb_rate > 0:
+        alts = [float(a) for a in args.altitudes]
+        climb = sum(abs(b - a) for a, b in zip(alts, alts[1:])) / args.climb_rate
+        n = (len(alts) * max(args.dwell, 0.0) + climb) / frame_period
+        flag = "--dwell" if len(alts) * args.dwell >= climb else "--climb-rate"
+        per = FRAME_BYTES if args.frames is None else 128   # the profile's arrays only
+        require_memory(n * per, flag, getattr(args, flag[2:].replace("-", "_")),
+                       "the trajectory's frames")
+
+
 def cmd_calibrate(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -181,6 +214,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     from radar.calibration import save_calibration
     from radar.frames import load_recording
 
+    claim([args.output], force=args.force, inputs=[args.frames])
     rec = load_recording(args.frames)
     bg = save_calibration(args.output, rec)
     if args.json:
@@ -208,8 +242,13 @@ def cmd_altitude(args: argparse.Namespace) -> int:
     import numpy as np
 
     from nbcore.console import print_json
+    from nbcore.errors import UserError
     from nbcore.fileio import write_csv
+    from nbcore.outputs import is_stdout
 
+    if is_stdout(args.output) and args.json:
+        raise UserError("-o - and --json both write on stdout: choose one")
+    claim([args.output], force=args.force, inputs=[args.frames, args.calibration], stdout=True)
     rec, out, _, reasons = _run_altitude(args)
     rows = [(i, float(rec.t[i]), _num(out["range"][i]), _num(out["velocity"][i]),
              _num(out["snr_db"][i]), int(out["valid"][i]), _num(out["altitude"][i]))
@@ -242,6 +281,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from nbcore.errors import UserError, require
     from nbcore.fileio import savefig
 
+    claim([args.output], force=args.force, inputs=[args.frames, args.calibration])
     require("matplotlib", "sim")
     import matplotlib
 
@@ -279,10 +319,14 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 def cmd_record(args: argparse.Namespace) -> int:
     from nbcore.console import print_json
+    from nbcore.resources import require_memory
     from radar.device import Position2Go
     from radar.frames import save_recording
     from radar.record import record
 
+    claim([args.output], force=args.force)
+    require_memory(max(args.frames, 0) * FRAME_BYTES, "--frames", args.frames,
+                   f"{args.frames} frames")
     fake = None
     if args.fake:
         import numpy as np

@@ -274,31 +274,19 @@ def _jtype(x: Any) -> str:
 
 
 def loads(data: str | bytes, *, source: str | None = None) -> Network:
-    """Parse a network from JSON text or bytes."""
-    if isinstance(data, (bytes, bytearray)):
-        try:
-            data = bytes(data).decode("utf-8")
-        except UnicodeDecodeError as exc:
-            raise IRError(f"not UTF-8 text (byte {exc.start})", "$", source=source) from None
+    """Parse a network from JSON text or bytes (strictly: `nbcore.fileio.loads_json`)."""
+    return from_dict(parse_json(data, source=source), source=source)
+
+
+def parse_json(data: str | bytes, *, source: str | None = None) -> Any:
+    """The JSON of a network file; a duplicate key, NaN/Infinity, a number that does not fit
+    float64 or invalid JSON is an `IRError` naming the JSON path."""
+    from nbcore.fileio import JSONInputError, loads_json
+
     try:
-        obj = json.loads(data, parse_constant=_reject_constant)
-    except json.JSONDecodeError as exc:
-        raise IRError(f"invalid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})", "$",
-                      source=source) from None
-    except RecursionError:
-        raise IRError("invalid JSON: nested too deeply", "$", source=source) from None
-    except _ConstantError as exc:
-        raise IRError(f"{exc} is not a valid number (NaN/Infinity are not allowed)", "$",
-                      source=source) from None
-    return from_dict(obj, source=source)
-
-
-class _ConstantError(ValueError):
-    pass
-
-
-def _reject_constant(name: str) -> Any:
-    raise _ConstantError(name)
+        return loads_json(data, source=source)
+    except JSONInputError as exc:
+        raise IRError(exc.message, exc.path, source=source) from None
 
 
 def read_source(path: str | os.PathLike[str]) -> bytes:

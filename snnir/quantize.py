@@ -66,6 +66,11 @@ DU_NO_CURRENT = 4095          # du + 1 = 4096: the current decays to zero each s
 
 SIGN_MODES = ("excitatory", "inhibitory", "mixed")
 
+#: The largest u_max [V] the format takes: below it every u (<= u_max), every difference of
+#: two u and the squared error of the pass's 5000-step check stay finite in float64
+#: (5000 (2 u_max)^2 < 1.8e308 needs u_max < 9.5e151). Real actuators are volts.
+FIXED_U_MAX = 1e150
+
 
 # ---------------------------------------------------------------------------- Lava's rules
 
@@ -359,6 +364,10 @@ def quantize(net: Any) -> QuantizedNetwork:
     assert isinstance(lif, nodes.LIF) and isinstance(tr, nodes.Trace)
     assert isinstance(out, nodes.TanhReadout)
     h = lif.n_out
+    if not out.u_max <= FIXED_U_MAX:
+        raise IRError(f"u_max {out.u_max:g} V cannot be represented in fixed point (the format "
+                      f"takes u_max <= {FIXED_U_MAX:g} V: beyond it u and its quantization "
+                      "error overflow float64)", "$.nodes[3].u_max")
     wn = (lif.alpha_v[:, None] * lif.weights) / lif.theta[:, None]
     dv = np.clip(np.rint((1.0 - lif.tau_v) * DECAY_UNITY), 0, DECAY_UNITY - 1).astype(np.int64)
     hidden = _hidden_groups(wn, dv)
@@ -371,6 +380,11 @@ def quantize(net: Any) -> QuantizedNetwork:
         x_scale[idx] = s
     c = out.weights * x_scale * 2.0**TANH_FRAC_BITS       # table units per integer trace unit
     cmax = float(np.max(np.abs(c)))
+    if cmax > READOUT_MAX + 0.5:
+        i = int(np.argmax(np.abs(c)))
+        raise IRError(f"readout weight {out.weights[i]:g} cannot be represented in fixed point "
+                      f"(it needs {cmax:.4g} > {READOUT_MAX} in the 16-bit readout, even "
+                      "unshifted)", f"$.nodes[3].weights[{i}]")
     shift = 0 if cmax == 0 else int(min(max(_floor_log2(READOUT_MAX / cmax), 0), 62))
     w_out = np.clip(np.rint(c * 2.0**shift), -READOUT_MAX, READOUT_MAX).astype(np.int64)
     meta = dict(net.meta)
@@ -487,6 +501,9 @@ def _from_dict(d: Any) -> QuantizedNetwork:
     if isinstance(u_max, bool) or not isinstance(u_max, (int, float)) or not (
             math.isfinite(u_max) and u_max > 0):
         raise IRError(f"u_max must be a finite number > 0, got {u_max!r}", "$.readout.u_max")
+    if u_max > FIXED_U_MAX:
+        raise IRError(f"u_max {u_max:g} V is more than the format takes ({FIXED_U_MAX:g} V)",
+                      "$.readout.u_max")
     n_in = int(edges.shape[0]) + 1
     groups = []
     for key, n in (("hidden", n_in), ("trace", None)):
@@ -509,18 +526,10 @@ def _from_dict(d: Any) -> QuantizedNetwork:
 
 
 def loads(data: str | bytes, *, source: str | None = None) -> QuantizedNetwork:
-    """Parse a quantized network from JSON text or bytes."""
-    if isinstance(data, (bytes, bytearray)):
-        try:
-            data = bytes(data).decode("utf-8")
-        except UnicodeDecodeError as exc:
-            raise IRError(f"not UTF-8 text (byte {exc.start})", "$", source=source) from None
-    try:
-        obj = json.loads(data)
-    except json.JSONDecodeError as exc:
-        raise IRError(f"invalid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})", "$",
-                      source=source) from None
-    return from_dict(obj, source=source)
+    """Parse a quantized network from JSON text or bytes (as strictly as `snnir.loads`)."""
+    from snnir.network import parse_json
+
+    return from_dict(parse_json(data, source=source), source=source)
 
 
 def dumps(qnet: QuantizedNetwork, provenance: dict[str, Any] | None = None) -> str:

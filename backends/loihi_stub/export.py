@@ -54,7 +54,9 @@ def write_target(net: Any, out_path: str | os.PathLike[str], *, modes: Any = Non
     out = Path(out_path)
     if out.exists() and not out.is_dir():
         raise UserError("the lava target writes a folder; this path is a file", where=str(out))
-    out.mkdir(parents=True, exist_ok=True)
+    from nbcore.outputs import make_folder
+
+    make_folder(out)
     lava_version = _lava_version()
     graphs: dict[str, Any] = {}
     reports: dict[str, Any] = {}

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from nbcore.outputs import add_force
+
 
 def register_ir(irs: argparse._SubParsersAction) -> None:
     p = irs.add_parser("from-nir", help="convert a NIR graph (HDF5) into an snnir network",
@@ -11,7 +13,9 @@ def register_ir(irs: argparse._SubParsersAction) -> None:
                        "nir` (or one of the same shape) and write it as snnir JSON. The mapping "
                        "is in snnir/SPEC.md, section NIR mapping.")
     p.add_argument("nir_file", metavar="NET.nir", help="NIR file (nir.write HDF5)")
-    p.add_argument("-o", "--output", required=True, help="network file to write (snnir JSON)")
+    p.add_argument("-o", "--output", required=True, help="network file to write (snnir JSON; "
+                   "'-': stdout)")
+    add_force(p, "output")
     p.add_argument("--dt", type=float, default=None,
                    help="control period [s], for a graph without dt in its metadata")
     p.add_argument("--u-max", type=float, default=None,
@@ -24,7 +28,12 @@ def cmd_from_nir(args: argparse.Namespace) -> int:
     import snnir
     from backends.nir import read
     from nbcore.console import print_json
+    from nbcore.errors import UserError
+    from nbcore.outputs import claim, is_stdout
 
+    if is_stdout(args.output) and args.json:
+        raise UserError("-o - and --json both write on stdout: choose one")
+    claim([args.output], force=args.force, inputs=[args.nir_file], stdout=True)
     net = read(args.nir_file, dt=args.dt, u_max=args.u_max)
     from nbcore.provenance import provenance
 
@@ -32,6 +41,6 @@ def cmd_from_nir(args: argparse.Namespace) -> int:
     if args.json:
         print_json({"input": args.nir_file, "output": args.output, "kind": net.kind,
                     "sizes": net.sizes})
-    else:
+    elif not is_stdout(args.output):
         print(f"wrote {args.output} ({net.kind}, from {args.nir_file})")
     return 0

@@ -180,9 +180,9 @@ def import_(graph: Any, *, dt: float | None = None, u_max: float | None = None) 
     kind = _str(meta.get("kind")) if "kind" in meta else _guess_kind(graph)
     net_meta: dict[str, Any] = {}
     if "snnir_meta" in meta:
-        import json
+        from nbcore.fileio import loads_json
 
-        net_meta = json.loads(_str(meta["snnir_meta"]))
+        net_meta = loads_json(_str(meta["snnir_meta"]), source="the NIR metadata snnir_meta")
     if kind == "snn":
         return _import_snn(graph, dt, u_max, net_meta)
     if kind == "ann":

@@ -8,6 +8,11 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from nbcore.outputs import add_force
+
+#: What `train` writes into RUN_DIR (FORMATS.md); `--force` replaces these and nothing else.
+RUN_ENTRIES = ("best.json", "logbook.csv", "loss.png", "run.json")
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     """`neuroblimp train`: surrogate-gradient BPTT through the closed loop."""
@@ -56,6 +61,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.add_argument("-o", "--out", metavar="RUN_DIR", required=True, help="run folder")
+    add_force(p, "results in RUN_DIR")
     p.set_defaults(func=cmd_train)
 
 
@@ -68,7 +74,8 @@ def register_ir(irs: argparse._SubParsersAction) -> None:
         "A pickled module is refused: save its weights with "
         "torch.save(model.state_dict(), path).")
     p.add_argument("file", metavar="FILE.pth")
-    p.add_argument("-o", "--output", required=True, metavar="NET.json")
+    p.add_argument("-o", "--output", required=True, metavar="NET.json", help="'-': stdout")
+    add_force(p, "output")
     p.add_argument("--u-max", type=float, default=3.3, help="output clamp [V]")
     p.add_argument("--dt", type=float, default=0.2, help="control period [s]")
     p.add_argument("--scale", type=float, default=1.0, help="multiply the output layer "
@@ -100,8 +107,13 @@ def cmd_train(args: argparse.Namespace) -> int:
     import sys
 
     from nbcore.errors import UserError, require
+    from nbcore.outputs import claim_run_folder
 
+    claim_run_folder(args.out, force=args.force, entries=RUN_ENTRIES,
+                     inputs=[args.init, args.plant])
     torch = require("torch", "torch")
+    if args.device is not None:
+        check_device(torch, args.device)
     from backends.torch.train import TrainConfig, train, write_run
 
     if args.threads is not None:
@@ -156,9 +168,34 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def check_device(torch: Any, name: str) -> None:
+    """`--device`: a torch device that exists here, or a one-line error."""
+    from nbcore.errors import UserError
+
+    try:
+        dev = torch.device(name)
+    except (RuntimeError, ValueError) as exc:
+        raise UserError(f"--device {name}: not a torch device ({exc})") from None
+    if dev.type == "cuda":
+        n = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        if n == 0:
+            raise UserError(f"--device {name}: no CUDA device here (use cpu)")
+        if dev.index is not None and not 0 <= dev.index < n:
+            raise UserError(f"--device {name}: no such device (this machine has cuda:0.."
+                            f"cuda:{n - 1})")
+    elif dev.type not in ("cpu", "cuda"):
+        raise UserError(f"--device {name}: only cpu and cuda devices are supported")
+
+
 def cmd_from_torch(args: argparse.Namespace) -> int:
     import snnir
     from backends.torch.state_dict import import_file
+    from nbcore.errors import UserError
+    from nbcore.outputs import claim, is_stdout
+
+    if is_stdout(args.output) and args.json:
+        raise UserError("-o - and --json both write on stdout: choose one")
+    claim([args.output], force=args.force, inputs=[args.file], stdout=True)
 
     net = import_file(args.file, u_max=args.u_max, dt=args.dt, scale=args.scale)
     from nbcore.provenance import provenance
@@ -170,6 +207,6 @@ def cmd_from_torch(args: argparse.Namespace) -> int:
 
         print_json({"file": str(args.file), "output": args.output, "kind": net.kind,
                     "sizes": net.sizes})
-    else:
+    elif not is_stdout(args.output):
         print(f"wrote {args.output} (ann {sizes}, from {args.file})")
     return 0

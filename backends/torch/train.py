@@ -306,10 +306,10 @@ def write_run(res: TrainResult, out_dir: str | Path, cfg: TrainConfig) -> None:
     """RUN_DIR: best.json, logbook.csv, loss.png, run.json (FORMATS.md, training run)."""
     import snnir
     from nbcore.fileio import write_csv, write_json
+    from nbcore.outputs import make_folder
     from nbcore.provenance import provenance
 
-    d = Path(out_dir)
-    d.mkdir(parents=True, exist_ok=True)
+    d = make_folder(out_dir)
     snnir.save(res.best_net, d / "best.json", provenance=provenance(seed=cfg.seed))
     write_csv(d / "logbook.csv", LOG_COLUMNS,
               ([r[c] for c in LOG_COLUMNS] for r in res.logbook), seed=cfg.seed)

@@ -127,7 +127,7 @@ def test_compile_cli_writes_graph_and_report(make_nets, tmp_path):
         assert r["spikes"]["spikes_per_step_mean"] >= 1.0
     bad = tmp_path / "pid.json"
     bad.write_text(json.dumps(snnir.from_genome("pid", [1.0, 0.1, 0.5]).to_dict()))
-    p = run_cli("compile", str(bad), "--target", "lava", "-o", str(out))
+    p = run_cli("compile", str(bad), "--target", "lava", "-o", str(out), "--force")
     assert p.returncode == 2 and "SNNs only" in p.stderr and "Traceback" not in p.stderr
 
 
