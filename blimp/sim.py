@@ -102,7 +102,7 @@ def simulate(controller: Any, plant: Plant, references: Any, noise_std: float = 
         h = h_prev = v_prev = 0.0
         sq = 0.0
         for k in range(n_steps):
-            d = refs[r, k] - h
+            d = float(refs[r, k]) - h      # a Python float: overflow is inf, silently
             if not math.isfinite(sq + d * d):
                 # SPEC section 5: the episode diverged; the controller is never stepped on a
                 # non-finite error, the rest of the episode stays NaN, the RMSAE is +inf

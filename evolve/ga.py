@@ -223,7 +223,8 @@ class Evolver:
             records = []
             for w, genomes, fitness in zip(active, offspring, scores):
                 hof_update(w.hof, genomes, fitness)
-                rec = tb.statistics.compile(fitness)
+                with np.errstate(invalid="ignore", over="ignore"):   # +inf (diverged) scores
+                    rec = tb.statistics.compile(fitness)
                 w.log.record(gen=gen, pop=w.state.index, nevals=int(fitness.shape[0]),
                              **{k: float(v) for k, v in rec.items()},
                              hof=float(w.hof[0].fitness.values[0]),

@@ -12,6 +12,9 @@ What becomes one line, and its exit code:
 - `OverflowError` and `FloatingPointError` (a number that does not fit float64): exit 2;
 - `KeyboardInterrupt`: exit 130; a closed stdout (`BrokenPipeError`): exit 0, silently.
 
+Before the command runs, a number argument that is not finite (`--altitudes 1e400`, `--hold
+nan`: argparse's `float` gives inf and nan) is refused naming its flag (`finite_arguments`).
+
 Anything else is a bug and keeps its traceback. Around the command runs a journal of the files
 it writes (`nbcore.outputs`): on any failure those files and the folders it created are
 removed, so that a failed command leaves no partial outputs; a command that marked a folder
@@ -20,7 +23,9 @@ with `nbcore.outputs.keep` (a run folder `--resume` continues) keeps it, and the
 
 from __future__ import annotations
 
+import argparse
 import errno
+import math
 import sys
 from collections.abc import Callable
 from typing import Any
@@ -75,6 +80,7 @@ def run(func: Callable[[Any], Any], args: Any, *, prog: str = "neuroblimp",
     """Run one command: its exit code, every failure a user can act on as one line."""
     with outputs.journal() as j:
         try:
+            finite_arguments(args)
             return int(func(args) or 0)
         except BrokenPipeError:
             _quiet_stdout()
@@ -94,6 +100,18 @@ def run(func: Callable[[Any], Any], args: Any, *, prog: str = "neuroblimp",
             note = _cleanup(j, not getattr(exc, "keep_outputs", False))
             print(f"{prog}: error: {message}{note}", file=sys.stderr)
             return code
+
+
+def finite_arguments(args: Any) -> None:
+    """`UserError` naming the flag of a float argument that is inf or nan (a number beyond
+    float64, such as 1e400, parses as inf); no command takes either."""
+    if not isinstance(args, argparse.Namespace):
+        return
+    for name, value in vars(args).items():
+        for v in value if isinstance(value, (list, tuple)) else (value,):
+            if isinstance(v, float) and not math.isfinite(v):
+                raise UserError(f"--{name.replace('_', '-')} {v}: not a finite number (inf, "
+                                "nan, or a value beyond float64 such as 1e400)")
 
 
 def _cleanup(j: outputs.Journal, remove: bool) -> str:

@@ -58,6 +58,7 @@ def one_line(r: tuple[int, str, str], *words: str, code: int = 2) -> str:
     lines = [ln for ln in err.splitlines() if ln.startswith("neuroblimp:")
              and not ln.startswith("neuroblimp: warning")]
     assert "Traceback" not in err, err
+    assert "Warning:" not in err, err                 # no Python warning beside the line
     assert rc == code, (rc, err)
     assert len(lines) == 1, err
     for w in words:

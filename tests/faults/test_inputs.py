@@ -173,6 +173,17 @@ def test_sizes_beyond_memory_are_refused_before_allocation(tmp_path, inputs, arg
     assert not out.exists()
 
 
+@pytest.mark.parametrize("argv,words", [
+    (["radar", "simulate", "--altitudes", "1", "1e400", "--frames", "2"], "--altitudes inf"),
+    (["simulate", "{snn}", "--hold", "nan"], "--hold nan"),
+])
+def test_number_arguments_beyond_float64_are_refused(tmp_path, inputs, argv, words):
+    argv = [a.format(snn=inputs.snn) for a in argv]
+    out = tmp_path / "out"
+    one_line(nb(*argv, "-o", out), words, "not a finite number")
+    assert not out.exists()
+
+
 def test_quantize_refuses_what_fixed_point_cannot_hold(tmp_path, inputs):
     big = _net_with(inputs, tmp_path, lambda d, t: t.replace('"u_max": 3.3', '"u_max": 1e300'))
     one_line(nb("ir", "quantize", big, "-o", tmp_path / "q.json"), big, "$.nodes[3].u_max",
