@@ -151,11 +151,14 @@ def claim_folder(folder: StrPath, names: Iterable[str], *, force: bool,
 
 def claim_run_folder(folder: StrPath, *, force: bool, entries: Iterable[str],
                      inputs: Iterable[StrPath | None] = (), hint: str = "") -> Path:
-    """A run folder (evolve, train, demo): refused when it holds anything, unless `--force`,
+    """A run folder (evolve, train): refused when it holds anything, unless `--force`,
     which removes the folder's own `entries` (and nothing else: `-o .` never empties the
-    current folder). An input among those entries is refused even with --force."""
+    current folder). An input among those entries is refused even with --force. The folder
+    is then made and probed, so that a long run on a read-only or full disk fails before it
+    starts, not when it writes its results."""
     d = claim_folder(folder, (), force=force, inputs=inputs)
     if not d.exists() or not any(d.iterdir()):
+        _probe(d)
         return d
     if not force:
         raise UserError(f"the folder exists and is not empty; pass --force to replace "
@@ -169,7 +172,22 @@ def claim_run_folder(folder: StrPath, *, force: bool, entries: Iterable[str],
                 raise UserError(f"holds an input of this command ({os.fspath(i)}): refusing "
                                 "to replace it, even with --force", where=str(d))
     clear(d, names)
+    _probe(d)
     return d
+
+
+def _probe(folder: Path) -> None:
+    """Make `folder` and create (then remove) a file in it: the OS error of a folder nothing
+    can be written to, naming the folder."""
+    import tempfile
+
+    make_folder(folder)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".probe.", dir=folder)
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as exc:
+        raise OSError(exc.errno, exc.strerror, str(folder)) from None
 
 
 def _within(path: StrPath, top: Path) -> bool:

@@ -127,3 +127,7 @@ def test_real_disk_full_and_read_only_on_a_small_tmpfs(tmpfs, inputs):
     subprocess.run(["mount", "-o", "remount,ro", str(tmpfs)], check=True)
     out = tmpfs / "u.csv"
     one_line(nb("infer", inputs.snn, "--errors", inputs.errors, "-o", out), "EROFS", str(out))
+    # a long run refuses a folder it cannot write to before it starts (not after hours)
+    out = tmpfs / "run"
+    one_line(nb("evolve", "--controller", "pid", "--generations", "1000", "-o", out), "EROFS",
+             str(out))
