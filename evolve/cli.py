@@ -69,6 +69,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="plain progress: a line every N generations (10), the first and last")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.add_argument("-o", "--out", metavar="RUN_DIR", help="run folder (required)")
+    p.add_argument("--force", action="store_true", help="start afresh in an existing run "
+                   "folder: its checkpoint and results are replaced (nothing else in it)")
     p.set_defaults(func=_cmd_evolve)
 
 
@@ -84,12 +86,25 @@ def _seeds(text: str) -> list[int]:
     return seeds
 
 
+def _keep_if_resumable(out: Any, seeds: list[int] | None, seeds_text: str | None) -> None:
+    """A run that failed after a checkpoint keeps its folder, and the error line says how to
+    continue it; without a checkpoint its partial outputs are removed (nbcore.boundary)."""
+    from evolve import checkpoint
+    from nbcore.outputs import keep
+
+    dirs = [out] if seeds is None else [out / f"seed-{s}" for s in seeds]
+    if any(checkpoint.exists(d) for d in dirs):
+        extra = f" --seeds {seeds_text}" if seeds is not None else ""
+        keep(out, f"the run folder is left resumable: neuroblimp evolve --resume -o {out}"
+                  f"{extra}")
+
+
 def _cmd_evolve(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from evolve import checkpoint
     from evolve.config import EvolveConfig
-    from evolve.runner import run, sweep
+    from evolve.runner import RUN_ENTRIES, run, sweep
     from nbcore.errors import UserError
 
     opts = vars(args)
@@ -104,6 +119,13 @@ def _cmd_evolve(args: argparse.Namespace) -> int:
     if resume and opts["resume"] and opts.get("out") and opts["resume"] != opts["out"]:
         raise UserError("--resume and -o name different run folders")
     out = Path(out_arg)
+    if opts.get("force") and resume:
+        raise UserError("give --resume or --force, not both")
+    if not resume:
+        from nbcore.outputs import claim_run_folder
+
+        claim_run_folder(out, force=bool(opts.get("force")), entries=RUN_ENTRIES,
+                         inputs=[given.get("plant")], hint=" (or --resume to continue it)")
     if resume:
         ck_dir = out / f"seed-{seeds[0]}" if seeds else out
         _, saved, _ = checkpoint.load(ck_dir)
@@ -117,12 +139,16 @@ def _cmd_evolve(args: argparse.Namespace) -> int:
     if every < 1:
         raise UserError(f"--progress-every must be >= 1, got {every}")
     dask = opts.get("dask")
-    if seeds is None:
-        results = [run(config, out, resume=resume, dask=dask, progress=progress,
-                       progress_every=every)]
-    else:
-        results = sweep(config, seeds, out, resume=resume, dask=dask, progress=progress,
-                        progress_every=every)
+    try:
+        if seeds is None:
+            results = [run(config, out, resume=resume, dask=dask, progress=progress,
+                           progress_every=every)]
+        else:
+            results = sweep(config, seeds, out, resume=resume, dask=dask, progress=progress,
+                            progress_every=every)
+    except BaseException:
+        _keep_if_resumable(out, seeds, opts.get("seeds"))
+        raise
     summary: dict[str, Any] = {
         "out": str(out),
         "runs": [{"seed": r.settings["seed"], "fitness": r.fitness,

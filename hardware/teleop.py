@@ -57,6 +57,9 @@ def run(args: argparse.Namespace) -> int:
     if script is not None and duration is None:
         duration = script[-1][0] + 10.0
     log_path = default_log_path(args.log)
+    from nbcore.outputs import claim
+
+    claim([log_path], force=True, inputs=[args.config])
     if log_path.exists() and not args.force:
         raise UserError("log exists; choose a new name or --force", where=str(log_path))
     wd_timeout = timeout_for(cfg, args.dt)

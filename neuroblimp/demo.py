@@ -31,6 +31,11 @@ from nbcore.errors import UserError
 from neuroblimp.claims import CONTROLLERS
 from snnir.paper import PAPER_WAYPOINTS, waypoints_text
 
+#: What the demo writes into OUT: what `--force` replaces (and nothing else).
+DEMO_ENTRIES = ("runs", "build", "flights", "figures", "report.md", "results.json")
+#: Bytes the demo holds per step of one evaluation flight (logs read back, episodes).
+DEMO_BYTES_PER_STEP = 4096
+
 
 @dataclass
 class DemoConfig:
@@ -96,6 +101,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
         cfg.hold_s = args.hold
     if args.no_callgrind:
         cfg.callgrind = False
+    from nbcore.resources import require_memory, steps
+
+    n_steps = len(PAPER_WAYPOINTS) * steps(cfg.hold_s, 0.2, "--hold")
+    require_memory(n_steps * DEMO_BYTES_PER_STEP, "--hold", cfg.hold_s,
+                   f"flights of {n_steps} steps")
     previous = set_aside(out, args.force)
     try:
         results = run_demo(cfg)
@@ -198,10 +208,10 @@ def stage_compile(cfg: DemoConfig, snn: Any) -> dict[str, Any]:
     import snnir
     from backends import registry
     from blimp.model import default_plant
+    from nbcore.outputs import make_folder
     from snnir import quantize
 
-    build = cfg.out / "build"
-    build.mkdir(parents=True, exist_ok=True)
+    build = make_folder(cfg.out / "build")
     from nbcore.provenance import provenance
 
     snnir.save(snn, build / "snn.json", provenance=provenance())
@@ -222,6 +232,7 @@ def stage_fly(cfg: DemoConfig, runs: dict[str, list[Any]]) -> dict[str, list[dic
     from blimp import metrics
     from hardware import fly
     from nbcore.fileio import read_csv
+    from nbcore.outputs import make_folder
 
     flights: dict[str, list[dict[str, Any]]] = {}
     for kind, kind_runs in runs.items():
@@ -230,7 +241,7 @@ def stage_fly(cfg: DemoConfig, runs: dict[str, list[Any]]) -> dict[str, list[dic
             seed = int(run.settings["seed"])
             net_path = cfg.out / "runs" / f"{kind}-s{seed}" / "best.json"
             log = cfg.out / "flights" / f"{kind}-s{seed}.csv"
-            log.parent.mkdir(parents=True, exist_ok=True)
+            make_folder(log.parent)
             if log.exists():
                 log.unlink()
             parser = argparse.ArgumentParser()
@@ -433,10 +444,11 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
     import numpy as np
 
     from nbcore.fileio import finite, read_csv, write_json
+    from nbcore.outputs import make_folder
     from nbcore.provenance import provenance
     from neuroblimp import report
 
-    cfg.out.mkdir(parents=True, exist_ok=True)
+    make_folder(cfg.out)
     prog = Progress()
     with prog.stage("evolve SNN, ANN and PID"):
         runs = stage_evolve(cfg)
