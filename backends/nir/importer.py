@@ -23,7 +23,6 @@ in a NIR tool) the values derived from the NIR parameters are.
 
 from __future__ import annotations
 
-import json
 from typing import Any
 
 import numpy as np
@@ -39,6 +38,7 @@ from backends.nir.mapping import (
     tau_to_decay,
 )
 from nbcore.errors import UserError
+from nbcore.fileio import loads_json
 from snnir.network import Network, ann, snn
 
 #: tau within this relative distance below dt is tau = dt rounded to float32 (decay 0).
@@ -55,7 +55,8 @@ def import_(graph: Any, *, dt: float | None = None, u_max: float | None = None,
     version = _version(meta)
     graph_dt = _meta_float(meta, "dt", dt)
     u_max = _meta_float(meta, "u_max", u_max if u_max is not None else 3.3)
-    net_meta: dict[str, Any] = json.loads(as_str(meta["snnir_meta"])) \
+    net_meta: dict[str, Any] = loads_json(as_str(meta["snnir_meta"]),
+                                          source="the NIR metadata snnir_meta") \
         if "snnir_meta" in meta else {}
     kind = as_str(meta["kind"]) if "kind" in meta else "snn"
     if kind == "ann":
