@@ -17,6 +17,7 @@ pub mod kernel;
 pub mod noise;
 pub mod real;
 pub mod tanh;
+pub mod vmath;
 
 pub use counters::{CountModel, Counts, NAMES as COUNTER_NAMES};
 pub use error::{KernelError, Result};

@@ -1,74 +1,17 @@
-//! SPEC's closed-loop episode (section 5) for a whole population: the evaluator of evolution.
-//!
-//! ```text
-//! h_0 = h_{-1} = 0, u_{-1} = 0, controller reset;  for k in 0..T:
-//!     e_k = h_ref[k] - (h_k + n_k);  u_k = controller(e_k)
-//!     h_{k+1} = ((-d1) * h_k - d2 * h_{k-1}) + n1 * u_k + n2 * u_{k-1}
-//! RMSAE = sqrt(sum_k (h_ref[k] - h_k)^2 / T),  +inf when that sum is not finite
-//! ```
-//!
-//! The divergence rule (SPEC section 5): a non-finite altitude makes every later squared
-//! error non-finite, so an episode whose sum is not finite has diverged and scores +inf, as
-//! in numpy and torch. Lanes never fail on it (an encoder compare with NaN is false), so a
-//! diverging individual does not stop its neighbours.
-//!
-//! The noise of an episode is computed once and shared by every individual (common random
-//! numbers). SNN individuals run in lane groups of `LANES`: structure-of-arrays state
-//! `[f64; LANES]` per neuron, so the compiler vectorizes the neuron, trace, readout, tanh and
-//! plant updates across individuals; every lane does exactly the reference's float64
-//! operations in the reference's order, so a lane's result does not depend on its neighbours,
-//! on the grouping or on the thread count. Groups are spread over cores with rayon (unless the
-//! process is a fork of the one that started the pool: then it runs on the calling thread).
+//! Today's evaluator of SPEC's episode, kept unchanged as the benchmark's baseline
+//! (`bench/kernel.py` runs it side by side with `super::evaluate`; issue 19). Not used by
+//! evolution. SNN individuals in lane groups of 8 with per-lane bit masks, ANN and PID one
+//! individual at a time through the single-network kernels, the tanh of `crate::tanh`.
 
-use crate::error::{invalid, KernelError, Result};
+use super::{at_genome, check_episodes, for_each_chunk, parallel_allowed, rmsae, Episodes, Plant};
+use crate::error::{invalid, Result};
 use crate::genome::{Genes, GenomeLayout, SnnGenes, Span};
 use crate::kernel::pid::{Pid, PidState};
 use crate::kernel::{Ann, Snn, SnnParams};
 use crate::noise::episode_noise;
 use crate::tanh;
-use rayon::prelude::*;
-use std::sync::atomic::{AtomicU32, Ordering};
 
-/// Individuals per lane group (8 float64 = one AVX-512 register, two AVX2 registers).
-pub const LANES: usize = 8;
-
-/// `h_{k+1} = -d1 h_k - d2 h_{k-1} + n1 u_k + n2 u_{k-1}` (`snnir.episode.LinearPlant`).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Plant {
-    pub d1: f64,
-    pub d2: f64,
-    pub n1: f64,
-    pub n2: f64,
-}
-
-impl Plant {
-    #[inline(always)]
-    fn step(&self, h: f64, h_prev: f64, u: f64, u_prev: f64) -> f64 {
-        -self.d1 * h - self.d2 * h_prev + self.n1 * u + self.n2 * u_prev
-    }
-}
-
-/// The episodes: `refs` is (R, T) row-major; noise `std * gaussian(seed, r, k)`.
-#[derive(Debug, Clone)]
-pub struct Episodes<'a> {
-    pub refs: &'a [f64],
-    pub n_episodes: usize,
-    pub n_steps: usize,
-    pub noise_std: f64,
-    pub seed: u64,
-}
-
-static POOL_OWNER: AtomicU32 = AtomicU32::new(0);
-
-/// Whether this process may use the rayon pool: false in a fork of the process that started
-/// it (the pool's threads do not survive `fork`, and waiting for them would deadlock).
-pub fn parallel_allowed() -> bool {
-    let me = std::process::id();
-    match POOL_OWNER.compare_exchange(0, me, Ordering::SeqCst, Ordering::SeqCst) {
-        Ok(_) => true,
-        Err(owner) => owner == me,
-    }
-}
+const LANES: usize = 8;
 
 /// RMSAE of each genome on each episode: (N, R) row-major, +inf where an episode diverged.
 /// `genomes` is (N, P) row-major with P = `layout.size`.
@@ -147,71 +90,6 @@ pub fn evaluate_population(
         }
     }
     Ok(out)
-}
-
-/// `f(item, out_chunk)` for each item and its chunk of `out`, on the rayon pool or here.
-fn for_each_chunk<T: Sync>(
-    items: &[T],
-    out: &mut [f64],
-    chunk: usize,
-    parallel: bool,
-    f: impl Fn(&T, &mut [f64]) + Sync,
-) {
-    if parallel {
-        items
-            .par_iter()
-            .zip(out.par_chunks_mut(chunk))
-            .for_each(|(item, o)| f(item, o));
-    } else {
-        items
-            .iter()
-            .zip(out.chunks_mut(chunk))
-            .for_each(|(item, o)| f(item, o));
-    }
-}
-
-fn check_episodes(ep: &Episodes, plant: Plant) -> Result<()> {
-    let (r, t) = (ep.n_episodes, ep.n_steps);
-    if r == 0 || t == 0 || ep.refs.len() != r * t {
-        return invalid(format!(
-            "references must be (episodes, steps), got {} values for {r}x{t}",
-            ep.refs.len()
-        ));
-    }
-    if let Some(k) = ep.refs.iter().position(|v| !v.is_finite()) {
-        return invalid(format!("references must be finite (index {k})"));
-    }
-    if !(ep.noise_std.is_finite() && ep.noise_std >= 0.0) {
-        return invalid(format!(
-            "noise_std must be finite and >= 0, got {}",
-            ep.noise_std
-        ));
-    }
-    for (name, v) in [
-        ("d1", plant.d1),
-        ("d2", plant.d2),
-        ("n1", plant.n1),
-        ("n2", plant.n2),
-    ] {
-        if !v.is_finite() {
-            return invalid(format!("plant coefficient {name} must be finite, got {v}"));
-        }
-    }
-    Ok(())
-}
-
-/// SPEC's score of one episode: the root mean square, or +inf when the sum diverged.
-#[inline(always)]
-fn rmsae(sq: f64, t: usize) -> f64 {
-    if sq.is_finite() {
-        (sq / t as f64).sqrt()
-    } else {
-        f64::INFINITY
-    }
-}
-
-fn at_genome(i: usize, e: KernelError) -> KernelError {
-    KernelError::Invalid(format!("genome {i}: {e}"))
 }
 
 struct Ctx<'a> {

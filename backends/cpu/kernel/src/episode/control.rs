@@ -1,0 +1,462 @@
+//! The controllers of a lane group: `L` SNNs, ANNs or PIDs stepped together (SPEC sections
+//! 2-4), each lane doing exactly the reference's operations in the reference's order.
+//!
+//! Parameters are per lane (`[F; L]`), laid out in the order the step reads them; the state
+//! lives apart from them (`Controller::State`) so one parameter set serves every episode. A
+//! group built from fewer than `L` genomes repeats the last one in the missing lanes (their
+//! results are dropped). Every genome is validated by the single-network kernel's constructor,
+//! so an invalid genome gets the same message, with its index.
+
+use super::lanes::{clip, sel, Lane};
+use crate::error::{KernelError, Result};
+use crate::genome::{Genes, SnnGenes, Span};
+use crate::kernel::pid::Pid;
+use crate::kernel::{Ann, Snn, SnnParams};
+
+/// `L` controllers stepped together.
+pub trait Controller<const L: usize>: Sync {
+    type State: Clone + Send;
+    /// Genomes in this group (the other lanes repeat the last one).
+    fn used(&self) -> usize;
+    /// The state after `reset()`.
+    fn state(&self) -> Self::State;
+    /// Reset the lanes of `m`.
+    fn reset(&self, s: &mut Self::State, m: &[bool; L]);
+    /// Put back `old` in the lanes of `m` (lanes that did not step).
+    fn keep(&self, s: &mut Self::State, old: &Self::State, m: &[bool; L]);
+    /// One step on the errors `e` (float64; an f32 group rounds them after the encoder).
+    fn step(&self, s: &mut Self::State, e: &[f64; L]) -> [f64; L];
+    /// Hidden spikes of each lane summed over the steps since `state()` (SPEC section 7's
+    /// only step-dependent count; zero for ANN and PID).
+    fn spikes(&self, s: &Self::State) -> [u64; L];
+}
+
+pub(crate) fn at_genome(i: usize, e: KernelError) -> KernelError {
+    KernelError::Invalid(format!("genome {i}: {e}"))
+}
+
+/// Genome `l` of a chunk of up to `L` genomes of `p` genes (missing lanes: the last one).
+fn lane<'g>(chunk: &'g [f64], p: usize, l: usize) -> &'g [f64] {
+    let used = chunk.len() / p;
+    let i = l.min(used - 1);
+    &chunk[i * p..(i + 1) * p]
+}
+
+// ------------------------------------------------------------------------------------ SNN
+
+/// Parameters of `L` SNNs (SPEC section 2). Neuron i's block holds its N folded weight
+/// columns `alpha_v * W[i, j]` (one product, as SPEC allows), then tau_v, theta, tau_t,
+/// alpha_t and w_out: what its update reads, in order.
+pub struct SnnLanes<F: Lane, const L: usize> {
+    edges: Vec<f64>,
+    h: usize,
+    n: usize,
+    p: Vec<[F; L]>,
+    u_max: F,
+    used: usize,
+}
+
+#[derive(Clone)]
+pub struct SnnState<F: Lane, const L: usize> {
+    v: Vec<[F; L]>,
+    x: Vec<[F; L]>,
+    spikes: [u64; L],
+}
+
+const PER_NEURON: usize = 5;
+
+impl<F: Lane, const L: usize> SnnLanes<F, L> {
+    /// `chunk`: up to `L` genomes of `p` genes; `first`: the index of its first genome.
+    pub fn new(
+        edges: &[f64],
+        h: usize,
+        genes: &SnnGenes,
+        p: usize,
+        chunk: &[f64],
+        u_max: f64,
+        first: usize,
+    ) -> Result<Self> {
+        let n = edges.len() + 1;
+        let stride = n + PER_NEURON;
+        let used = chunk.len() / p;
+        let mut s = SnnLanes {
+            edges: edges.to_vec(),
+            h,
+            n,
+            p: vec![[F::ZERO; L]; h * stride],
+            u_max: F::of(u_max),
+            used,
+        };
+        for l in 0..L {
+            let g = lane(chunk, p, l);
+            let params = SnnParams {
+                edges,
+                w_in: genes.w_in.of(g),
+                theta: genes.theta.of(g),
+                tau_v: genes.tau_v.of(g),
+                alpha_v: genes.alpha_v.of(g),
+                tau_t: genes.tau_t.of(g),
+                alpha_t: genes.alpha_t.of(g),
+                w_out: genes.w_out.of(g),
+                u_max,
+            };
+            Snn::<f64>::new(&params).map_err(|e| at_genome(first + l.min(used - 1), e))?;
+            for i in 0..h {
+                let blk = &mut s.p[i * stride..(i + 1) * stride];
+                for j in 0..n {
+                    blk[j][l] = F::of(params.alpha_v[i] * params.w_in[i * n + j]);
+                }
+                let per = [
+                    params.tau_v[i],
+                    params.theta[i],
+                    params.tau_t[i],
+                    params.alpha_t[i],
+                    params.w_out[i],
+                ];
+                for (k, v) in per.into_iter().enumerate() {
+                    blk[n + k][l] = F::of(v);
+                }
+            }
+        }
+        Ok(s)
+    }
+}
+
+impl<F: Lane, const L: usize> Controller<L> for SnnLanes<F, L> {
+    type State = SnnState<F, L>;
+
+    fn used(&self) -> usize {
+        self.used
+    }
+
+    fn state(&self) -> Self::State {
+        SnnState {
+            v: vec![[F::ZERO; L]; self.h],
+            x: vec![[F::ZERO; L]; self.h],
+            spikes: [0; L],
+        }
+    }
+
+    #[inline(always)]
+    fn reset(&self, s: &mut Self::State, m: &[bool; L]) {
+        for (v, x) in s.v.iter_mut().zip(s.x.iter_mut()) {
+            for l in 0..L {
+                v[l] = sel(m[l], F::ZERO, v[l]);
+                x[l] = sel(m[l], F::ZERO, x[l]);
+            }
+        }
+    }
+
+    #[inline(always)]
+    fn keep(&self, s: &mut Self::State, old: &Self::State, m: &[bool; L]) {
+        for i in 0..self.h {
+            for l in 0..L {
+                s.v[i][l] = sel(m[l], old.v[i][l], s.v[i][l]);
+                s.x[i][l] = sel(m[l], old.x[i][l], s.x[i][l]);
+            }
+        }
+        for l in 0..L {
+            s.spikes[l] = sel(m[l], old.spikes[l], s.spikes[l]);
+        }
+    }
+
+    #[inline(always)]
+    fn step(&self, s: &mut Self::State, e: &[f64; L]) -> [f64; L] {
+        // Encoder (SPEC section 1): the column j = #{m : b_m <= e}, compared in float64.
+        let mut j = [0u32; L];
+        for &b in &self.edges {
+            for l in 0..L {
+                j[l] += (b <= e[l]) as u32;
+            }
+        }
+        let (n, stride) = (self.n, self.n + PER_NEURON);
+        let mut acc = [F::ZERO; L];
+        let mut count = [0u32; L];
+        for (i, ((v, x), blk)) in
+            s.v.iter_mut()
+                .zip(s.x.iter_mut())
+                .zip(self.p.chunks_exact(stride))
+                .enumerate()
+        {
+            let (cols, par) = blk.split_at(n);
+            let [tv, th, tt, at, wo] = [par[0], par[1], par[2], par[3], par[4]];
+            for l in 0..L {
+                let inp = cols[(j[l] as usize).min(n - 1)][l];
+                let vv = tv[l] * v[l] + inp;
+                let z = vv >= th[l];
+                v[l] = sel(z, F::ZERO, vv);
+                // tau_t * X + alpha_t * z, with alpha_t * 0 = +0.0 as in the reference.
+                x[l] = tt[l] * x[l] + sel(z, at[l], F::ZERO);
+                let p = wo[l] * x[l];
+                acc[l] = if i == 0 { p } else { acc[l] + p };
+                count[l] += z as u32;
+            }
+        }
+        let mut u = [0.0; L];
+        for l in 0..L {
+            u[l] = (self.u_max * acc[l].tanh()).wide();
+            s.spikes[l] += count[l] as u64;
+        }
+        u
+    }
+
+    fn spikes(&self, s: &Self::State) -> [u64; L] {
+        s.spikes
+    }
+}
+
+// ------------------------------------------------------------------------------------ PID
+
+/// Parameters of `L` PIDs (SPEC section 4); `Ki * T` is folded (the same product each step).
+pub struct PidLanes<F: Lane, const L: usize> {
+    kp: [F; L],
+    ki_t: [F; L],
+    kd: [F; L],
+    dt: F,
+    u_max: F,
+    used: usize,
+}
+
+#[derive(Clone)]
+pub struct PidState<F: Lane, const L: usize> {
+    integral: [F; L],
+    e_prev: [F; L],
+    started: [bool; L],
+}
+
+impl<F: Lane, const L: usize> PidLanes<F, L> {
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        (kp, ki, kd): (usize, usize, usize),
+        dt: f64,
+        p: usize,
+        chunk: &[f64],
+        u_max: f64,
+        first: usize,
+    ) -> Result<Self> {
+        let used = chunk.len() / p;
+        let mut s = PidLanes {
+            kp: [F::ZERO; L],
+            ki_t: [F::ZERO; L],
+            kd: [F::ZERO; L],
+            dt: F::of(dt),
+            u_max: F::of(u_max),
+            used,
+        };
+        for l in 0..L {
+            let g = lane(chunk, p, l);
+            Pid::<f64>::new(g[kp], g[ki], g[kd], dt, u_max)
+                .map_err(|e| at_genome(first + l.min(used - 1), e))?;
+            s.kp[l] = F::of(g[kp]);
+            s.ki_t[l] = F::of(g[ki]) * F::of(dt);
+            s.kd[l] = F::of(g[kd]);
+        }
+        Ok(s)
+    }
+}
+
+impl<F: Lane, const L: usize> Controller<L> for PidLanes<F, L> {
+    type State = PidState<F, L>;
+
+    fn used(&self) -> usize {
+        self.used
+    }
+
+    fn state(&self) -> Self::State {
+        PidState {
+            integral: [F::ZERO; L],
+            e_prev: [F::ZERO; L],
+            started: [false; L],
+        }
+    }
+
+    #[inline(always)]
+    fn reset(&self, s: &mut Self::State, m: &[bool; L]) {
+        for l in 0..L {
+            s.integral[l] = sel(m[l], F::ZERO, s.integral[l]);
+            s.started[l] &= !m[l];
+        }
+    }
+
+    #[inline(always)]
+    fn keep(&self, s: &mut Self::State, old: &Self::State, m: &[bool; L]) {
+        for l in 0..L {
+            s.integral[l] = sel(m[l], old.integral[l], s.integral[l]);
+            s.e_prev[l] = sel(m[l], old.e_prev[l], s.e_prev[l]);
+            s.started[l] = sel(m[l], old.started[l], s.started[l]);
+        }
+    }
+
+    #[inline(always)]
+    fn step(&self, s: &mut Self::State, e: &[f64; L]) -> [f64; L] {
+        let mut u = [0.0; L];
+        for l in 0..L {
+            let e = F::of(e[l]);
+            let e_prev = sel(s.started[l], s.e_prev[l], e);
+            // ((Ki T) (e + e_prev)) / 2: halving is exact, so a product by 0.5.
+            let i_new = s.integral[l] + self.ki_t[l] * (e + e_prev) * F::HALF;
+            let u_star = self.kp[l] * e + self.kd[l] * (e - e_prev) / self.dt + i_new;
+            let ul = clip(u_star, self.u_max);
+            s.integral[l] = sel(ul == u_star, i_new, s.integral[l]);
+            s.e_prev[l] = e;
+            s.started[l] = true;
+            u[l] = ul.wide();
+        }
+        u
+    }
+
+    fn spikes(&self, _: &Self::State) -> [u64; L] {
+        [0; L]
+    }
+}
+
+// ------------------------------------------------------------------------------------ ANN
+
+/// Parameters of `L` ANNs (SPEC section 3): per layer its W (row-major) then b.
+pub struct AnnLanes<F: Lane, const L: usize> {
+    /// (m, n, offset of W in `p`) per layer; b follows W.
+    layers: Vec<(usize, usize, usize)>,
+    p: Vec<[F; L]>,
+    width: usize,
+    u_max: F,
+    used: usize,
+}
+
+#[derive(Clone)]
+pub struct AnnState<F: Lane, const L: usize> {
+    a: Vec<[F; L]>,
+    b: Vec<[F; L]>,
+}
+
+impl<F: Lane, const L: usize> AnnLanes<F, L> {
+    pub fn new(
+        widths: &[usize],
+        spans: &[(Span, Span)],
+        p: usize,
+        chunk: &[f64],
+        u_max: f64,
+        first: usize,
+    ) -> Result<Self> {
+        let used = chunk.len() / p;
+        let mut layers = Vec::new();
+        let mut off = 0;
+        for w in widths.windows(2) {
+            layers.push((w[1], w[0], off));
+            off += w[1] * w[0] + w[1];
+        }
+        let mut s = AnnLanes {
+            layers,
+            p: vec![[F::ZERO; L]; off],
+            width: widths.iter().copied().max().unwrap_or(1),
+            u_max: F::of(u_max),
+            used,
+        };
+        for l in 0..L {
+            let g = lane(chunk, p, l);
+            let net: Vec<_> = widths
+                .windows(2)
+                .zip(spans)
+                .map(|(w, (wm, b))| (wm.of(g), w[1], w[0], b.of(g)))
+                .collect();
+            Ann::<f64>::new(&net, u_max).map_err(|e| at_genome(first + l.min(used - 1), e))?;
+            let mut k = 0;
+            for (w, _, _, b) in &net {
+                for &v in w.iter().chain(b.iter()) {
+                    s.p[k][l] = F::of(v);
+                    k += 1;
+                }
+            }
+        }
+        Ok(s)
+    }
+}
+
+impl<F: Lane, const L: usize> Controller<L> for AnnLanes<F, L> {
+    type State = AnnState<F, L>;
+
+    fn used(&self) -> usize {
+        self.used
+    }
+
+    fn state(&self) -> Self::State {
+        AnnState {
+            a: vec![[F::ZERO; L]; self.width],
+            b: vec![[F::ZERO; L]; self.width],
+        }
+    }
+
+    fn reset(&self, _: &mut Self::State, _: &[bool; L]) {}
+
+    fn keep(&self, _: &mut Self::State, _: &Self::State, _: &[bool; L]) {}
+
+    #[inline(always)]
+    fn step(&self, s: &mut Self::State, e: &[f64; L]) -> [f64; L] {
+        let AnnState { a: x, b: y } = s;
+        for l in 0..L {
+            x[0][l] = F::of(e[l]);
+        }
+        let last = self.layers.len() - 1;
+        let mut u = [0.0; L];
+        for (k, &(m, n, off)) in self.layers.iter().enumerate() {
+            let (w, b) = self.p[off..off + m * n + m].split_at(m * n);
+            for i in 0..m {
+                let row = &w[i * n..(i + 1) * n];
+                // (sum_j W[i, j] x[j]) + b[i], left to right
+                let mut acc = [F::ZERO; L];
+                for l in 0..L {
+                    acc[l] = row[0][l] * x[0][l];
+                }
+                for jj in 1..n {
+                    for l in 0..L {
+                        acc[l] = acc[l] + row[jj][l] * x[jj][l];
+                    }
+                }
+                for l in 0..L {
+                    let a = acc[l] + b[i][l];
+                    if k == last {
+                        u[l] = clip(a, self.u_max).wide();
+                    } else {
+                        y[i][l] = a.tanh();
+                    }
+                }
+            }
+            std::mem::swap(x, y);
+        }
+        u
+    }
+
+    fn spikes(&self, _: &Self::State) -> [u64; L] {
+        [0; L]
+    }
+}
+
+/// The controllers of every group of a population, by kind.
+pub enum Groups<F: Lane, const L: usize> {
+    Snn(Vec<SnnLanes<F, L>>),
+    Ann(Vec<AnnLanes<F, L>>),
+    Pid(Vec<PidLanes<F, L>>),
+}
+
+impl<F: Lane, const L: usize> Groups<F, L> {
+    /// Groups of `L` genomes (`genomes` is (N, P) row-major, P = `p`).
+    pub fn new(genes: &Genes, p: usize, genomes: &[f64], u_max: f64) -> Result<Self> {
+        let chunks = genomes.chunks(p * L).enumerate();
+        Ok(match genes {
+            Genes::Snn { edges, h, genes } => Groups::Snn(
+                chunks
+                    .map(|(g, c)| SnnLanes::new(edges, *h, genes, p, c, u_max, g * L))
+                    .collect::<Result<_>>()?,
+            ),
+            Genes::Ann { widths, layers } => Groups::Ann(
+                chunks
+                    .map(|(g, c)| AnnLanes::new(widths, layers, p, c, u_max, g * L))
+                    .collect::<Result<_>>()?,
+            ),
+            Genes::Pid { dt, kp, ki, kd } => Groups::Pid(
+                chunks
+                    .map(|(g, c)| PidLanes::new((*kp, *ki, *kd), *dt, p, c, u_max, g * L))
+                    .collect::<Result<_>>()?,
+            ),
+        })
+    }
+}
