@@ -48,7 +48,9 @@ class EngineSpec:
 
 
 ENGINES: dict[str, EngineSpec] = {
-    "rust": EngineSpec("backends.cpu:evaluate_population", available="backends.cpu:AVAILABLE"),
+    "rust": EngineSpec("backends.cpu:evaluate_population",
+                       frozenset({"delay", "dropout", "flight", "effort"}),
+                       available="backends.cpu:AVAILABLE"),
     "numpy": EngineSpec("snnir.episode:evaluate_population",
                         frozenset({"delay", "dropout", "flight", "effort"})),
     "torch": EngineSpec("backends.torch:evaluate_population", frozenset({"delay", "dropout"})),

@@ -43,7 +43,7 @@ SUPPORTED: frozenset[str] = frozenset(
 KERNEL_VERSION: str | None = getattr(_native, "__version__", None)
 
 __all__ = ["AVAILABLE", "KERNEL_VERSION", "MODES", "NOT_BUILT", "SUPPORTED", "Kernel", "compile",
-           "evaluate_population"]
+           "evaluate_population", "flight_args"]
 
 
 def _require() -> Any:
@@ -105,15 +105,63 @@ def evaluate_population(layout: Any, genomes: Any, scenario: Any, *, per_episode
     from snnir.episode import check_dt
 
     check_dt(layout.dt, scenario)
-    if scenario.extras:
-        raise ValueError(f"the Rust evaluator has no training extras "
-                         f"({', '.join(sorted(scenario.extras))}); use the numpy engine")
     g = np.atleast_2d(np.asarray(genomes, dtype=np.float64))
     if g.ndim != 2:
         raise ValueError(f"genomes must be (N, P), got shape {g.shape}")
-    res = native.evaluate_population(layout.native(), np.ascontiguousarray(g),
-                                     scenario.plant.coefficients,
-                                     np.ascontiguousarray(scenario.references),
-                                     float(scenario.noise_std), int(scenario.seed) % 2**64,
-                                     bool(parallel))
-    return res if per_episode else res.mean(axis=1)
+    extras = scenario.extras - {"effort"}
+    if scenario.flight is not None:
+        rmsae, tv = native.evaluate_flight(
+            layout.native(), np.ascontiguousarray(g),
+            flight_args(scenario.flight, scenario.n_episodes, scenario.n_steps, scenario.seed),
+            np.ascontiguousarray(scenario.references), int(scenario.seed) % 2**64,
+            bool(parallel))
+    elif extras or scenario.effort:
+        rmsae, tv = native.evaluate_episodes(
+            layout.native(), np.ascontiguousarray(g), scenario.plant.coefficients,
+            np.ascontiguousarray(scenario.references), float(scenario.noise_std),
+            int(scenario.seed) % 2**64, int(scenario.delay),
+            None if scenario.dropout is None else np.ascontiguousarray(scenario.dropout,
+                                                                       dtype=np.bool_),
+            bool(parallel))
+    else:
+        # SPEC's plain episode: today's evaluator, bit for bit (the paper preset's digests)
+        rmsae = native.evaluate_population(layout.native(), np.ascontiguousarray(g),
+                                           scenario.plant.coefficients,
+                                           np.ascontiguousarray(scenario.references),
+                                           float(scenario.noise_std),
+                                           int(scenario.seed) % 2**64, bool(parallel))
+        tv = None
+    f = rmsae
+    if scenario.effort:
+        f = f + scenario.effort * tv / scenario.n_steps
+    return f if per_episode else f.mean(axis=1)
+
+
+def flight_args(model: Any, n_episodes: int, n_ticks: int, seed: int) -> dict[str, Any]:
+    """`snnir.flight.FlightModel` resolved for the kernel: the fine plant and start altitude of
+    each episode, the frame timeline of `n_ticks` ticks, the radar table and the specs (one
+    definition: `snnir.flight` computes the timeline and the plants)."""
+    from snnir import flight
+
+    tl = flight.timeline(model, n_ticks)
+    frames = [(k, float(t), int(j)) for k, fr in enumerate(tl.ticks) for (_, t, j) in fr]
+    radar = model.radar_model()
+    f, a, s = model.filter, model.actuator, model.supervisor
+    return {
+        "dt": float(model.dt), "fine_steps": int(model.fine_steps),
+        "plants": [tuple(float(c) for c in p) for p in model.fine_plants(seed, n_episodes)],
+        "h0": [float(model.h0)] * n_episodes, "floor": float(model.floor), "frames": frames,
+        "radar": tuple([float(v) for v in col] for col in
+                       (radar.altitude, radar.p_valid, radar.bias, radar.sd)),
+        "noise_std": float(model.noise_std), "dropout": float(model.dropout),
+        "filter_method": f.method,
+        "filter": (int(f.window), int(f.keep), int(f.min_readings), float(f.max_climb_rate),
+                   float(f.margin), float(f.stale_timeout), int(f.reacquire),
+                   (float(f.gate[0]), float(f.gate[1]))),
+        "actuator": (float(a.u_max), float(a.speed_max), float(a.dead_zone),
+                     float(a.hysteresis), int(a.duty_levels or 0), float(a.servo_flip_s),
+                     float(a.up_deg), float(a.down_deg), float(a.substep)),
+        "supervisor": (float(s.stale_timeout), float(s.zero_s), float(s.descent_u),
+                       float(s.descent_s), int(s.resume_valid),
+                       (float(s.envelope[0]), float(s.envelope[1])), float(s.envelope_u)),
+    }

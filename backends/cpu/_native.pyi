@@ -6,7 +6,7 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = ["IR_VERSION", "NODE_TYPES", "COUNTERS", "LANES", "__version__", "Kernel",
-           "evaluate_population", "gaussian", "fast_tanh", "_panic_for_tests"]
+           "evaluate_population", "evaluate_flight", "evaluate_episodes", "flight_draws", "gaussian", "uniform", "fast_tanh", "_panic_for_tests"]
 
 IR_VERSION: int
 NODE_TYPES: list[str]
@@ -52,6 +52,19 @@ def evaluate_population(layout: dict[str, Any], genomes: npt.NDArray[np.float64]
                         plant: tuple[float, float, float, float],
                         references: npt.NDArray[np.float64], noise_std: float, seed: int,
                         parallel: bool = True) -> npt.NDArray[np.float64]: ...
+def evaluate_flight(layout: dict[str, Any], genomes: npt.NDArray[np.float64],
+                    model: dict[str, Any], references: npt.NDArray[np.float64], seed: int,
+                    parallel: bool = True
+                    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]: ...
+def evaluate_episodes(layout: dict[str, Any], genomes: npt.NDArray[np.float64],
+                      plant: tuple[float, float, float, float],
+                      references: npt.NDArray[np.float64], noise_std: float, seed: int,
+                      delay: int, dropout: npt.NDArray[np.bool_] | None,
+                      parallel: bool = True
+                      ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]: ...
+def flight_draws(seed: int, n_episodes: int, n_frames: int
+                 ) -> list[npt.NDArray[np.float64]]: ...
 def gaussian(seed: int, episode: int, n_steps: int) -> npt.NDArray[np.float64]: ...
+def uniform(seed: int, episode: int, n_steps: int) -> npt.NDArray[np.float64]: ...
 def fast_tanh(x: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]: ...
 def _panic_for_tests(in_thread_pool: bool) -> None: ...

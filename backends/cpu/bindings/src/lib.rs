@@ -7,7 +7,7 @@
 mod error;
 
 use error::{to_py, value_error};
-use neuroblimp_kernel::episode::{self, Episodes, Plant};
+use neuroblimp_kernel::episode::{self, flight, Episodes, Plant};
 use neuroblimp_kernel::genome::{GenomeLayout, Span};
 use neuroblimp_kernel::kernel::fixedpt::LifGroup;
 use neuroblimp_kernel::{FixedSnnParams, Kernel, SnnParams, StateValue, COUNTER_NAMES};
@@ -441,6 +441,237 @@ fn evaluate_population<'py>(
     Ok(a.into_pyarray(py))
 }
 
+/// `snnir.flight.FlightModel` resolved for R episodes (`backends.cpu._flight_args`).
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct FlightArgs {
+    dt: f64,
+    fine_steps: usize,
+    plants: Vec<(f64, f64, f64, f64)>,
+    h0: Vec<f64>,
+    floor: f64,
+    frames: Vec<(usize, f64, usize)>,
+    radar: (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>),
+    noise_std: f64,
+    dropout: f64,
+    filter_method: String,
+    filter: (usize, usize, usize, f64, f64, f64, usize, (f64, f64)),
+    actuator: (f64, f64, f64, f64, u32, f64, f64, f64, f64),
+    supervisor: (f64, f64, f64, f64, u32, (f64, f64), f64),
+}
+
+impl FlightArgs {
+    fn model(self) -> PyResult<flight::FlightModel> {
+        let method = match self.filter_method.as_str() {
+            "median" => flight::FilterMethod::Median,
+            "authors" => flight::FilterMethod::Authors,
+            "none" => flight::FilterMethod::Last,
+            m => return Err(value_error(format!("unknown filter {m:?}"))),
+        };
+        let f = self.filter;
+        let a = self.actuator;
+        let s = self.supervisor;
+        Ok(flight::FlightModel {
+            dt: self.dt,
+            fine_steps: self.fine_steps,
+            plants: self.plants.iter().map(|p| [p.0, p.1, p.2, p.3]).collect(),
+            h0: self.h0,
+            floor: self.floor,
+            frames: self
+                .frames
+                .iter()
+                .map(|&(tick, t, j)| flight::Frame { tick, t, j })
+                .collect(),
+            radar: flight::RadarTable {
+                altitude: self.radar.0,
+                p_valid: self.radar.1,
+                bias: self.radar.2,
+                sd: self.radar.3,
+            },
+            noise_std: self.noise_std,
+            dropout: self.dropout,
+            filter: flight::FilterSpec {
+                method,
+                window: f.0,
+                keep: f.1,
+                min_readings: f.2,
+                max_climb_rate: f.3,
+                margin: f.4,
+                stale_timeout: f.5,
+                reacquire: f.6,
+                gate: f.7,
+            },
+            actuator: flight::ActuatorSpec {
+                u_max: a.0,
+                speed_max: a.1,
+                dead_zone: a.2,
+                hysteresis: a.3,
+                duty_levels: a.4,
+                servo_flip_s: a.5,
+                up_deg: a.6,
+                down_deg: a.7,
+                substep: a.8,
+            },
+            supervisor: flight::SupervisorSpec {
+                stale_timeout: s.0,
+                zero_s: s.1,
+                descent_u: s.2,
+                descent_s: s.3,
+                resume_valid: s.4,
+                envelope: s.5,
+                envelope_u: s.6,
+            },
+        })
+    }
+}
+
+fn native_layout(layout: &NativeLayout) -> PyResult<GenomeLayout<'_>> {
+    let fields: Vec<(&str, Span)> = layout
+        .fields
+        .iter()
+        .map(|(k, &(offset, len))| (k.as_str(), Span { offset, len }))
+        .collect();
+    GenomeLayout::new(
+        &layout.kind,
+        layout.size,
+        &fields,
+        &layout.edges,
+        &layout.hidden,
+        layout.u_max,
+        layout.dt,
+    )
+    .map_err(to_py)
+}
+
+/// Flight-model episodes (SPEC section 5b): (RMSAE (N, R), total variation of u (N, R)).
+#[pyfunction]
+#[pyo3(signature = (layout, genomes, model, references, seed, parallel=true))]
+#[allow(clippy::type_complexity)]
+fn evaluate_flight<'py>(
+    py: Python<'py>,
+    layout: NativeLayout,
+    genomes: &Bound<'py, PyAny>,
+    model: FlightArgs,
+    references: &Bound<'py, PyAny>,
+    seed: u64,
+    parallel: bool,
+) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>)> {
+    let (g, n, p) = matrix(genomes, "genomes")?;
+    let (refs, r, k) = matrix(references, "references")?;
+    let lay = native_layout(&layout)?;
+    if p != lay.size {
+        return Err(value_error(format!(
+            "a {} genome has {} numbers, got {p}",
+            layout.kind, lay.size
+        )));
+    }
+    let model = model.model()?;
+    let out = py
+        .detach(|| {
+            let fl = flight::Flight {
+                model: &model,
+                refs: &refs,
+                n_episodes: r,
+                n_ticks: k,
+                seed,
+            };
+            flight::evaluate(&lay, &g, &fl, parallel)
+        })
+        .map_err(to_py)?;
+    let a = Array2::from_shape_vec((n, r), out.rmsae).map_err(|e| value_error(e.to_string()))?;
+    let b = Array2::from_shape_vec((n, r), out.tv).map_err(|e| value_error(e.to_string()))?;
+    Ok((a.into_pyarray(py), b.into_pyarray(py)))
+}
+
+/// SPEC's episode with delay, dropout and the total variation of u: (RMSAE, TV), (N, R) each.
+#[pyfunction]
+#[pyo3(signature = (layout, genomes, plant, references, noise_std, seed, delay, dropout, parallel=true))]
+#[allow(clippy::too_many_arguments, clippy::type_complexity)]
+fn evaluate_episodes<'py>(
+    py: Python<'py>,
+    layout: NativeLayout,
+    genomes: &Bound<'py, PyAny>,
+    plant: (f64, f64, f64, f64),
+    references: &Bound<'py, PyAny>,
+    noise_std: f64,
+    seed: u64,
+    delay: usize,
+    dropout: Option<PyReadonlyArray2<'py, bool>>,
+    parallel: bool,
+) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>)> {
+    let (g, n, p) = matrix(genomes, "genomes")?;
+    let (refs, r, t) = matrix(references, "references")?;
+    let lay = native_layout(&layout)?;
+    if p != lay.size {
+        return Err(value_error(format!(
+            "a {} genome has {} numbers, got {p}",
+            layout.kind, lay.size
+        )));
+    }
+    let mask: Vec<bool> = dropout
+        .map(|d| d.as_array().iter().copied().collect())
+        .unwrap_or_default();
+    let plant = Plant {
+        d1: plant.0,
+        d2: plant.1,
+        n1: plant.2,
+        n2: plant.3,
+    };
+    let out = py
+        .detach(|| {
+            let ep = Episodes {
+                refs: &refs,
+                n_episodes: r,
+                n_steps: t,
+                noise_std,
+                seed,
+            };
+            let ex = episode::spec::Extras {
+                delay,
+                dropout: &mask,
+            };
+            episode::spec::evaluate(&lay, &g, plant, &ep, ex, parallel)
+        })
+        .map_err(to_py)?;
+    let a = Array2::from_shape_vec((n, r), out.rmsae).map_err(|e| value_error(e.to_string()))?;
+    let b = Array2::from_shape_vec((n, r), out.tv).map_err(|e| value_error(e.to_string()))?;
+    Ok((a.into_pyarray(py), b.into_pyarray(py)))
+}
+
+/// The flight model's draws (error, valid, dropout, noise), each (R, F), for tests.
+#[pyfunction]
+#[allow(clippy::type_complexity)]
+fn flight_draws<'py>(
+    py: Python<'py>,
+    seed: u64,
+    n_episodes: usize,
+    n_frames: usize,
+) -> PyResult<Vec<Bound<'py, PyArray2<f64>>>> {
+    let d = flight::Draws::new(seed, n_episodes, n_frames, true, true);
+    [d.error, d.valid, d.dropout, d.noise]
+        .into_iter()
+        .map(|v| {
+            Array2::from_shape_vec((n_episodes, n_frames), v)
+                .map(|a| a.into_pyarray(py))
+                .map_err(|e| value_error(e.to_string()))
+        })
+        .collect()
+}
+
+/// SPEC's uniform for (seed, episode, steps) (tests compare it with snnir.noise).
+#[pyfunction]
+fn uniform<'py>(
+    py: Python<'py>,
+    seed: u64,
+    episode: u64,
+    n_steps: usize,
+) -> Bound<'py, PyArray1<f64>> {
+    let v: Vec<f64> = (0..n_steps as u64)
+        .map(|k| neuroblimp_kernel::noise::uniform(seed, episode, k))
+        .collect();
+    v.into_pyarray(py)
+}
+
 /// SPEC's standard Gaussian for (seed, episode, steps) (tests compare it with snnir.noise).
 #[pyfunction]
 fn gaussian<'py>(
@@ -498,6 +729,10 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyKernel>()?;
     m.add_function(wrap_pyfunction!(evaluate_population, m)?)?;
     m.add_function(wrap_pyfunction!(gaussian, m)?)?;
+    m.add_function(wrap_pyfunction!(uniform, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluate_flight, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluate_episodes, m)?)?;
+    m.add_function(wrap_pyfunction!(flight_draws, m)?)?;
     m.add_function(wrap_pyfunction!(fast_tanh, m)?)?;
     m.add_function(wrap_pyfunction!(_panic_for_tests, m)?)?;
     Ok(())

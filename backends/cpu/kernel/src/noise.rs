@@ -32,6 +32,19 @@ fn gaussian_from_base(base: u64, k: u64) -> f64 {
     (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
 }
 
+/// The seed of stream `s` of a run: `mix(mix(seed) ^ s)` (`snnir.noise.stream_seed`).
+#[inline]
+pub fn stream_seed(seed: u64, stream: u64) -> u64 {
+    mix64(mix64(seed) ^ stream)
+}
+
+/// The uniform value in [0, 1) for (seed, episode, k) (`snnir.noise.uniform`; exact).
+#[inline]
+pub fn uniform(seed: u64, episode: u64, k: u64) -> f64 {
+    let base = mix64(mix64(seed).wrapping_add(episode));
+    (mix64(base.wrapping_add(k)) >> 11) as f64 * TWO_M53
+}
+
 /// The noise of one episode: `out[k] = std * gaussian(seed, episode, k)` (zeros if std == 0).
 pub fn episode_noise(seed: u64, episode: u64, std: f64, out: &mut [f64]) {
     if std == 0.0 {

@@ -438,6 +438,19 @@ pub enum Groups<F: Lane, const L: usize> {
 }
 
 impl<F: Lane, const L: usize> Groups<F, L> {
+    /// Number of groups.
+    pub fn len(&self) -> usize {
+        match self {
+            Groups::Snn(g) => g.len(),
+            Groups::Ann(g) => g.len(),
+            Groups::Pid(g) => g.len(),
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
     /// Groups of `L` genomes (`genomes` is (N, P) row-major, P = `p`).
     pub fn new(genes: &Genes, p: usize, genomes: &[f64], u_max: f64) -> Result<Self> {
         let chunks = genomes.chunks(p * L).enumerate();

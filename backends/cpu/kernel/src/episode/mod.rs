@@ -22,7 +22,9 @@
 
 pub mod baseline;
 pub mod control;
+pub mod flight;
 pub mod lanes;
+pub mod spec;
 
 use crate::error::{invalid, Result};
 use rayon::prelude::*;
