@@ -6,7 +6,8 @@ An engine evaluates a whole generation in one call, with the signature of the re
     evaluate(layout, genomes[N, P], scenario) -> rmsae[N]
 
 (the mean RMSAE over the scenario's R episodes, SPEC section 5; +inf for a genome whose
-episode diverged). A scenario may use the training extras `delay` and `dropout`;
+episode diverged). A scenario may use the training extras `delay` and `dropout`, the flight
+model (`flight`, SPEC section 5b) and the effort term (`effort`);
 `Engine.features` says which an engine supports, and evolution refuses an option the chosen
 engine lacks in one line.
 

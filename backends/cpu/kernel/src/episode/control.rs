@@ -36,7 +36,7 @@ pub(crate) fn at_genome(i: usize, e: KernelError) -> KernelError {
 }
 
 /// Genome `l` of a chunk of up to `L` genomes of `p` genes (missing lanes: the last one).
-fn lane<'g>(chunk: &'g [f64], p: usize, l: usize) -> &'g [f64] {
+fn lane(chunk: &[f64], p: usize, l: usize) -> &[f64] {
     let used = chunk.len() / p;
     let i = l.min(used - 1);
     &chunk[i * p..(i + 1) * p]

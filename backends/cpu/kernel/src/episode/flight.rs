@@ -191,7 +191,7 @@ impl FlightModel {
                 "the flight model needs a plant and a start altitude per episode ({n_episodes})"
             ));
         }
-        if self.fine_steps == 0 || !(self.dt > 0.0) {
+        if self.fine_steps == 0 || self.dt.is_nan() || self.dt <= 0.0 {
             return invalid("the flight model needs dt > 0 and fine_steps >= 1");
         }
         let f = &self.filter;
@@ -205,7 +205,7 @@ impl FlightModel {
         if n == 0 || t.p_valid.len() != n || t.bias.len() != n || t.sd.len() != n {
             return invalid("the radar table's columns must have one equal, non-zero length");
         }
-        if t.altitude.windows(2).any(|w| !(w[0] < w[1])) {
+        if t.altitude.windows(2).any(|w| w[0] >= w[1] || w[1].is_nan()) {
             return invalid("the radar table's altitudes must increase");
         }
         let mut prev = (1, 0);
@@ -454,12 +454,12 @@ impl World {
 
     /// A radar frame at `t` (`run_flight`'s frame body and `_Filter.update`).
     fn frame(&mut self, m: &FlightModel, t: f64, g: f64, u: f64, d: f64, nz: f64) {
-        let keep = !(m.dropout > 0.0) || d >= m.dropout;
+        let keep = m.dropout <= 0.0 || m.dropout.is_nan() || d >= m.dropout;
         let hr = max(self.h(), 0.05);
         let (pv, bias, sd) = interp3(&m.radar, hr);
         let mut reading = hr + bias + sd * g;
         if m.noise_std != 0.0 {
-            reading = reading + m.noise_std * nz;
+            reading += m.noise_std * nz;
         }
         let f = &m.filter;
         let valid = u < pv && reading >= f.gate.0 && reading <= f.gate.1;
