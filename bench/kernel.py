@@ -5,9 +5,10 @@
    (`backends.cpu.evaluate_population`), numpy reference (`snnir.episode`), and the authors'
    per-individual PyTorch loop (`bench/torch_baseline.py`, when torch is installed);
 2. one `Kernel.step` call from Python; 3. the native step inside `Kernel.run`;
-4. instructions per step from `valgrind --tool=callgrind` (repeatable), when valgrind exists.
+4. instructions per step from `valgrind --tool=callgrind` (repeatable), when valgrind exists;
+5. the flight model's episode (SPEC section 5b) beside SPEC's episode in the same run.
 
-    .venv/bin/python bench/kernel.py [--json OUT.json] [--repeats 20]
+    .venv/bin/python bench/kernel.py [--json OUT.json] [--repeats 20] [--flight-only]
 """
 
 from __future__ import annotations
@@ -66,6 +67,44 @@ def evaluator(repeats: int) -> dict:
     return out
 
 
+def flight(repeats: int, n_genomes: int = 100) -> dict:
+    """The flight model's episode (SPEC section 5b, `FlightModel()`: `fly --sim`'s world)
+    beside SPEC's episode, in the same process: network steps (genomes x ticks) per second of
+    the paper's SNN on the training schedule (750 ticks), PID and ANN on the flight model."""
+    import backends.cpu as cpu
+    from snnir import episode
+    from snnir.flight import FlightModel
+    from snnir.genome import layout, random_genomes
+
+    plant = episode.LinearPlant(-1.942617, 0.943260, -0.014989, 0.020243, 0.2)
+    refs = episode.training_references(0)
+    out: dict = {"genomes": n_genomes, "ticks": refs.shape[1]}
+    scenarios = {"spec_episode": episode.Scenario(plant, refs, 0.1, 0),
+                 "spec_episode_effort": episode.Scenario(plant, refs, 0.1, 0, effort=0.1),
+                 "flight_model": episode.Scenario.of_flight(FlightModel(), refs, 0),
+                 "flight_model_faults": episode.Scenario.of_flight(
+                     FlightModel(dropout=0.1, noise_std=0.02, randomize_pct=10.0), refs, 0)}
+    for kind in ("snn", "ann", "pid"):
+        lay = layout(kind)
+        g = random_genomes(lay, n_genomes, np.random.default_rng(0))
+        if kind == "pid":
+            g[:] = [1.0, 0.02, 2.0]       # random PIDs crash at once (a cheap, idle world)
+        n = g.shape[0] * refs.shape[1]
+        res = {}
+        for name, sc in scenarios.items():
+            if kind != "snn" and name != "flight_model":
+                continue
+            for label, par in (("all_cores", True), ("one_thread", False)):
+                dt = best_of(lambda sc=sc, par=par: cpu.evaluate_population(
+                    lay, g, sc, parallel=par), repeats)
+                res[f"{name}_{label}"] = {"seconds": dt, "steps_per_s": n / dt}
+        if kind == "snn":
+            res["flight_over_spec"] = res["flight_model_all_cores"]["steps_per_s"] / \
+                res["spec_episode_all_cores"]["steps_per_s"]
+        out[kind] = res
+    return out
+
+
 def kernel_steps() -> dict:
     import backends.cpu as cpu
     import snnir
@@ -103,9 +142,19 @@ def main() -> None:
     ap.add_argument("--json", help="write the figures to this file")
     ap.add_argument("--repeats", type=int, default=20)
     ap.add_argument("--no-callgrind", action="store_true")
+    ap.add_argument("--flight-only", action="store_true",
+                    help="only the flight model beside SPEC's episode (section 5 of the output)")
     args = ap.parse_args()
-    res = {"cpus": os.cpu_count(), "evaluator": evaluator(args.repeats),
-           "kernel": kernel_steps()}
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+    if args.flight_only:
+        res = {"cpus": os.cpu_count(), "load_1min": load, "flight": flight(args.repeats)}
+        text = json.dumps(res, indent=2)
+        print(text)
+        if args.json:
+            Path(args.json).write_text(text + "\n")
+        return
+    res = {"cpus": os.cpu_count(), "load_1min": load, "evaluator": evaluator(args.repeats),
+           "flight": flight(args.repeats), "kernel": kernel_steps()}
     if not args.no_callgrind:
         res["callgrind"] = callgrind()
     text = json.dumps(res, indent=2)

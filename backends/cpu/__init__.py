@@ -15,6 +15,7 @@ is False and `compile()` raises a one-line `UserError` naming the numpy fallback
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
@@ -144,16 +145,25 @@ def flight_args(model: Any, n_episodes: int, n_ticks: int, seed: int) -> dict[st
     """`snnir.flight.FlightModel` resolved for the kernel: the fine plant and start altitude of
     each episode, the frame timeline of `n_ticks` ticks, the radar table and the specs (one
     definition: `snnir.flight` computes the timeline and the plants)."""
+    args = dict(_model_args(model, n_ticks))
+    args["plants"] = [tuple(float(c) for c in p) for p in model.fine_plants(seed, n_episodes)]
+    args["h0"] = [float(model.h0)] * n_episodes
+    return args
+
+
+@functools.lru_cache(maxsize=16)
+def _model_args(model: Any, n_ticks: int) -> tuple[tuple[str, Any], ...]:
+    """The parts of `flight_args` that depend on the model and the ticks only (the timeline's
+    exact rationals cost more than a generation's evaluation: computed once per model)."""
     from snnir import flight
 
     tl = flight.timeline(model, n_ticks)
     frames = [(k, float(t), int(j)) for k, fr in enumerate(tl.ticks) for (_, t, j) in fr]
     radar = model.radar_model()
     f, a, s = model.filter, model.actuator, model.supervisor
-    return {
+    return tuple({
         "dt": float(model.dt), "fine_steps": int(model.fine_steps),
-        "plants": [tuple(float(c) for c in p) for p in model.fine_plants(seed, n_episodes)],
-        "h0": [float(model.h0)] * n_episodes, "floor": float(model.floor), "frames": frames,
+        "floor": float(model.floor), "frames": frames,
         "radar": tuple([float(v) for v in col] for col in
                        (radar.altitude, radar.p_valid, radar.bias, radar.sd)),
         "noise_std": float(model.noise_std), "dropout": float(model.dropout),
@@ -167,4 +177,4 @@ def flight_args(model: Any, n_episodes: int, n_ticks: int, seed: int) -> dict[st
         "supervisor": (float(s.stale_timeout), float(s.zero_s), float(s.descent_u),
                        float(s.descent_s), int(s.resume_valid),
                        (float(s.envelope[0]), float(s.envelope[1])), float(s.envelope_u)),
-    }
+    }.items())

@@ -56,11 +56,27 @@ pub struct SnnLanes<F: Lane, const L: usize> {
     used: usize,
 }
 
-#[derive(Clone)]
 pub struct SnnState<F: Lane, const L: usize> {
     v: Vec<[F; L]>,
     x: Vec<[F; L]>,
     spikes: [u64; L],
+}
+
+impl<F: Lane, const L: usize> Clone for SnnState<F, L> {
+    fn clone(&self) -> Self {
+        SnnState {
+            v: self.v.clone(),
+            x: self.x.clone(),
+            spikes: self.spikes,
+        }
+    }
+
+    /// Without allocating (the flight model saves the state of masked steps every tick).
+    fn clone_from(&mut self, src: &Self) {
+        self.v.clone_from(&src.v);
+        self.x.clone_from(&src.x);
+        self.spikes = src.spikes;
+    }
 }
 
 const PER_NEURON: usize = 5;
@@ -322,10 +338,23 @@ pub struct AnnLanes<F: Lane, const L: usize> {
     used: usize,
 }
 
-#[derive(Clone)]
 pub struct AnnState<F: Lane, const L: usize> {
     a: Vec<[F; L]>,
     b: Vec<[F; L]>,
+}
+
+impl<F: Lane, const L: usize> Clone for AnnState<F, L> {
+    fn clone(&self) -> Self {
+        AnnState {
+            a: self.a.clone(),
+            b: self.b.clone(),
+        }
+    }
+
+    fn clone_from(&mut self, src: &Self) {
+        self.a.clone_from(&src.a);
+        self.b.clone_from(&src.b);
+    }
 }
 
 impl<F: Lane, const L: usize> AnnLanes<F, L> {

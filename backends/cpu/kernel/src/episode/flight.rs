@@ -259,7 +259,11 @@ pub fn evaluate(
     let n = genomes.len() / p;
     let parallel = parallel && parallel_allowed();
     let groups = Groups::<f64, LANES>::new(&layout.genes, p, genomes, layout.u_max)?;
-    let ctx = Ctx { fl, draws: &draws };
+    let ctx = Ctx {
+        fl,
+        draws: &draws,
+        table: Table::new(&m.radar),
+    };
     // per group: LANES x R rmsae then LANES x R tv
     let mut out = vec![0.0; groups.len() * LANES * r * 2];
     let chunk = LANES * r * 2;
@@ -274,6 +278,7 @@ pub fn evaluate(
 struct Ctx<'a> {
     fl: &'a Flight<'a>,
     draws: &'a Draws,
+    table: Table<'a>,
 }
 
 fn group<C: Controller<LANES>>(c: &C, ctx: &Ctx, out: &mut [f64]) {
@@ -307,22 +312,168 @@ const DESCENT: u8 = 3;
 const OFF: u8 = 4;
 const ENVELOPE: u8 = 5;
 
-/// The world of one lane: plant, simulator's actuator, loop's mapping, filter, supervisor.
+/// The bodies of a lane group, structure of arrays: the fine plant (h = h0 + x), the
+/// simulator's actuator (its servo side, angle, command and the volts it gives), stepped
+/// together with selects (the servo's travel and the floor are per-lane masks).
+struct Body<const L: usize> {
+    h0: [f64; L],
+    x: [f64; L],
+    x_prev: [f64; L],
+    v_prev: [f64; L],
+    sim_dir: [f64; L],
+    angle: [f64; L],
+    u: [f64; L],
+    volts: [f64; L],
+    target: [f64; L],
+    sign: [f64; L],
+    /// The command must be mapped again (a new u, a floor contact) before the next step.
+    dirty: bool,
+}
+
+/// Constants of the fine steps.
+struct Fine {
+    d: [f64; 4],
+    n: usize,
+    n_sub: usize,
+    /// The servo's travel per substep (degrees).
+    travel: f64,
+}
+
+impl Fine {
+    fn new(m: &FlightModel, d: [f64; 4]) -> Self {
+        let s = &m.actuator;
+        let dt_f = m.dt / m.fine_steps as f64;
+        let n_sub = ((dt_f / s.substep - 1e-9).ceil() as usize).max(1);
+        let rate = (s.down_deg - s.up_deg).abs() / s.servo_flip_s;
+        Fine {
+            d,
+            n: m.fine_steps,
+            n_sub,
+            travel: rate * (dt_f / n_sub as f64),
+        }
+    }
+}
+
+impl<const L: usize> Body<L> {
+    fn new(h0: f64, up_deg: f64) -> Self {
+        Body {
+            h0: [h0; L],
+            x: [0.0; L],
+            x_prev: [0.0; L],
+            v_prev: [0.0; L],
+            sim_dir: [1.0; L],
+            angle: [up_deg; L],
+            u: [0.0; L],
+            volts: [0.0; L],
+            target: [up_deg; L],
+            sign: [1.0; L],
+            dirty: true,
+        }
+    }
+
+    #[inline(always)]
+    fn h(&self, l: usize) -> f64 {
+        self.h0[l] + self.x[l]
+    }
+
+    /// `_Actuator._command` on every lane.
+    #[inline(always)]
+    fn command(&mut self, s: &ActuatorSpec) {
+        for l in 0..L {
+            let (u, dir) = saturate(s, self.u[l], self.sim_dir[l]);
+            self.sim_dir[l] = dir;
+            let (speed, duty) = duty_of(s, u, dir);
+            let mut speed = speed;
+            if s.duty_levels != 0 {
+                let sp = (45.0 * duty - 6.375) / 3.625;
+                speed = if duty <= 0.0 || sp < s.dead_zone || sp <= 0.0 {
+                    0.0
+                } else {
+                    min(sp, s.speed_max)
+                };
+            }
+            self.volts[l] = (if duty == 0.0 { 0.0 } else { speed }) * s.u_max / s.speed_max;
+            let up = dir > 0.0;
+            self.target[l] = if up { s.up_deg } else { s.down_deg };
+            self.sign[l] = if s.down_deg != s.up_deg && !up {
+                -1.0
+            } else {
+                1.0
+            };
+        }
+        self.dirty = false;
+    }
+
+    /// Fine steps `from .. to` of this tick, then the floor (`_World.advance_to`).
+    #[inline(always)]
+    fn advance(&mut self, m: &FlightModel, f: &Fine, from: usize, to: usize) {
+        let s = &m.actuator;
+        let [d1, d2, n1, n2] = f.d;
+        for _ in from..to.min(f.n) {
+            if self.dirty {
+                self.command(s);
+            }
+            let mut v = [0.0; L];
+            let mut moving = false;
+            for l in 0..L {
+                moving |= self.angle[l] != self.target[l];
+            }
+            if s.servo_flip_s == 0.0 || !moving {
+                for l in 0..L {
+                    self.angle[l] = self.target[l];
+                    v[l] = self.volts[l] * self.sign[l];
+                }
+            } else {
+                let mut acc = [0.0; L];
+                let mut a = self.angle;
+                for _ in 0..f.n_sub {
+                    for l in 0..L {
+                        let a0 = a[l];
+                        let d = self.target[l] - a0;
+                        a[l] = if d.abs() <= f.travel {
+                            self.target[l]
+                        } else {
+                            a0 + f.travel.copysign(d)
+                        };
+                        acc[l] += vertical(s, 0.5 * (a0 + a[l]));
+                    }
+                }
+                for l in 0..L {
+                    let mv = self.angle[l] != self.target[l];
+                    v[l] = self.volts[l]
+                        * if mv {
+                            acc[l] / f.n_sub as f64
+                        } else {
+                            self.sign[l]
+                        };
+                    self.angle[l] = if mv { a[l] } else { self.target[l] };
+                }
+            }
+            for l in 0..L {
+                let x_new = -d1 * self.x[l] - d2 * self.x_prev[l] + n1 * v[l] + n2 * self.v_prev[l];
+                self.x_prev[l] = self.x[l];
+                self.x[l] = x_new;
+                self.v_prev[l] = v[l];
+            }
+        }
+        let mut hit_any = false;
+        for l in 0..L {
+            let hit = self.h0[l] + self.x[l] < m.floor;
+            hit_any |= hit;
+            self.h0[l] = if hit { m.floor } else { self.h0[l] };
+            self.x[l] = if hit { 0.0 } else { self.x[l] };
+            self.x_prev[l] = if hit { 0.0 } else { self.x_prev[l] };
+            self.v_prev[l] = if hit { 0.0 } else { self.v_prev[l] };
+            self.sim_dir[l] = if hit { 1.0 } else { self.sim_dir[l] };
+            self.angle[l] = if hit { s.up_deg } else { self.angle[l] };
+        }
+        self.dirty |= hit_any;
+    }
+}
+
+/// The sensing side of one lane: the loop's mapping, filter, last valid frame, supervisor.
 #[derive(Clone, Copy)]
 struct World {
-    d: [f64; 4],
-    h0: f64,
-    x: f64,
-    x_prev: f64,
-    v_prev: f64,
-    // the simulator's actuator
-    sim_dir: f64,
-    angle: f64,
-    u: f64,
-    dirty: bool,
-    volts: f64,
-    target: f64,
-    sign: f64,
     // the loop's mapping
     loop_dir: f64,
     // the filter
@@ -344,20 +495,8 @@ struct World {
 }
 
 impl World {
-    fn new(d: [f64; 4], h0: f64, up_deg: f64) -> Self {
+    fn new() -> Self {
         World {
-            d,
-            h0,
-            x: 0.0,
-            x_prev: 0.0,
-            v_prev: 0.0,
-            sim_dir: 1.0,
-            angle: up_deg,
-            u: 0.0,
-            dirty: true,
-            volts: 0.0,
-            target: up_deg,
-            sign: 1.0,
             loop_dir: 1.0,
             buf: [f64::NAN; MAX_WINDOW],
             count: 0,
@@ -376,87 +515,22 @@ impl World {
         }
     }
 
-    #[inline(always)]
-    fn h(&self) -> f64 {
-        self.h0 + self.x
-    }
-
-    /// Fine steps `from .. to` of this tick, then the floor.
-    fn advance(&mut self, m: &FlightModel, from: usize, to: usize) {
-        let dt_f = m.dt / m.fine_steps as f64;
-        for _ in from..to {
-            let v = self.actuate(&m.actuator, dt_f);
-            let [d1, d2, n1, n2] = self.d;
-            let x_new = -d1 * self.x - d2 * self.x_prev + n1 * v + n2 * self.v_prev;
-            self.x_prev = self.x;
-            self.x = x_new;
-            self.v_prev = v;
-        }
-        if self.h0 + self.x < m.floor {
-            self.h0 = m.floor;
-            self.x = 0.0;
-            self.x_prev = 0.0;
-            self.v_prev = 0.0;
-            self.sim_dir = 1.0;
-            self.angle = m.actuator.up_deg;
-            self.dirty = true;
-        }
-    }
-
-    /// The simulator's actuator for one fine step of `dt_f` (`_Actuator.step`).
-    fn actuate(&mut self, s: &ActuatorSpec, dt_f: f64) -> f64 {
-        if self.dirty {
-            let (u, dir) = saturate(s, self.u, self.sim_dir);
-            self.sim_dir = dir;
-            let (speed, duty) = duty_of(s, u, dir);
-            let mut speed = speed;
-            if s.duty_levels != 0 {
-                let sp = (45.0 * duty - 6.375) / 3.625;
-                speed = if duty <= 0.0 || sp < s.dead_zone || sp <= 0.0 {
-                    0.0
-                } else {
-                    min(sp, s.speed_max)
-                };
-            }
-            self.volts = (if duty == 0.0 { 0.0 } else { speed }) * s.u_max / s.speed_max;
-            let up = dir > 0.0;
-            self.target = if up { s.up_deg } else { s.down_deg };
-            self.sign = if s.down_deg != s.up_deg && !up {
-                -1.0
-            } else {
-                1.0
-            };
-            self.dirty = false;
-        }
-        let target = self.target;
-        if s.servo_flip_s == 0.0 || self.angle == target {
-            self.angle = target;
-            return self.volts * self.sign;
-        }
-        let n_sub = ((dt_f / s.substep - 1e-9).ceil() as usize).max(1);
-        let rate = (s.down_deg - s.up_deg).abs() / s.servo_flip_s;
-        let h = dt_f / n_sub as f64;
-        let mut acc = 0.0;
-        let mut a = self.angle;
-        for _ in 0..n_sub {
-            let a0 = a;
-            let d = target - a0;
-            a = if d.abs() <= rate * h {
-                target
-            } else {
-                a0 + (rate * h).copysign(d)
-            };
-            acc += vertical(s, 0.5 * (a0 + a));
-        }
-        self.angle = a;
-        self.volts * (acc / n_sub as f64)
-    }
-
     /// A radar frame at `t` (`run_flight`'s frame body and `_Filter.update`).
-    fn frame(&mut self, m: &FlightModel, t: f64, g: f64, u: f64, d: f64, nz: f64) {
+    #[allow(clippy::too_many_arguments)]
+    fn frame(
+        &mut self,
+        m: &FlightModel,
+        table: &Table,
+        h: f64,
+        t: f64,
+        g: f64,
+        u: f64,
+        d: f64,
+        nz: f64,
+    ) {
         let keep = m.dropout <= 0.0 || m.dropout.is_nan() || d >= m.dropout;
-        let hr = max(self.h(), 0.05);
-        let (pv, bias, sd) = interp3(&m.radar, hr);
+        let hr = max(h, 0.05);
+        let (pv, bias, sd) = table.at(hr);
         let mut reading = hr + bias + sd * g;
         if m.noise_std != 0.0 {
             reading += m.noise_std * nz;
@@ -683,33 +757,73 @@ fn vertical(s: &ActuatorSpec, angle: f64) -> f64 {
     } else if x >= 1.0 {
         -1.0
     } else {
-        (std::f64::consts::PI * x).cos()
+        crate::vmath::cos(std::f64::consts::PI * x)
     }
 }
 
-/// `np.interp` of the three columns at `x` (one search).
-fn interp3(t: &RadarTable, x: f64) -> (f64, f64, f64) {
-    let a = &t.altitude;
-    let n = a.len();
-    if x.is_nan() {
-        return (f64::NAN, f64::NAN, f64::NAN);
+/// The radar table with numpy's interpolation slopes computed once (the same expression,
+/// so the same bits) and an index guess for the search.
+struct Table<'a> {
+    t: &'a RadarTable,
+    slopes: [Vec<f64>; 3],
+    a0: f64,
+    inv_step: f64,
+}
+
+impl<'a> Table<'a> {
+    fn new(t: &'a RadarTable) -> Self {
+        let a = &t.altitude;
+        let n = a.len();
+        let slope = |fp: &[f64]| -> Vec<f64> {
+            (0..n.saturating_sub(1))
+                .map(|j| (fp[j + 1] - fp[j]) / (a[j + 1] - a[j]))
+                .collect()
+        };
+        Table {
+            t,
+            slopes: [slope(&t.p_valid), slope(&t.bias), slope(&t.sd)],
+            a0: a[0],
+            inv_step: if n > 1 {
+                (n - 1) as f64 / (a[n - 1] - a[0])
+            } else {
+                0.0
+            },
+        }
     }
-    if x < a[0] {
-        return (t.p_valid[0], t.bias[0], t.sd[0]);
+
+    /// `np.interp` of the three columns at `x`.
+    #[inline(always)]
+    fn at(&self, x: f64) -> (f64, f64, f64) {
+        let t = self.t;
+        let a = &t.altitude;
+        let n = a.len();
+        if x.is_nan() {
+            return (f64::NAN, f64::NAN, f64::NAN);
+        }
+        if x < a[0] {
+            return (t.p_valid[0], t.bias[0], t.sd[0]);
+        }
+        if x >= a[n - 1] {
+            return (t.p_valid[n - 1], t.bias[n - 1], t.sd[n - 1]);
+        }
+        // the largest j with a[j] <= x (j < n - 1), from a guess on an even grid
+        let mut j = (((x - self.a0) * self.inv_step) as usize).min(n - 2);
+        while j > 0 && a[j] > x {
+            j -= 1;
+        }
+        while j + 2 < n && a[j + 1] <= x {
+            j += 1;
+        }
+        if a[j] == x {
+            return (t.p_valid[j], t.bias[j], t.sd[j]);
+        }
+        let dx = x - a[j];
+        (
+            self.slopes[0][j] * dx + t.p_valid[j],
+            self.slopes[1][j] * dx + t.bias[j],
+            self.slopes[2][j] * dx + t.sd[j],
+        )
     }
-    if x >= a[n - 1] {
-        return (t.p_valid[n - 1], t.bias[n - 1], t.sd[n - 1]);
-    }
-    // the largest j with a[j] <= x (j < n - 1)
-    let j = a.partition_point(|&v| v <= x) - 1;
-    if a[j] == x {
-        return (t.p_valid[j], t.bias[j], t.sd[j]);
-    }
-    let f = |fp: &[f64]| {
-        let slope = (fp[j + 1] - fp[j]) / (a[j + 1] - a[j]);
-        slope * (x - a[j]) + fp[j]
-    };
-    (f(&t.p_valid), f(&t.bias), f(&t.sd))
 }
 
 /// Episode `e` of a lane group: (RMSAE, TV) per lane.
@@ -721,8 +835,11 @@ fn episode<C: Controller<LANES>>(c: &C, ctx: &Ctx, e: usize) -> ([f64; LANES], [
     let k_max = fl.n_ticks;
     let refs = &fl.refs[e * k_max..(e + 1) * k_max];
     let (lo, hi) = m.supervisor.envelope;
-    let mut w = [World::new(m.plants[e], m.h0[e], m.actuator.up_deg); LANES];
+    let mut w = [World::new(); LANES];
+    let mut body = Body::<LANES>::new(m.h0[e], m.actuator.up_deg);
+    let fine = Fine::new(m, m.plants[e]);
     let mut st = c.state();
+    let mut old = c.state();
     let mut sq = [0.0; LANES];
     let mut tv = [0.0; LANES];
     let mut u_prev = [0.0; LANES];
@@ -736,9 +853,9 @@ fn episode<C: Controller<LANES>>(c: &C, ctx: &Ctx, e: usize) -> ([f64; LANES], [
             let fr = m.frames[fi];
             let i = row + fi;
             let (g, u, dr, nz) = (d.error[i], d.valid[i], d.dropout[i], d.noise[i]);
-            for wl in w.iter_mut() {
-                wl.advance(m, j_done, fr.j);
-                wl.frame(m, fr.t, g, u, dr, nz);
+            body.advance(m, &fine, j_done, fr.j);
+            for (l, wl) in w.iter_mut().enumerate() {
+                wl.frame(m, &ctx.table, body.h(l), fr.t, g, u, dr, nz);
             }
             j_done = j_done.max(fr.j);
             fi += 1;
@@ -749,9 +866,9 @@ fn episode<C: Controller<LANES>>(c: &C, ctx: &Ctx, e: usize) -> ([f64; LANES], [
         let mut reset = [false; LANES];
         let mut over = [0.0; LANES];
         let mut err = [0.0; LANES];
+        body.advance(m, &fine, j_done, m.fine_steps);
         for l in 0..LANES {
             let wl = &mut w[l];
-            wl.advance(m, j_done, m.fine_steps);
             let alt = wl.altitude;
             let has = !alt.is_nan();
             let fresh = has && t_k - wl.t_valid <= m.supervisor.stale_timeout + 1e-9;
@@ -771,7 +888,7 @@ fn episode<C: Controller<LANES>>(c: &C, ctx: &Ctx, e: usize) -> ([f64; LANES], [
                 c.reset(&mut st, &reset);
                 u = c.step(&mut st, &err);
             } else {
-                let old = st.clone();
+                old.clone_from(&st);
                 c.reset(&mut st, &reset);
                 u = c.step(&mut st, &err);
                 let idle = active.map(|b| !b);
@@ -793,13 +910,13 @@ fn episode<C: Controller<LANES>>(c: &C, ctx: &Ctx, e: usize) -> ([f64; LANES], [
             let (u_s, dir) = saturate(a, ul, wl.loop_dir);
             wl.loop_dir = dir;
             let (_, duty) = duty_of(a, u_s, dir);
-            wl.u = if duty > 0.0 { u_s } else { 0.0 };
-            wl.dirty = true;
-            let dd = r_k - wl.h();
+            body.u[l] = if duty > 0.0 { u_s } else { 0.0 };
+            let dd = r_k - body.h(l);
             sq[l] += dd * dd;
             tv[l] += (u_s - u_prev[l]).abs();
             u_prev[l] = u_s;
         }
+        body.dirty = true;
     }
     let mut rms = [0.0; LANES];
     for l in 0..LANES {
@@ -811,4 +928,151 @@ fn episode<C: Controller<LANES>>(c: &C, ctx: &Ctx, e: usize) -> ([f64; LANES], [
         };
     }
     (rms, tv)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::genome::contiguous;
+
+    const EDGES: [f64; 9] = [-0.4, -0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3, 0.4];
+
+    fn paper_snn() -> GenomeLayout<'static> {
+        let f = contiguous(&[
+            ("w_in", 50),
+            ("theta", 5),
+            ("tau_v", 5),
+            ("alpha_v", 5),
+            ("tau_t", 5),
+            ("alpha_t", 5),
+            ("w_out", 5),
+        ]);
+        GenomeLayout::new("snn", 80, &f, &EDGES, &[5], 3.3, 0.2).unwrap()
+    }
+
+    fn genomes(n: usize) -> Vec<f64> {
+        let mut s = 99u64;
+        let mut out = Vec::new();
+        for _ in 0..n {
+            for k in 0..80 {
+                s = crate::noise::mix64(s);
+                let u = (s >> 11) as f64 / 9_007_199_254_740_992.0;
+                out.push(match k {
+                    0..=49 => u * 10.0 - 5.0,
+                    50..=54 => 0.001 + u,
+                    55..=59 | 65..=69 => u,
+                    60..=64 | 70..=74 => 2.0 * u,
+                    _ => u * 10.0 - 5.0,
+                });
+            }
+        }
+        out
+    }
+
+    /// `fly --sim`'s defaults with a flat radar table; frames every 150 ms (n P M / dt =
+    /// 9 n / 2 fine steps).
+    fn model(n_ticks: usize, n_episodes: usize) -> FlightModel {
+        let mut frames = Vec::new();
+        for n in 1usize.. {
+            let t = n as f64 * 0.15;
+            let tick = (3 * n).div_ceil(4);
+            if tick > n_ticks {
+                break;
+            }
+            frames.push(Frame {
+                tick,
+                t,
+                j: (9 * n / 2 - 6 * (tick - 1)).min(6),
+            });
+        }
+        FlightModel {
+            dt: 0.2,
+            fine_steps: 6,
+            plants: vec![
+                [
+                    -1.990293321618669,
+                    0.990311599031747,
+                    -0.000969428630164 * 10.0 / 3.3,
+                    0.001018772629138 * 10.0 / 3.3
+                ];
+                n_episodes
+            ],
+            h0: vec![1.0; n_episodes],
+            floor: 0.0,
+            frames,
+            radar: RadarTable {
+                altitude: vec![0.05, 0.2, 4.5],
+                p_valid: vec![0.0, 0.95, 0.95],
+                bias: vec![0.0, 0.0, 0.01],
+                sd: vec![0.05, 0.02, 0.03],
+            },
+            noise_std: 0.0,
+            dropout: 0.05,
+            filter: FilterSpec {
+                method: FilterMethod::Median,
+                window: 3,
+                keep: 3,
+                min_readings: 3,
+                max_climb_rate: 1.0,
+                margin: 0.15,
+                stale_timeout: 1.0,
+                reacquire: 5,
+                gate: (0.2, 4.0),
+            },
+            actuator: ActuatorSpec {
+                u_max: 3.3,
+                speed_max: 10.0,
+                dead_zone: 0.9,
+                hysteresis: 0.3,
+                duty_levels: 0,
+                servo_flip_s: 0.3,
+                up_deg: 0.0,
+                down_deg: 180.0,
+                substep: 0.01,
+            },
+            supervisor: SupervisorSpec {
+                stale_timeout: 0.5,
+                zero_s: 1.0,
+                descent_u: -0.35,
+                descent_s: 20.0,
+                resume_valid: 3,
+                envelope: (0.0, 4.0),
+                envelope_u: 0.5,
+            },
+        }
+    }
+
+    fn run(n: usize, ticks: usize, parallel: bool) -> Scores {
+        let m = model(ticks, 2);
+        let refs: Vec<f64> = (0..2 * ticks)
+            .map(|k| 0.5 + ((k / 75) % 4) as f64 * 0.5)
+            .collect();
+        let fl = Flight {
+            model: &m,
+            refs: &refs,
+            n_episodes: 2,
+            n_ticks: ticks,
+            seed: 7,
+        };
+        evaluate(&paper_snn(), &genomes(n), &fl, parallel).unwrap()
+    }
+
+    #[test]
+    fn lanes_do_not_depend_on_neighbours_or_threads() {
+        let a = run(19, 300, true);
+        let b = run(19, 300, false);
+        assert_eq!(a, b);
+        let one = run(1, 300, false);
+        assert_eq!(one.rmsae[..], a.rmsae[..2]);
+        assert!(a.rmsae.iter().all(|v| v.is_finite() && *v > 0.0), "{a:?}");
+    }
+
+    /// `cargo test --release -p neuroblimp-kernel flight_profile -- --ignored`, under
+    /// callgrind for the instructions per network step (BENCHMARKS.md).
+    #[test]
+    #[ignore]
+    fn flight_profile() {
+        let s = run(96, 750, false);
+        assert!(s.rmsae.iter().all(|v| !v.is_nan()));
+    }
 }
