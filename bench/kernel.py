@@ -134,7 +134,8 @@ def callgrind() -> dict:
     if res is None:
         return {"skipped": "valgrind or cargo not installed (apt-get install valgrind)"}
     return {"single_kernel_step": res["instructions_per_step"],
-            "evaluator_network_step": res["evaluator_network_step"], "note": res["note"]}
+            "evaluator_network_step": res["evaluator_network_step"],
+            "evaluator_flight_step": res["evaluator_flight_step"], "note": res["note"]}
 
 
 def main() -> None:

@@ -29,7 +29,8 @@ def _count(exe: Path, what: str, n: int) -> int:
 
 def kernel_instructions_per_step() -> dict[str, Any] | None:
     """{'instructions_per_step': single f64 kernel step, 'evaluator_network_step': one network
-    step inside the batched closed-loop evaluator}; None without valgrind or cargo."""
+    step inside the batched closed-loop evaluator, 'evaluator_flight_step': one network tick
+    on the flight model}; None without valgrind or cargo."""
     if shutil.which("valgrind") is None or shutil.which("cargo") is None or \
             not (ROOT / "backends" / "cpu" / "kernel" / "examples" / "steps.rs").exists():
         return None
@@ -39,7 +40,9 @@ def kernel_instructions_per_step() -> dict[str, Any] | None:
     out: dict[str, Any] = {}
     # (what, two run lengths, networks per step of the example)
     for what, (n1, n2), per, key in (("kernel", (10_000, 20_000), 1, "instructions_per_step"),
-                                     ("eval", (2_000, 4_000), 8, "evaluator_network_step")):
+                                     ("eval", (2_000, 4_000), 8, "evaluator_network_step"),
+                                     ("flight", (1_000, 2_000), 8,
+                                      "evaluator_flight_step")):
         c1, c2 = _count(exe, what, n1), _count(exe, what, n2)
         out[key] = (c2 - c1) / (n2 - n1) / per
     out["note"] = ("valgrind runs the AVX2 build (it cannot execute AVX-512); difference of "

@@ -1,8 +1,10 @@
 //! A fixed amount of work for `valgrind --tool=callgrind` (instruction counts per step):
 //! `steps kernel N` runs N single-kernel steps of a paper-sized SNN; `steps eval N` evaluates
-//! 8 genomes (one lane group) for N closed-loop steps. bench/kernel.py takes the difference of
-//! two N to remove the fixed cost.
+//! 8 genomes (one lane group) for N closed-loop steps; `steps flight N` the same on the
+//! flight model (SPEC section 5b, N ticks). bench/kernel.py takes the difference of two N to
+//! remove the fixed cost.
 
+use neuroblimp_kernel::episode::flight::{self, Flight, FlightModel};
 use neuroblimp_kernel::episode::{evaluate_population, Episodes, Plant};
 use neuroblimp_kernel::genome::{contiguous, GenomeLayout};
 use neuroblimp_kernel::{Kernel, SnnParams};
@@ -75,7 +77,20 @@ fn main() {
             ("w_out", 5),
         ]);
         let pop = GenomeLayout::new("snn", 80, &fields, &EDGES, &[5], 3.3, 0.2).unwrap();
-        let r = evaluate_population(&pop, &g, plant, &ep, false).unwrap();
-        println!("{}", r.iter().sum::<f64>());
+        if what == "flight" {
+            let m = FlightModel::flat_radar(n, 1);
+            let fl = Flight {
+                model: &m,
+                refs: &refs,
+                n_episodes: 1,
+                n_ticks: n,
+                seed: 1,
+            };
+            let r = flight::evaluate(&pop, &g, &fl, false).unwrap();
+            println!("{}", r.rmsae.iter().sum::<f64>());
+        } else {
+            let r = evaluate_population(&pop, &g, plant, &ep, false).unwrap();
+            println!("{}", r.iter().sum::<f64>());
+        }
     }
 }

@@ -185,6 +185,79 @@ pub fn plant_factors(seed: u64, r: u64, pct: f64) -> [f64; 4] {
 }
 
 impl FlightModel {
+    /// `fly --sim`'s defaults with a flat radar table (examples and tests; the real table is
+    /// `snnir/radar_error_model.json`); frames every 150 ms (n P M / dt = 9 n / 2 fine steps).
+    pub fn flat_radar(n_ticks: usize, n_episodes: usize) -> FlightModel {
+        let mut frames = Vec::new();
+        for n in 1usize.. {
+            let t = n as f64 * 0.15;
+            let tick = (3 * n).div_ceil(4);
+            if tick > n_ticks {
+                break;
+            }
+            frames.push(Frame {
+                tick,
+                t,
+                j: (9 * n / 2 - 6 * (tick - 1)).min(6),
+            });
+        }
+        FlightModel {
+            dt: 0.2,
+            fine_steps: 6,
+            plants: vec![
+                [
+                    -1.990293321618669,
+                    0.990311599031747,
+                    -0.000969428630164 * 10.0 / 3.3,
+                    0.001018772629138 * 10.0 / 3.3
+                ];
+                n_episodes
+            ],
+            h0: vec![1.0; n_episodes],
+            floor: 0.0,
+            frames,
+            radar: RadarTable {
+                altitude: vec![0.05, 0.2, 4.5],
+                p_valid: vec![0.0, 0.95, 0.95],
+                bias: vec![0.0, 0.0, 0.01],
+                sd: vec![0.05, 0.02, 0.03],
+            },
+            noise_std: 0.0,
+            dropout: 0.05,
+            filter: FilterSpec {
+                method: FilterMethod::Median,
+                window: 3,
+                keep: 3,
+                min_readings: 3,
+                max_climb_rate: 1.0,
+                margin: 0.15,
+                stale_timeout: 1.0,
+                reacquire: 5,
+                gate: (0.2, 4.0),
+            },
+            actuator: ActuatorSpec {
+                u_max: 3.3,
+                speed_max: 10.0,
+                dead_zone: 0.9,
+                hysteresis: 0.3,
+                duty_levels: 0,
+                servo_flip_s: 0.3,
+                up_deg: 0.0,
+                down_deg: 180.0,
+                substep: 0.01,
+            },
+            supervisor: SupervisorSpec {
+                stale_timeout: 0.5,
+                zero_s: 1.0,
+                descent_u: -0.35,
+                descent_s: 20.0,
+                resume_valid: 3,
+                envelope: (0.0, 4.0),
+                envelope_u: 0.5,
+            },
+        }
+    }
+
     fn check(&self, n_episodes: usize, n_ticks: usize) -> Result<()> {
         if self.plants.len() != n_episodes || self.h0.len() != n_episodes {
             return invalid(format!(
@@ -614,13 +687,24 @@ impl World {
         if s.method == FilterMethod::Last {
             return self.buf[c - 1];
         }
-        let mut v = self.buf;
+        // numpy sorts NaN (the empty slots) last; readings are finite (the gate), so NaN as
+        // +inf sorts the same, with a branch-free odd-even transposition network
+        let mut v = [f64::INFINITY; MAX_WINDOW];
+        for i in 0..w {
+            v[i] = if self.buf[i].is_nan() {
+                f64::INFINITY
+            } else {
+                self.buf[i]
+            };
+        }
         let v = &mut v[..w];
-        for i in 1..w {
-            let mut j = i;
-            while j > 0 && before(v[j], v[j - 1]) {
-                v.swap(j, j - 1);
-                j -= 1;
+        for pass in 0..w {
+            let mut i = pass % 2;
+            while i + 1 < w {
+                let (a, b) = (v[i], v[i + 1]);
+                v[i] = a.min(b);
+                v[i + 1] = a.max(b);
+                i += 2;
             }
         }
         if s.method == FilterMethod::Median {
@@ -630,7 +714,7 @@ impl World {
         let lo = (c - k.min(c)) / 2;
         let mut acc = 0.0;
         for (i, &x) in v.iter().enumerate() {
-            let x = if x.is_nan() { 0.0 } else { x };
+            let x = if x == f64::INFINITY { 0.0 } else { x };
             acc += if i >= lo && i < lo + k { x } else { 0.0 };
         }
         acc / k as f64
@@ -685,12 +769,6 @@ impl World {
         }
         out
     }
-}
-
-/// `a` sorts before `b` in numpy's order (NaN last).
-#[inline(always)]
-fn before(a: f64, b: f64) -> bool {
-    a < b || (!a.is_nan() && b.is_nan())
 }
 
 /// numpy's `minimum` / `maximum` on finite values.
@@ -969,81 +1047,8 @@ mod tests {
         out
     }
 
-    /// `fly --sim`'s defaults with a flat radar table; frames every 150 ms (n P M / dt =
-    /// 9 n / 2 fine steps).
-    fn model(n_ticks: usize, n_episodes: usize) -> FlightModel {
-        let mut frames = Vec::new();
-        for n in 1usize.. {
-            let t = n as f64 * 0.15;
-            let tick = (3 * n).div_ceil(4);
-            if tick > n_ticks {
-                break;
-            }
-            frames.push(Frame {
-                tick,
-                t,
-                j: (9 * n / 2 - 6 * (tick - 1)).min(6),
-            });
-        }
-        FlightModel {
-            dt: 0.2,
-            fine_steps: 6,
-            plants: vec![
-                [
-                    -1.990293321618669,
-                    0.990311599031747,
-                    -0.000969428630164 * 10.0 / 3.3,
-                    0.001018772629138 * 10.0 / 3.3
-                ];
-                n_episodes
-            ],
-            h0: vec![1.0; n_episodes],
-            floor: 0.0,
-            frames,
-            radar: RadarTable {
-                altitude: vec![0.05, 0.2, 4.5],
-                p_valid: vec![0.0, 0.95, 0.95],
-                bias: vec![0.0, 0.0, 0.01],
-                sd: vec![0.05, 0.02, 0.03],
-            },
-            noise_std: 0.0,
-            dropout: 0.05,
-            filter: FilterSpec {
-                method: FilterMethod::Median,
-                window: 3,
-                keep: 3,
-                min_readings: 3,
-                max_climb_rate: 1.0,
-                margin: 0.15,
-                stale_timeout: 1.0,
-                reacquire: 5,
-                gate: (0.2, 4.0),
-            },
-            actuator: ActuatorSpec {
-                u_max: 3.3,
-                speed_max: 10.0,
-                dead_zone: 0.9,
-                hysteresis: 0.3,
-                duty_levels: 0,
-                servo_flip_s: 0.3,
-                up_deg: 0.0,
-                down_deg: 180.0,
-                substep: 0.01,
-            },
-            supervisor: SupervisorSpec {
-                stale_timeout: 0.5,
-                zero_s: 1.0,
-                descent_u: -0.35,
-                descent_s: 20.0,
-                resume_valid: 3,
-                envelope: (0.0, 4.0),
-                envelope_u: 0.5,
-            },
-        }
-    }
-
     fn run(n: usize, ticks: usize, parallel: bool) -> Scores {
-        let m = model(ticks, 2);
+        let m = FlightModel::flat_radar(ticks, 2);
         let refs: Vec<f64> = (0..2 * ticks)
             .map(|k| 0.5 + ((k / 75) % 4) as f64 * 0.5)
             .collect();
