@@ -95,7 +95,7 @@ def flight(repeats: int, n_genomes: int = 100) -> dict:
             if kind != "snn" and name != "flight_model":
                 continue
             for label, par in (("all_cores", True), ("one_thread", False)):
-                dt = best_of(lambda sc=sc, par=par: cpu.evaluate_population(
+                dt = best_of(lambda sc=sc, par=par, lay=lay, g=g: cpu.evaluate_population(
                     lay, g, sc, parallel=par), repeats)
                 res[f"{name}_{label}"] = {"seconds": dt, "steps_per_s": n / dt}
         if kind == "snn":

@@ -101,9 +101,9 @@ def evaluate_population(layout: Any, genomes: Any, scenario: Any, *, per_episode
     delay, dropout or effort: the lane controllers of `episode::spec`), or the flight model's
     (`Scenario.of_flight`, SPEC section 5b: `episode::flight`), with the effort term
     `effort * TV(u) / T` added as numpy adds it. The noise and the flight model's draws are
-    SPEC section 6's generator for the scenario's seed, computed once per episode. Runs on all cores (rayon,
-    `RAYON_NUM_THREADS`) without the GIL, single threaded with `parallel=False` or in a forked
-    child; the result does not depend on it.
+    SPEC section 6's generator for the scenario's seed, computed once per episode. Runs on
+    all cores (rayon, `RAYON_NUM_THREADS`) without the GIL, single threaded with
+    `parallel=False` or in a forked child; the result does not depend on it.
     """
     native = _require()
     from snnir.episode import check_dt
