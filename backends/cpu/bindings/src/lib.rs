@@ -398,27 +398,7 @@ fn evaluate_population<'py>(
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let (g, n, p) = matrix(genomes, "genomes")?;
     let (refs, r, t) = matrix(references, "references")?;
-    let fields: Vec<(&str, Span)> = layout
-        .fields
-        .iter()
-        .map(|(k, &(offset, len))| (k.as_str(), Span { offset, len }))
-        .collect();
-    let lay = GenomeLayout::new(
-        &layout.kind,
-        layout.size,
-        &fields,
-        &layout.edges,
-        &layout.hidden,
-        layout.u_max,
-        layout.dt,
-    )
-    .map_err(to_py)?;
-    if p != lay.size {
-        return Err(value_error(format!(
-            "a {} genome has {} numbers, got {p}",
-            layout.kind, lay.size
-        )));
-    }
+    let lay = native_layout(&layout, p)?;
     let plant = Plant {
         d1: plant.0,
         d2: plant.1,
@@ -525,13 +505,14 @@ impl FlightArgs {
     }
 }
 
-fn native_layout(layout: &NativeLayout) -> PyResult<GenomeLayout<'_>> {
+/// The kernel's layout of `layout`, for genomes of `p` numbers.
+fn native_layout(layout: &NativeLayout, p: usize) -> PyResult<GenomeLayout<'_>> {
     let fields: Vec<(&str, Span)> = layout
         .fields
         .iter()
         .map(|(k, &(offset, len))| (k.as_str(), Span { offset, len }))
         .collect();
-    GenomeLayout::new(
+    let lay = GenomeLayout::new(
         &layout.kind,
         layout.size,
         &fields,
@@ -540,7 +521,14 @@ fn native_layout(layout: &NativeLayout) -> PyResult<GenomeLayout<'_>> {
         layout.u_max,
         layout.dt,
     )
-    .map_err(to_py)
+    .map_err(to_py)?;
+    if p != lay.size {
+        return Err(value_error(format!(
+            "a {} genome has {} numbers, got {p}",
+            layout.kind, lay.size
+        )));
+    }
+    Ok(lay)
 }
 
 /// Flight-model episodes (SPEC section 5b): (RMSAE (N, R), total variation of u (N, R)).
@@ -558,13 +546,7 @@ fn evaluate_flight<'py>(
 ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>)> {
     let (g, n, p) = matrix(genomes, "genomes")?;
     let (refs, r, k) = matrix(references, "references")?;
-    let lay = native_layout(&layout)?;
-    if p != lay.size {
-        return Err(value_error(format!(
-            "a {} genome has {} numbers, got {p}",
-            layout.kind, lay.size
-        )));
-    }
+    let lay = native_layout(&layout, p)?;
     let model = model.model()?;
     let out = py
         .detach(|| {
@@ -601,13 +583,7 @@ fn evaluate_episodes<'py>(
 ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>)> {
     let (g, n, p) = matrix(genomes, "genomes")?;
     let (refs, r, t) = matrix(references, "references")?;
-    let lay = native_layout(&layout)?;
-    if p != lay.size {
-        return Err(value_error(format!(
-            "a {} genome has {} numbers, got {p}",
-            layout.kind, lay.size
-        )));
-    }
+    let lay = native_layout(&layout, p)?;
     let mask: Vec<bool> = dropout
         .map(|d| d.as_array().iter().copied().collect())
         .unwrap_or_default();

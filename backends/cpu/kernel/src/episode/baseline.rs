@@ -364,43 +364,12 @@ fn lanes_generic(
 
 #[cfg(test)]
 mod tests {
+    use super::super::testkit::{paper_snn, EDGES};
     use super::*;
-    use crate::genome::contiguous;
     use crate::kernel::Kernel;
 
-    const EDGES: [f64; 9] = [-0.4, -0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3, 0.4];
-
-    /// The paper's 10-5-1 layout, as `snnir.genome.layout("snn").native()` gives it.
-    fn paper_snn() -> GenomeLayout<'static> {
-        let f = contiguous(&[
-            ("w_in", 50),
-            ("theta", 5),
-            ("tau_v", 5),
-            ("alpha_v", 5),
-            ("tau_t", 5),
-            ("alpha_t", 5),
-            ("w_out", 5),
-        ]);
-        GenomeLayout::new("snn", 80, &f, &EDGES, &[5], 3.3, 0.2).unwrap()
-    }
-
     fn genomes(n: usize) -> Vec<f64> {
-        let mut s = 12345u64;
-        let mut out = Vec::new();
-        for _ in 0..n {
-            for k in 0..80 {
-                s = crate::noise::mix64(s);
-                let u = (s >> 11) as f64 / 9_007_199_254_740_992.0;
-                out.push(match k {
-                    0..=49 => u * 10.0 - 5.0,
-                    50..=54 => 0.001 + u,
-                    55..=59 | 65..=69 => u,
-                    60..=64 | 70..=74 => 2.0 * u,
-                    _ => u * 10.0 - 5.0,
-                });
-            }
-        }
-        out
+        super::super::testkit::genomes(n, 12345)
     }
 
     #[test]

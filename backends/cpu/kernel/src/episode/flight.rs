@@ -13,8 +13,8 @@
 //! `FlightModel.fine_plants`: one definition).
 
 use super::control::{Controller, Groups};
-use super::lanes::{dispatch, Work, LANES};
-use super::{for_each_chunk, parallel_allowed};
+use super::lanes::LANES;
+use super::{check_genomes, run_groups, LaneEpisodes};
 use crate::error::{invalid, Result};
 use crate::genome::GenomeLayout;
 use crate::noise::{gaussian, stream_seed, uniform};
@@ -303,13 +303,7 @@ pub fn evaluate(
     fl: &Flight,
     parallel: bool,
 ) -> Result<Scores> {
-    let p = layout.size;
-    if genomes.is_empty() || genomes.len() % p != 0 {
-        return invalid(format!(
-            "genomes: expected (N, {p}) for this layout, got {} numbers",
-            genomes.len()
-        ));
-    }
+    let n = check_genomes(genomes, layout.size)?;
     let (r, k) = (fl.n_episodes, fl.n_ticks);
     if r == 0 || k == 0 || fl.refs.len() != r * k {
         return invalid(format!(
@@ -329,23 +323,13 @@ pub fn evaluate(
         m.dropout > 0.0,
         m.noise_std != 0.0,
     );
-    let n = genomes.len() / p;
-    let parallel = parallel && parallel_allowed();
-    let groups = Groups::<f64, LANES>::new(&layout.genes, p, genomes, layout.u_max)?;
+    let groups = Groups::<f64, LANES>::new(&layout.genes, layout.size, genomes, layout.u_max)?;
     let ctx = Ctx {
         fl,
         draws: &draws,
         table: Table::new(&m.radar),
     };
-    // per group: LANES x R rmsae then LANES x R tv
-    let mut out = vec![0.0; groups.len() * LANES * r * 2];
-    let chunk = LANES * r * 2;
-    match &groups {
-        Groups::Snn(g) => for_each_chunk(g, &mut out, chunk, parallel, |c, o| group(c, &ctx, o)),
-        Groups::Ann(g) => for_each_chunk(g, &mut out, chunk, parallel, |c, o| group(c, &ctx, o)),
-        Groups::Pid(g) => for_each_chunk(g, &mut out, chunk, parallel, |c, o| group(c, &ctx, o)),
-    }
-    Ok(super::spec::unpack(&out, n, r))
+    Ok(run_groups(&groups, n, &ctx, parallel))
 }
 
 struct Ctx<'a> {
@@ -354,28 +338,15 @@ struct Ctx<'a> {
     table: Table<'a>,
 }
 
-fn group<C: Controller<LANES>>(c: &C, ctx: &Ctx, out: &mut [f64]) {
-    struct Run<'a, 'b, C> {
-        c: &'a C,
-        ctx: &'a Ctx<'b>,
-        out: &'a mut [f64],
+impl LaneEpisodes for Ctx<'_> {
+    fn n_episodes(&self) -> usize {
+        self.fl.n_episodes
     }
-    impl<C: Controller<LANES>> Work for Run<'_, '_, C> {
-        type Out = ();
-        #[inline(always)]
-        fn run(self) {
-            let r = self.ctx.fl.n_episodes;
-            let (rms, tv) = self.out.split_at_mut(LANES * r);
-            for e in 0..r {
-                let (a, b) = episode(self.c, self.ctx, e);
-                for l in 0..LANES {
-                    rms[l * r + e] = a[l];
-                    tv[l * r + e] = b[l];
-                }
-            }
-        }
+
+    #[inline(always)]
+    fn episode<C: Controller<LANES>>(&self, c: &C, e: usize) -> ([f64; LANES], [f64; LANES]) {
+        episode(c, self, e)
     }
-    dispatch(Run { c, ctx, out });
 }
 
 const WAIT: u8 = 0;
@@ -1010,42 +981,8 @@ fn episode<C: Controller<LANES>>(c: &C, ctx: &Ctx, e: usize) -> ([f64; LANES], [
 
 #[cfg(test)]
 mod tests {
+    use super::super::testkit::{genomes, paper_snn};
     use super::*;
-    use crate::genome::contiguous;
-
-    const EDGES: [f64; 9] = [-0.4, -0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3, 0.4];
-
-    fn paper_snn() -> GenomeLayout<'static> {
-        let f = contiguous(&[
-            ("w_in", 50),
-            ("theta", 5),
-            ("tau_v", 5),
-            ("alpha_v", 5),
-            ("tau_t", 5),
-            ("alpha_t", 5),
-            ("w_out", 5),
-        ]);
-        GenomeLayout::new("snn", 80, &f, &EDGES, &[5], 3.3, 0.2).unwrap()
-    }
-
-    fn genomes(n: usize) -> Vec<f64> {
-        let mut s = 99u64;
-        let mut out = Vec::new();
-        for _ in 0..n {
-            for k in 0..80 {
-                s = crate::noise::mix64(s);
-                let u = (s >> 11) as f64 / 9_007_199_254_740_992.0;
-                out.push(match k {
-                    0..=49 => u * 10.0 - 5.0,
-                    50..=54 => 0.001 + u,
-                    55..=59 | 65..=69 => u,
-                    60..=64 | 70..=74 => 2.0 * u,
-                    _ => u * 10.0 - 5.0,
-                });
-            }
-        }
-        out
-    }
 
     fn run(n: usize, ticks: usize, parallel: bool) -> Scores {
         let m = FlightModel::flat_radar(ticks, 2);
@@ -1059,7 +996,7 @@ mod tests {
             n_ticks: ticks,
             seed: 7,
         };
-        evaluate(&paper_snn(), &genomes(n), &fl, parallel).unwrap()
+        evaluate(&paper_snn(), &genomes(n, 99), &fl, parallel).unwrap()
     }
 
     #[test]

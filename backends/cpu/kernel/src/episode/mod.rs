@@ -133,4 +133,110 @@ pub(crate) fn rmsae(sq: f64, t: usize) -> f64 {
 
 pub(crate) use control::at_genome;
 
+/// Episodes a lane group runs: (RMSAE, total variation of u) per lane of episode `e`.
+pub(crate) trait LaneEpisodes: Sync {
+    fn n_episodes(&self) -> usize;
+    fn episode<C: control::Controller<LANES>>(
+        &self,
+        c: &C,
+        e: usize,
+    ) -> ([f64; LANES], [f64; LANES]);
+}
+
+/// Every group's episodes, on the rayon pool (or here), each group in the widest build
+/// (`lanes::dispatch`); (N, R) scores.
+pub(crate) fn run_groups<E: LaneEpisodes>(
+    groups: &control::Groups<f64, LANES>,
+    n: usize,
+    eps: &E,
+    parallel: bool,
+) -> flight::Scores {
+    struct Run<'a, C, E> {
+        c: &'a C,
+        eps: &'a E,
+        out: &'a mut [f64],
+    }
+    impl<C: control::Controller<LANES>, E: LaneEpisodes> lanes::Work for Run<'_, C, E> {
+        type Out = ();
+        #[inline(always)]
+        fn run(self) {
+            let r = self.eps.n_episodes();
+            let (rms, tv) = self.out.split_at_mut(LANES * r);
+            for e in 0..r {
+                let (a, b) = self.eps.episode(self.c, e);
+                for l in 0..LANES {
+                    rms[l * r + e] = a[l];
+                    tv[l * r + e] = b[l];
+                }
+            }
+        }
+    }
+    fn one<C: control::Controller<LANES>, E: LaneEpisodes>(c: &C, eps: &E, out: &mut [f64]) {
+        lanes::dispatch(Run { c, eps, out });
+    }
+    let r = eps.n_episodes();
+    let chunk = LANES * r * 2;
+    let mut out = vec![0.0; groups.len() * chunk];
+    let parallel = parallel && parallel_allowed();
+    use control::Groups as G;
+    match groups {
+        G::Snn(g) => for_each_chunk(g, &mut out, chunk, parallel, |c, o| one(c, eps, o)),
+        G::Ann(g) => for_each_chunk(g, &mut out, chunk, parallel, |c, o| one(c, eps, o)),
+        G::Pid(g) => for_each_chunk(g, &mut out, chunk, parallel, |c, o| one(c, eps, o)),
+    }
+    spec::unpack(&out, n, r)
+}
+
+/// `genomes` must be (N, p) row-major with N >= 1.
+pub(crate) fn check_genomes(genomes: &[f64], p: usize) -> Result<usize> {
+    if genomes.is_empty() || genomes.len() % p != 0 {
+        return invalid(format!(
+            "genomes: expected (N, {p}) for this layout, got {} numbers",
+            genomes.len()
+        ));
+    }
+    Ok(genomes.len() / p)
+}
+
 pub use baseline::evaluate_population;
+
+#[cfg(test)]
+pub(crate) mod testkit {
+    use crate::genome::{contiguous, GenomeLayout};
+
+    pub const EDGES: [f64; 9] = [-0.4, -0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3, 0.4];
+
+    /// The paper's 10-5-1 layout, as `snnir.genome.layout("snn").native()` gives it.
+    pub fn paper_snn() -> GenomeLayout<'static> {
+        let f = contiguous(&[
+            ("w_in", 50),
+            ("theta", 5),
+            ("tau_v", 5),
+            ("alpha_v", 5),
+            ("tau_t", 5),
+            ("alpha_t", 5),
+            ("w_out", 5),
+        ]);
+        GenomeLayout::new("snn", 80, &f, &EDGES, &[5], 3.3, 0.2).unwrap()
+    }
+
+    /// `n` genomes drawn in the SPEC domains from `seed`.
+    pub fn genomes(n: usize, seed: u64) -> Vec<f64> {
+        let mut s = seed;
+        let mut out = Vec::new();
+        for _ in 0..n {
+            for k in 0..80 {
+                s = crate::noise::mix64(s);
+                let u = (s >> 11) as f64 / 9_007_199_254_740_992.0;
+                out.push(match k {
+                    0..=49 => u * 10.0 - 5.0,
+                    50..=54 => 0.001 + u,
+                    55..=59 | 65..=69 => u,
+                    60..=64 | 70..=74 => 2.0 * u,
+                    _ => u * 10.0 - 5.0,
+                });
+            }
+        }
+        out
+    }
+}

@@ -7,8 +7,8 @@
 
 use super::control::{Controller, Groups};
 use super::flight::Scores;
-use super::lanes::{dispatch, Work, LANES};
-use super::{check_episodes, for_each_chunk, parallel_allowed, rmsae, Episodes, Plant};
+use super::lanes::LANES;
+use super::{check_episodes, check_genomes, rmsae, run_groups, Episodes, LaneEpisodes, Plant};
 use crate::error::{invalid, Result};
 use crate::genome::GenomeLayout;
 use crate::noise::episode_noise;
@@ -29,13 +29,7 @@ pub fn evaluate(
     extras: Extras,
     parallel: bool,
 ) -> Result<Scores> {
-    let p = layout.size;
-    if genomes.is_empty() || genomes.len() % p != 0 {
-        return invalid(format!(
-            "genomes: expected (N, {p}) for this layout, got {} numbers",
-            genomes.len()
-        ));
-    }
+    let n = check_genomes(genomes, layout.size)?;
     check_episodes(ep, plant)?;
     let (r, t) = (ep.n_episodes, ep.n_steps);
     if !(extras.dropout.is_empty() || extras.dropout.len() == r * t) {
@@ -56,17 +50,8 @@ pub fn evaluate(
         plant,
         extras,
     };
-    let n = genomes.len() / p;
-    let parallel = parallel && parallel_allowed();
-    let groups = Groups::<f64, LANES>::new(&layout.genes, p, genomes, layout.u_max)?;
-    let chunk = LANES * r * 2;
-    let mut out = vec![0.0; groups.len() * chunk];
-    match &groups {
-        Groups::Snn(g) => for_each_chunk(g, &mut out, chunk, parallel, |c, o| group(c, &ctx, o)),
-        Groups::Ann(g) => for_each_chunk(g, &mut out, chunk, parallel, |c, o| group(c, &ctx, o)),
-        Groups::Pid(g) => for_each_chunk(g, &mut out, chunk, parallel, |c, o| group(c, &ctx, o)),
-    }
-    Ok(unpack(&out, n, r))
+    let groups = Groups::<f64, LANES>::new(&layout.genes, layout.size, genomes, layout.u_max)?;
+    Ok(run_groups(&groups, n, &ctx, parallel))
 }
 
 /// Per-group blocks (LANES x R RMSAE, then LANES x R TV) to (N, R) scores.
@@ -93,29 +78,16 @@ struct Ctx<'a> {
     extras: Extras<'a>,
 }
 
-fn group<C: Controller<LANES>>(c: &C, ctx: &Ctx, out: &mut [f64]) {
-    struct Run<'a, 'b, C> {
-        c: &'a C,
-        ctx: &'a Ctx<'b>,
-        out: &'a mut [f64],
+impl LaneEpisodes for Ctx<'_> {
+    fn n_episodes(&self) -> usize {
+        self.r
     }
-    impl<C: Controller<LANES>> Work for Run<'_, '_, C> {
-        type Out = ();
-        #[inline(always)]
-        fn run(self) {
-            let r = self.ctx.r;
-            let (rms, tv) = self.out.split_at_mut(LANES * r);
-            let mut hist = vec![[0.0; LANES]; self.ctx.t + 1];
-            for e in 0..r {
-                let (a, b) = episode(self.c, self.ctx, e, &mut hist);
-                for l in 0..LANES {
-                    rms[l * r + e] = a[l];
-                    tv[l * r + e] = b[l];
-                }
-            }
-        }
+
+    #[inline(always)]
+    fn episode<C: Controller<LANES>>(&self, c: &C, e: usize) -> ([f64; LANES], [f64; LANES]) {
+        let mut hist = vec![[0.0; LANES]; self.t + 1];
+        episode(c, self, e, &mut hist)
     }
-    dispatch(Run { c, ctx, out });
 }
 
 /// Episode `e` of a lane group (`snnir.episode._episode`): (RMSAE, TV) per lane.
