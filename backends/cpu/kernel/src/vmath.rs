@@ -5,8 +5,9 @@
 //! instruction set: a fused multiply-add where the CPU has one, libm's exact `fma` otherwise),
 //! so a lane's result does not depend on the build the dispatch picked.
 //!
-//! Error bounds (tested over the whole input range in `tests` and, against mpmath, in
-//! `tests/backends/cpu/test_vmath.py`):
+//! Error bounds (tested over the whole input range against libm in `tests`; the flight model
+//! uses `cos` for the servo and the lane controllers `tanh`, and
+//! `tests/backends/cpu/test_flight.py` holds their RMSAE to 1e-9 of numpy):
 //! - `tanh` (f64): |tanh(x) - exact| <= 2^-52 |tanh(x)| + 2^-1074 for every finite x, the
 //!   sign and +-0 kept, +-1 beyond |x| = 20 (where tanh rounds to 1), NaN for NaN;
 //! - `tanh_f32`: <= 2^-21 |tanh(x)| + 2^-149 (f32 lanes);
