@@ -15,6 +15,7 @@ is False and `compile()` raises a one-line `UserError` naming the numpy fallback
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
@@ -43,7 +44,7 @@ SUPPORTED: frozenset[str] = frozenset(
 KERNEL_VERSION: str | None = getattr(_native, "__version__", None)
 
 __all__ = ["AVAILABLE", "KERNEL_VERSION", "MODES", "NOT_BUILT", "SUPPORTED", "Kernel", "compile",
-           "evaluate_population"]
+           "evaluate_population", "flight_args"]
 
 
 def _require() -> Any:
@@ -96,24 +97,84 @@ def evaluate_population(layout: Any, genomes: Any, scenario: Any, *, per_episode
     episode diverged.
 
     `layout` is a `snnir.genome.Layout` (its offsets and sizes go to the kernel), `scenario` a
-    `snnir.episode.Scenario` without training extras; the noise is SPEC's generator for the
-    scenario's seed, computed once per episode. Runs on all cores (rayon,
-    `RAYON_NUM_THREADS`) without the GIL, single threaded with `parallel=False` or in a forked
-    child; the result does not depend on it.
+    `snnir.episode.Scenario`: SPEC's episode (plain: today's lane evaluator, bit for bit; with
+    delay, dropout or effort: the lane controllers of `episode::spec`), or the flight model's
+    (`Scenario.of_flight`, SPEC section 5b: `episode::flight`), with the effort term
+    `effort * TV(u) / T` added as numpy adds it. The noise and the flight model's draws are
+    SPEC section 6's generator for the scenario's seed, computed once per episode. Runs on
+    all cores (rayon, `RAYON_NUM_THREADS`) without the GIL, single threaded with
+    `parallel=False` or in a forked child; the result does not depend on it.
     """
     native = _require()
     from snnir.episode import check_dt
 
     check_dt(layout.dt, scenario)
-    if scenario.extras:
-        raise ValueError(f"the Rust evaluator has no training extras "
-                         f"({', '.join(sorted(scenario.extras))}); use the numpy engine")
     g = np.atleast_2d(np.asarray(genomes, dtype=np.float64))
     if g.ndim != 2:
         raise ValueError(f"genomes must be (N, P), got shape {g.shape}")
-    res = native.evaluate_population(layout.native(), np.ascontiguousarray(g),
-                                     scenario.plant.coefficients,
-                                     np.ascontiguousarray(scenario.references),
-                                     float(scenario.noise_std), int(scenario.seed) % 2**64,
-                                     bool(parallel))
-    return res if per_episode else res.mean(axis=1)
+    extras = scenario.extras - {"effort"}
+    if scenario.flight is not None:
+        rmsae, tv = native.evaluate_flight(
+            layout.native(), np.ascontiguousarray(g),
+            flight_args(scenario.flight, scenario.n_episodes, scenario.n_steps, scenario.seed),
+            np.ascontiguousarray(scenario.references), int(scenario.seed) % 2**64,
+            bool(parallel))
+    elif extras or scenario.effort:
+        rmsae, tv = native.evaluate_episodes(
+            layout.native(), np.ascontiguousarray(g), scenario.plant.coefficients,
+            np.ascontiguousarray(scenario.references), float(scenario.noise_std),
+            int(scenario.seed) % 2**64, int(scenario.delay),
+            None if scenario.dropout is None else np.ascontiguousarray(scenario.dropout,
+                                                                       dtype=np.bool_),
+            bool(parallel))
+    else:
+        # SPEC's plain episode: today's evaluator, bit for bit (the paper preset's digests)
+        rmsae = native.evaluate_population(layout.native(), np.ascontiguousarray(g),
+                                           scenario.plant.coefficients,
+                                           np.ascontiguousarray(scenario.references),
+                                           float(scenario.noise_std),
+                                           int(scenario.seed) % 2**64, bool(parallel))
+        tv = None
+    f = rmsae
+    if scenario.effort:
+        f = f + scenario.effort * tv / scenario.n_steps
+    return f if per_episode else f.mean(axis=1)
+
+
+def flight_args(model: Any, n_episodes: int, n_ticks: int, seed: int) -> dict[str, Any]:
+    """`snnir.flight.FlightModel` resolved for the kernel: the fine plant and start altitude of
+    each episode, the frame timeline of `n_ticks` ticks, the radar table and the specs (one
+    definition: `snnir.flight` computes the timeline and the plants)."""
+    args = dict(_model_args(model, n_ticks))
+    args["plants"] = [tuple(float(c) for c in p) for p in model.fine_plants(seed, n_episodes)]
+    args["h0"] = [float(model.h0)] * n_episodes
+    return args
+
+
+@functools.lru_cache(maxsize=16)
+def _model_args(model: Any, n_ticks: int) -> tuple[tuple[str, Any], ...]:
+    """The parts of `flight_args` that depend on the model and the ticks only (the timeline's
+    exact rationals cost more than a generation's evaluation: computed once per model)."""
+    from snnir import flight
+
+    tl = flight.timeline(model, n_ticks)
+    frames = [(k, float(t), int(j)) for k, fr in enumerate(tl.ticks) for (_, t, j) in fr]
+    radar = model.radar_model()
+    f, a, s = model.filter, model.actuator, model.supervisor
+    return tuple({
+        "dt": float(model.dt), "fine_steps": int(model.fine_steps),
+        "floor": float(model.floor), "frames": frames,
+        "radar": tuple([float(v) for v in col] for col in
+                       (radar.altitude, radar.p_valid, radar.bias, radar.sd)),
+        "noise_std": float(model.noise_std), "dropout": float(model.dropout),
+        "filter_method": f.method,
+        "filter": (int(f.window), int(f.keep), int(f.min_readings), float(f.max_climb_rate),
+                   float(f.margin), float(f.stale_timeout), int(f.reacquire),
+                   (float(f.gate[0]), float(f.gate[1]))),
+        "actuator": (float(a.u_max), float(a.speed_max), float(a.dead_zone),
+                     float(a.hysteresis), int(a.duty_levels or 0), float(a.servo_flip_s),
+                     float(a.up_deg), float(a.down_deg), float(a.substep)),
+        "supervisor": (float(s.stale_timeout), float(s.zero_s), float(s.descent_u),
+                       float(s.descent_s), int(s.resume_valid),
+                       (float(s.envelope[0]), float(s.envelope[1])), float(s.envelope_u)),
+    }.items())

@@ -1,0 +1,242 @@
+//! SPEC's closed-loop episode (section 5) for a whole population: the evaluator of evolution.
+//!
+//! ```text
+//! h_0 = h_{-1} = 0, u_{-1} = 0, controller reset;  for k in 0..T:
+//!     e_k = h_ref[k] - (h_k + n_k);  u_k = controller(e_k)
+//!     h_{k+1} = ((-d1) * h_k - d2 * h_{k-1}) + n1 * u_k + n2 * u_{k-1}
+//! RMSAE = sqrt(sum_k (h_ref[k] - h_k)^2 / T),  +inf when that sum is not finite
+//! ```
+//!
+//! The divergence rule (SPEC section 5): a non-finite altitude makes every later squared
+//! error non-finite, so an episode whose sum is not finite has diverged and scores +inf, as
+//! in numpy and torch. Lanes never fail on it (an encoder compare with NaN is false), so a
+//! diverging individual does not stop its neighbours.
+//!
+//! The noise of an episode is computed once and shared by every individual (common random
+//! numbers). SNN individuals run in lane groups of `LANES`: structure-of-arrays state
+//! `[f64; LANES]` per neuron, so the compiler vectorizes the neuron, trace, readout, tanh and
+//! plant updates across individuals; every lane does exactly the reference's float64
+//! operations in the reference's order, so a lane's result does not depend on its neighbours,
+//! on the grouping or on the thread count. Groups are spread over cores with rayon (unless the
+//! process is a fork of the one that started the pool: then it runs on the calling thread).
+
+pub mod baseline;
+pub mod control;
+pub mod flight;
+pub mod lanes;
+pub mod spec;
+
+use crate::error::{invalid, Result};
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicU32, Ordering};
+
+pub use lanes::LANES;
+
+/// `h_{k+1} = -d1 h_k - d2 h_{k-1} + n1 u_k + n2 u_{k-1}` (`snnir.episode.LinearPlant`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Plant {
+    pub d1: f64,
+    pub d2: f64,
+    pub n1: f64,
+    pub n2: f64,
+}
+
+impl Plant {
+    #[inline(always)]
+    pub(crate) fn step(&self, h: f64, h_prev: f64, u: f64, u_prev: f64) -> f64 {
+        -self.d1 * h - self.d2 * h_prev + self.n1 * u + self.n2 * u_prev
+    }
+}
+
+/// The episodes: `refs` is (R, T) row-major; noise `std * gaussian(seed, r, k)`.
+#[derive(Debug, Clone)]
+pub struct Episodes<'a> {
+    pub refs: &'a [f64],
+    pub n_episodes: usize,
+    pub n_steps: usize,
+    pub noise_std: f64,
+    pub seed: u64,
+}
+
+static POOL_OWNER: AtomicU32 = AtomicU32::new(0);
+
+/// Whether this process may use the rayon pool: false in a fork of the process that started
+/// it (the pool's threads do not survive `fork`, and waiting for them would deadlock).
+pub fn parallel_allowed() -> bool {
+    let me = std::process::id();
+    match POOL_OWNER.compare_exchange(0, me, Ordering::SeqCst, Ordering::SeqCst) {
+        Ok(_) => true,
+        Err(owner) => owner == me,
+    }
+}
+
+/// `f(item, out_chunk)` for each item and its chunk of `out`, on the rayon pool or here.
+pub(crate) fn for_each_chunk<T: Sync>(
+    items: &[T],
+    out: &mut [f64],
+    chunk: usize,
+    parallel: bool,
+    f: impl Fn(&T, &mut [f64]) + Sync,
+) {
+    if parallel {
+        items
+            .par_iter()
+            .zip(out.par_chunks_mut(chunk))
+            .for_each(|(item, o)| f(item, o));
+    } else {
+        items
+            .iter()
+            .zip(out.chunks_mut(chunk))
+            .for_each(|(item, o)| f(item, o));
+    }
+}
+
+pub(crate) fn check_episodes(ep: &Episodes, plant: Plant) -> Result<()> {
+    let (r, t) = (ep.n_episodes, ep.n_steps);
+    if r == 0 || t == 0 || ep.refs.len() != r * t {
+        return invalid(format!(
+            "references must be (episodes, steps), got {} values for {r}x{t}",
+            ep.refs.len()
+        ));
+    }
+    if let Some(k) = ep.refs.iter().position(|v| !v.is_finite()) {
+        return invalid(format!("references must be finite (index {k})"));
+    }
+    if !(ep.noise_std.is_finite() && ep.noise_std >= 0.0) {
+        return invalid(format!(
+            "noise_std must be finite and >= 0, got {}",
+            ep.noise_std
+        ));
+    }
+    for (name, v) in [
+        ("d1", plant.d1),
+        ("d2", plant.d2),
+        ("n1", plant.n1),
+        ("n2", plant.n2),
+    ] {
+        if !v.is_finite() {
+            return invalid(format!("plant coefficient {name} must be finite, got {v}"));
+        }
+    }
+    Ok(())
+}
+
+/// SPEC's score of one episode: the root mean square, or +inf when the sum diverged.
+#[inline(always)]
+pub(crate) fn rmsae(sq: f64, t: usize) -> f64 {
+    if sq.is_finite() {
+        (sq / t as f64).sqrt()
+    } else {
+        f64::INFINITY
+    }
+}
+
+pub(crate) use control::at_genome;
+
+/// Episodes a lane group runs: (RMSAE, total variation of u) per lane of episode `e`.
+pub(crate) trait LaneEpisodes: Sync {
+    fn n_episodes(&self) -> usize;
+    fn episode<C: control::Controller<LANES>>(
+        &self,
+        c: &C,
+        e: usize,
+    ) -> ([f64; LANES], [f64; LANES]);
+}
+
+/// Every group's episodes, on the rayon pool (or here), each group in the widest build
+/// (`lanes::dispatch`); (N, R) scores.
+pub(crate) fn run_groups<E: LaneEpisodes>(
+    groups: &control::Groups<f64, LANES>,
+    n: usize,
+    eps: &E,
+    parallel: bool,
+) -> flight::Scores {
+    struct Run<'a, C, E> {
+        c: &'a C,
+        eps: &'a E,
+        out: &'a mut [f64],
+    }
+    impl<C: control::Controller<LANES>, E: LaneEpisodes> lanes::Work for Run<'_, C, E> {
+        type Out = ();
+        #[inline(always)]
+        fn run(self) {
+            let r = self.eps.n_episodes();
+            let (rms, tv) = self.out.split_at_mut(LANES * r);
+            for e in 0..r {
+                let (a, b) = self.eps.episode(self.c, e);
+                for l in 0..LANES {
+                    rms[l * r + e] = a[l];
+                    tv[l * r + e] = b[l];
+                }
+            }
+        }
+    }
+    fn one<C: control::Controller<LANES>, E: LaneEpisodes>(c: &C, eps: &E, out: &mut [f64]) {
+        lanes::dispatch(Run { c, eps, out });
+    }
+    let r = eps.n_episodes();
+    let chunk = LANES * r * 2;
+    let mut out = vec![0.0; groups.len() * chunk];
+    let parallel = parallel && parallel_allowed();
+    use control::Groups as G;
+    match groups {
+        G::Snn(g) => for_each_chunk(g, &mut out, chunk, parallel, |c, o| one(c, eps, o)),
+        G::Ann(g) => for_each_chunk(g, &mut out, chunk, parallel, |c, o| one(c, eps, o)),
+        G::Pid(g) => for_each_chunk(g, &mut out, chunk, parallel, |c, o| one(c, eps, o)),
+    }
+    spec::unpack(&out, n, r)
+}
+
+/// `genomes` must be (N, p) row-major with N >= 1.
+pub(crate) fn check_genomes(genomes: &[f64], p: usize) -> Result<usize> {
+    if genomes.is_empty() || genomes.len() % p != 0 {
+        return invalid(format!(
+            "genomes: expected (N, {p}) for this layout, got {} numbers",
+            genomes.len()
+        ));
+    }
+    Ok(genomes.len() / p)
+}
+
+pub use baseline::evaluate_population;
+
+#[cfg(test)]
+pub(crate) mod testkit {
+    use crate::genome::{contiguous, GenomeLayout};
+
+    pub const EDGES: [f64; 9] = [-0.4, -0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3, 0.4];
+
+    /// The paper's 10-5-1 layout, as `snnir.genome.layout("snn").native()` gives it.
+    pub fn paper_snn() -> GenomeLayout<'static> {
+        let f = contiguous(&[
+            ("w_in", 50),
+            ("theta", 5),
+            ("tau_v", 5),
+            ("alpha_v", 5),
+            ("tau_t", 5),
+            ("alpha_t", 5),
+            ("w_out", 5),
+        ]);
+        GenomeLayout::new("snn", 80, &f, &EDGES, &[5], 3.3, 0.2).unwrap()
+    }
+
+    /// `n` genomes drawn in the SPEC domains from `seed`.
+    pub fn genomes(n: usize, seed: u64) -> Vec<f64> {
+        let mut s = seed;
+        let mut out = Vec::new();
+        for _ in 0..n {
+            for k in 0..80 {
+                s = crate::noise::mix64(s);
+                let u = (s >> 11) as f64 / 9_007_199_254_740_992.0;
+                out.push(match k {
+                    0..=49 => u * 10.0 - 5.0,
+                    50..=54 => 0.001 + u,
+                    55..=59 | 65..=69 => u,
+                    60..=64 | 70..=74 => 2.0 * u,
+                    _ => u * 10.0 - 5.0,
+                });
+            }
+        }
+        out
+    }
+}
