@@ -115,6 +115,8 @@ def load(run_dir: str | Path) -> tuple[int, dict[str, Any], list[PopState]]:
     if doc.get("version") != VERSION:
         raise UserError(f"unsupported checkpoint version {doc.get('version')!r} "
                         f"(this neuroblimp reads {VERSION})", where=where)
+    if doc.get("optimizer", "ga") != "ga":
+        raise UserError(f"a {doc.get('optimizer')} checkpoint, not a GA one", where=where)
     try:
         generation = int(doc["generation"])
         settings = dict(doc["settings"])
@@ -161,3 +163,70 @@ def load(run_dir: str | Path) -> tuple[int, dict[str, Any], list[PopState]]:
 def _check_rng(state: dict[str, Any]) -> None:
     rng = np.random.PCG64()
     rng.state = state   # raises ValueError/TypeError on a bad state
+
+
+def load_settings(run_dir: str | Path) -> dict[str, Any]:
+    """The settings of the checkpoint in `run_dir` (either optimizer), upgraded: the keys
+    added after 0.1 are filled in as the paper's (`evolve.config.upgrade_settings`)."""
+    from evolve.config import upgrade_settings
+
+    index = path_of(run_dir)
+    try:
+        doc = json.loads(index.read_text())
+        return upgrade_settings(dict(doc["settings"]))
+    except FileNotFoundError:
+        raise UserError("no checkpoint to resume from", where=str(index)) from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError,
+            ValueError) as exc:
+        raise UserError(f"corrupt or truncated checkpoint: {exc.__class__.__name__}",
+                        where=str(index)) from None
+
+
+def save_search(run_dir: str | Path, iteration: int, settings: dict[str, Any], search: Any,
+                logbook: list[dict[str, Any]]) -> Path:
+    """Checkpoint of a CMA-ES run (`evolve.cmaes_job`): the search's JSON + npz under a new
+    name, then the index that points to them (atomic, as `save`)."""
+    from nbcore.fileio import write_text
+    from nbcore.provenance import provenance
+
+    folder = Path(run_dir) / FOLDER
+    name = f"cmaes-{iteration:06d}"
+    search.save(folder / name)
+    data = (folder / f"{name}.npz").read_bytes() + (folder / f"{name}.json").read_bytes()
+    doc = {"format": FORMAT, "version": VERSION, "optimizer": "cmaes",
+           "generation": int(iteration), "search": name,
+           "sha256": hashlib.sha256(data).hexdigest(), "settings": settings,
+           "logbook": _enc(logbook), "provenance": provenance(seed=settings.get("seed"))}
+    write_text(folder / INDEX, json.dumps(doc, allow_nan=False) + "\n")
+    for old in list(folder.glob("cmaes-*.npz")) + list(folder.glob("cmaes-*.json")):
+        if old.stem != name:
+            old.unlink(missing_ok=True)
+    return folder / INDEX
+
+
+def load_search(run_dir: str | Path) -> tuple[int, dict[str, Any], Any, list[dict[str, Any]]]:
+    """(iteration, settings, search, logbook) of a CMA-ES checkpoint; UserError if corrupt."""
+    from evolve.cmaes import Restarts
+
+    index = path_of(run_dir)
+    where = str(index)
+    try:
+        doc = json.loads(index.read_text())
+        if doc.get("format") != FORMAT or doc.get("optimizer") != "cmaes":
+            raise ValueError("not a cmaes checkpoint")
+        name = str(doc["search"])
+        if Path(name).name != name:
+            raise ValueError("search must name a file in the checkpoint folder")
+        folder = index.parent
+        data = (folder / f"{name}.npz").read_bytes() + (folder / f"{name}.json").read_bytes()
+        if hashlib.sha256(data).hexdigest() != doc["sha256"]:
+            raise ValueError(f"{name} does not match its SHA-256")
+        search = Restarts.load(folder / name)
+        return (int(doc["generation"]), dict(doc["settings"]), search,
+                [_dec_record(r) for r in doc["logbook"]])
+    except FileNotFoundError:
+        raise UserError("no checkpoint to resume from, or a file of it is missing",
+                        where=where) from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError,
+            ValueError) as exc:
+        raise UserError(f"corrupt or truncated checkpoint: {exc}", where=where) from None

@@ -14,22 +14,72 @@ _FIELDS = {
     "checkpoint_every": "checkpoint_every", "randomize_plant": "randomize_plant",
     "sensor_delay": "sensor_delay", "dropout": "dropout", "robustness": "robustness",
     "p_individual": "p_individual", "p_gene": "p_gene", "hof_size": "hof_size",
-    "final_episodes": "final_episodes",
+    "final_episodes": "final_episodes", "optimizer": "optimizer", "init": "init",
+    "sigma0": "sigma0", "train_hold": "hold_s", "setpoints": "n_setpoints",
+    "setpoint_range": "setpoint_range", "edges": "edges", "hidden": "hidden",
+    "effort": "effort", "world": "world", "train_episodes": "train_episodes",
 }
+
+#: options of the GA only (refused under --optimizer cmaes)
+_GA_ONLY = ("tournament", "p_individual", "p_gene", "hof_size")
+
+PRESET_HELP = (
+    "presets: 'recipe' (the default) is the recipe that flies best (BENCHMARKS.md, issue 14): "
+    "CMA-ES (--optimizer cmaes, lambda 24, 60 iterations, sigma0 0.03) started from a PD "
+    "template SNN (--init template: fast-minus-slow trace pairs on the fine encoder, --edges "
+    "fine, --hidden 24, Kp 2 V/m, lead gain 3, slow decay 0.7), trained in the flight world "
+    "(--world flight: fly --sim's radar frames, filter, actuator and supervisor) on 4 fresh "
+    "episodes per iteration of 5 set-points in [0.5, 3] m held 60 s, then a guarded final "
+    "choice: the search's mean, best sample and its start re-scored on 8 held-out flight "
+    "episodes, the lowest kept (so a search that does not beat the template keeps it); for "
+    "ann and pid the same without the template (random start, sigma0 0.2). 'paper' is the "
+    "paper's protocol (GA, 5 x 100, 300 generations, 15 s holds in SPEC's episode) and "
+    "EvolveConfig()'s defaults. A flag given overrides its part of the preset.")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add this package's commands to the `neuroblimp` parser."""
     p = sub.add_parser(
-        "evolve", help="evolve an SNN, ANN or PID controller (the paper's protocol)",
-        description="Mutation-only evolution with DEAP: tournament selection, uniform "
-        "mutation in the search domains of snnir.genome, a hall of fame, several independent "
-        "populations, a new training episode every generation, then re-evaluation of the "
-        "hall of fame and final population on 5 more episodes. Writes RUN_DIR (FORMATS.md).",
+        "evolve", help="evolve an SNN, ANN or PID controller (default: the flight recipe; "
+        "--preset paper: the paper's protocol)",
+        description="Evolve a controller and write RUN_DIR (FORMATS.md). The paper's GA: "
+        "mutation-only evolution with DEAP (tournament selection, uniform mutation in the "
+        "search domains of snnir.genome, a hall of fame, independent populations, a new "
+        "training episode every generation, then re-evaluation of the halls of fame and final "
+        "populations on more episodes). Or CMA-ES (evolve.cmaes, IPOP restarts) on the same "
+        "evaluator. " + PRESET_HELP,
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
         argument_default=argparse.SUPPRESS)
+    p.add_argument("--preset", choices=("recipe", "paper"), help="the settings to start from "
+                   "(default recipe; see above)")
     p.add_argument("--controller", choices=("snn", "ann", "pid"), help="what to evolve "
                    "(default snn)")
+    p.add_argument("--optimizer", choices=("ga", "cmaes"), help="the paper's GA, or CMA-ES: "
+                   "--population is then lambda of the first run, --generations the budget in "
+                   "iterations of it (paper: ga; recipe: cmaes)")
+    p.add_argument("--init", metavar="random|template|FILE", help="where the search starts: "
+                   "random, the PD template (snn only), or a network file of the run's layout "
+                   "(GA: it and N-1 mutants; CMA-ES: the mean) (paper: random; recipe: "
+                   "template for snn)")
+    p.add_argument("--sigma0", type=float, metavar="S", help="CMA-ES initial step as a share "
+                   "of each gene's domain (recipe: 0.03 from the template, 0.2 from random)")
+    p.add_argument("--world", choices=("spec", "flight"), help="training world: SPEC's "
+                   "episode, or the flight model of fly --sim (SPEC section 5b) (paper: spec; "
+                   "recipe: flight)")
+    p.add_argument("--train-hold", type=float, metavar="S", help="seconds each training "
+                   "set-point is held (paper 15, recipe 60)")
+    p.add_argument("--setpoints", type=int, metavar="N", help="set-points per training "
+                   "episode (paper 10, recipe 5)")
+    p.add_argument("--setpoint-range", type=float, nargs=2, metavar=("LOW", "HIGH"),
+                   help="training set-points uniform in [LOW, HIGH] m (paper 0 3, recipe 0.5 3)")
+    p.add_argument("--train-episodes", type=int, metavar="R", help="fresh training episodes "
+                   "per generation (paper 1, recipe 4)")
+    p.add_argument("--edges", metavar="paper|wide|fine|LIST", help="SNN encoder edges in m: a "
+                   "name or comma-separated increasing numbers (paper: paper; recipe: fine)")
+    p.add_argument("--hidden", metavar="H", help="hidden neurons (snn: H; ann: widths "
+                   "W,W,...) (paper: 5 / 3,2; recipe: 24 for snn)")
+    p.add_argument("--effort", type=float, metavar="W", help="fitness = RMSAE + W x mean "
+                   "|u_k - u_(k-1)| [V] (0; the RMSAE is reported alone as well)")
     p.add_argument("--plant", metavar="PLANT.json", help="plant model (default: blimp.model's)")
     p.add_argument("--populations", type=int, metavar="P", help="independent populations (5)")
     p.add_argument("--population", type=int, metavar="N", help="individuals each (100)")
@@ -82,16 +132,49 @@ def _seeds(text: str) -> list[int]:
     return seeds
 
 
+def _hidden(text: str, controller: str | None) -> Any:
+    from nbcore.errors import UserError
+
+    try:
+        sizes = tuple(int(s) for s in str(text).split(",") if s.strip())
+    except ValueError:
+        raise UserError(f"--hidden must be integers separated by commas, got {text!r}") from None
+    if not sizes or min(sizes) < 1:
+        raise UserError(f"--hidden needs sizes >= 1, got {text!r}")
+    if controller == "pid":
+        raise UserError("a pid has no hidden layer (--hidden is for snn and ann)")
+    return sizes[0] if len(sizes) == 1 and controller in (None, "snn") else sizes
+
+
+def _check_optimizer(config: Any, given: dict[str, Any], opts: dict[str, Any]) -> None:
+    """Options that do not apply to the run's optimizer, refused in one line."""
+    from nbcore.errors import UserError
+
+    if config.optimizer != "cmaes":
+        return
+    bad = [d for d in _GA_ONLY if d in given]
+    if bad:
+        raise UserError(f"{', '.join('--' + b.replace('_', '-') for b in bad)}: GA-only "
+                        "option(s), not for --optimizer cmaes")
+    if config.populations != 1:
+        raise UserError("--optimizer cmaes runs one search per seed: --populations must be 1 "
+                        "(use --seeds for independent runs)")
+    if "dask" in opts:
+        raise UserError("--dask spreads GA populations; --optimizer cmaes runs in this process")
+
+
 def _cmd_evolve(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from evolve import checkpoint
-    from evolve.config import EvolveConfig
+    from evolve.config import EvolveConfig, preset_config
     from evolve.runner import run, sweep
     from nbcore.errors import UserError
 
     opts = vars(args)
     given = {field: opts[dest] for dest, field in _FIELDS.items() if dest in opts}
+    if "hidden" in given:
+        given["hidden"] = _hidden(given["hidden"], given.get("controller"))
     seeds = _seeds(opts["seeds"]) if "seeds" in opts else None
     if seeds is not None and "seed" in given:
         raise UserError("give --seed or --seeds, not both")
@@ -104,12 +187,17 @@ def _cmd_evolve(args: argparse.Namespace) -> int:
     out = Path(out_arg)
     if resume:
         ck_dir = out / f"seed-{seeds[0]}" if seeds else out
-        _, saved, _ = checkpoint.load(ck_dir)
+        saved = checkpoint.load_settings(ck_dir)
+        if "preset" in opts and opts["preset"] != saved["preset"]:
+            raise UserError(f"--preset {opts['preset']}: the checkpoint is of preset "
+                            f"{saved['preset']}", where=str(ck_dir))
         execution = {k: given[k] for k in ("checkpoint_every", "robustness") if k in given}
         base = EvolveConfig.from_settings(saved, **execution)
         config = base.replace(**{k: v for k, v in given.items() if k not in execution})
     else:
-        config = EvolveConfig(**given)
+        controller = given.pop("controller", "snn")
+        config = preset_config(opts.get("preset", "recipe"), controller, **given)
+    _check_optimizer(config, given, opts)
     progress = opts.get("progress", "auto")
     dask = opts.get("dask")
     if seeds is None:

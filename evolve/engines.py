@@ -115,10 +115,12 @@ def is_available(name: str) -> bool:
     return True
 
 
-def resolve_name(name: str) -> str:
-    """The concrete engine name `name` stands for ("auto": rust if built, else numpy)."""
+def resolve_name(name: str, needs: frozenset[str] = frozenset()) -> str:
+    """The concrete engine name `name` stands for ("auto": rust if built and it has the
+    features in `needs`, else numpy)."""
     if name == "auto":
-        return "rust" if is_available("rust") else "numpy"
+        ok = is_available("rust") and needs <= ENGINES["rust"].features
+        return "rust" if ok else "numpy"
     if name not in ENGINES:
         raise UserError(f"unknown engine {name!r} (expected auto, {', '.join(ENGINES)})")
     return name

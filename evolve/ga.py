@@ -100,6 +100,12 @@ class FinalResult:
     train_fitness: np.ndarray       # (k + N,) fitness when last scored during evolution
     final_fitness: np.ndarray       # (k + N,) mean RMSAE over the final episodes
     n_hof: int
+    labels: list[str] | None = None  # where each candidate came from (None: hof/population)
+
+    def source(self, i: int) -> str:
+        if self.labels is not None:
+            return self.labels[i]
+        return "hall_of_fame" if i < self.n_hof else "population"
 
     @property
     def best(self) -> int:
@@ -110,29 +116,36 @@ class Evolver:
     """The per-process machinery of a run: layout, toolbox, engine, plant."""
 
     def __init__(self, config: EvolveConfig, engine: str | None = None) -> None:
-        from evolve.engines import get_engine
+        from evolve.engines import get_engine, resolve_name
         from evolve.plants import resolve_plant
         from evolve.toolbox import build_toolbox
         from snnir.genome import layout
 
         self.config = config
         self.kind = config.controller
-        self.engine = get_engine(engine or config.engine)
+        self._check_engine(engine or config.engine)
+        self.engine = get_engine(resolve_name(engine or config.engine, config.needs))
         self.plant = resolve_plant(config.plant)
         hidden = None if self.kind == "pid" else config.hidden
-        self.layout = layout(self.kind, hidden=hidden, dt=self.plant.dt)
+        self.layout = layout(self.kind, hidden=hidden, edges=config.edges, dt=self.plant.dt)
         self.toolbox = build_toolbox(config, self.layout)
-        self._check_engine()
+        self.flight = None
+        if config.world == "flight":
+            from snnir.flight import FlightModel
 
-    def _check_engine(self) -> None:
+            self.flight = FlightModel(randomize_pct=float(config.randomize_plant))
+
+    def _check_engine(self, name: str) -> None:
+        from evolve.engines import ENGINES, resolve_name
         from nbcore.errors import UserError
 
-        need = {"delay": self.config.sensor_delay > 0, "dropout": self.config.dropout > 0}
-        missing = [k for k, on in need.items() if on and k not in self.engine.features]
+        spec = ENGINES.get(resolve_name(name, self.config.needs))
+        missing = sorted(self.config.needs - (spec.features if spec else frozenset()))
         if missing:
-            flags = ", ".join("--sensor-delay" if m == "delay" else "--" + m for m in missing)
-            raise UserError(f"engine {self.engine.name} does not support {flags}; "
-                            "use --engine numpy")
+            flags = {"delay": "--sensor-delay", "dropout": "--dropout",
+                     "flight": "--world flight", "effort": "--effort"}
+            raise UserError(f"engine {resolve_name(name, self.config.needs)} does not support "
+                            f"{', '.join(flags[m] for m in missing)}; use --engine numpy")
 
     # ------------------------------------------------------------------ episodes
 
@@ -141,9 +154,27 @@ class Evolver:
         from snnir.episode import training_references
 
         s = derived_seed(self.config.seed, EPISODE, gen)
-        refs = training_references(s, n_setpoints=self.config.n_setpoints,
-                                   hold_s=self.config.hold_s, dt=self.plant.dt)
-        return refs, derived_seed(s, 0)
+        return self._references(s, self.config.train_episodes), derived_seed(s, 0)
+
+    def _references(self, s: int, n: int) -> np.ndarray:
+        from snnir.episode import training_references
+
+        low, high = self.config.setpoint_range
+        return training_references(s, n_setpoints=self.config.n_setpoints,
+                                   hold_s=self.config.hold_s, dt=self.plant.dt, low=low,
+                                   high=high, n_episodes=n)
+
+    def world(self, refs: np.ndarray, seed: int, plant: Any = None, *, noise: bool = True,
+              training: bool = True) -> Any:
+        """The scenario of `refs` in the run's training world: SPEC's episode (radar noise,
+        and in training the delay and dropouts), or the flight model's; with the effort term."""
+        from snnir.episode import Scenario
+
+        if self.flight is not None:
+            model = self.flight if training else self.flight.replace(randomize_pct=0.0)
+            return Scenario.of_flight(model, refs, seed, effort=self.config.effort)
+        return Scenario(plant or self.plant, refs, self.config.noise if noise else 0.0, seed,
+                        effort=self.config.effort)
 
     def scenario(self, gen: int) -> Any:
         """Generation `gen`'s `snnir.episode.Scenario`: its training episode on its plant,
@@ -151,8 +182,11 @@ class Evolver:
         from snnir.episode import Scenario
 
         refs, noise_seed = self.episode(gen)
+        if self.flight is not None:
+            return self.world(refs, noise_seed)
         return Scenario(self.plant_at(gen), refs, self.config.noise, noise_seed,
-                        delay=self.config.sensor_delay, dropout=self.dropout_at(gen, refs.shape))
+                        delay=self.config.sensor_delay, dropout=self.dropout_at(gen, refs.shape),
+                        effort=self.config.effort)
 
     def plant_at(self, gen: int) -> Any:
         if not self.config.randomize_plant:
@@ -194,8 +228,18 @@ class Evolver:
     # ------------------------------------------------------------------ populations
 
     def init_state(self, p: int) -> PopState:
+        from evolve.starts import start_genome
+        from evolve.toolbox import mutate_uniform
+
         rng = population_rng(self.config.seed, p)
-        genomes = self.toolbox.init(rng, self.config.population)
+        start = start_genome(self.config, self.layout)
+        if start is None:
+            genomes = self.toolbox.init(rng, self.config.population)
+        else:               # the start and N - 1 mutants of it (every gene may mutate)
+            tiled = np.tile(start, (self.config.population, 1))
+            genomes, _ = mutate_uniform(tiled, rng, self.layout.low, self.layout.high,
+                                        self.layout.mutation, 1.0, self.config.p_gene)
+            genomes[0] = start
         return PopState(p, -1, genomes, np.full(self.config.population, np.nan),
                         np.zeros((0, self.layout.size)), np.zeros(0),
                         rng.bit_generator.state)
@@ -238,25 +282,21 @@ class Evolver:
     # ------------------------------------------------------------------ final
 
     def final_references(self) -> tuple[np.ndarray, int]:
-        from snnir.episode import training_references
-
         s = derived_seed(self.config.seed, FINAL)
-        refs = training_references(s, n_setpoints=self.config.n_setpoints,
-                                   hold_s=self.config.hold_s, dt=self.plant.dt,
-                                   n_episodes=self.config.final_episodes)
-        return refs, derived_seed(s, 0)
+        return self._references(s, self.config.final_episodes), derived_seed(s, 0)
+
+    def final_scores(self, genomes: np.ndarray) -> np.ndarray:
+        """Fitness on the held-out final episodes (nominal plant, radar noise, no delay or
+        dropouts; the flight world without plant randomization)."""
+        refs, noise_seed = self.final_references()
+        return self.engine(self.layout, genomes, self.world(refs, noise_seed, training=False))
 
     def finalize(self, st: PopState) -> FinalResult:
-        """Re-evaluate the hall of fame and the final population on the final episodes
-        (nominal plant, radar noise, no delay or dropouts)."""
-        from snnir.episode import Scenario
-
-        refs, noise_seed = self.final_references()
+        """Re-evaluate the hall of fame and the final population on the final episodes."""
         genomes = np.concatenate([st.hof_genomes, st.genomes])
         train = np.concatenate([st.hof_fitness, st.fitness])
-        f = self.engine(self.layout, genomes, Scenario(self.plant, refs, self.config.noise,
-                                                       noise_seed))
-        return FinalResult(st.index, genomes, train, f, st.hof_genomes.shape[0])
+        return FinalResult(st.index, genomes, train, self.final_scores(genomes),
+                           st.hof_genomes.shape[0])
 
 
 # ---------------------------------------------------------------- process-level entry points

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from evolve import checkpoint
-from evolve.config import EvolveConfig, diff_settings
+from evolve.config import EvolveConfig, diff_settings, upgrade_settings
 from evolve.ga import (
     ROBUST,
     FinalResult,
@@ -62,10 +62,21 @@ class _Job:
     out_dir: Path | None
     states: list[PopState]
     resumed_from: int | None = None
+    search: Any = None               # cmaes: the evolve.cmaes.Restarts
+    iteration: int = 0               # cmaes: iterations done
+    search_log: list[dict[str, Any]] = field(default_factory=list)   # cmaes: logbook
 
     @property
     def generation(self) -> int:
+        if self.config.optimizer == "cmaes":
+            return self.iteration - 1
         return min(s.generation for s in self.states)
+
+    def logbook(self) -> list[dict[str, Any]]:
+        if self.config.optimizer == "cmaes":
+            return list(self.search_log)
+        return sorted((rec for st in self.states for rec in st.logbook),
+                      key=lambda r: (r["gen"], r["pop"]))
 
 
 # ------------------------------------------------------------------------------- public
@@ -100,7 +111,10 @@ def sweep(config: EvolveConfig, seeds: list[int], out_dir: str | Path | None = N
     executor = make_executor(dask)
     try:
         for job in jobs:
-            _evolve(job, executor, progress)
+            if job.config.optimizer == "cmaes":
+                _evolve_search(job, progress)
+            else:
+                _evolve(job, executor, progress)
         finals = _finalize(jobs, executor)
     finally:
         if executor is not dask:
@@ -128,8 +142,14 @@ def _prepare(config: EvolveConfig, out_dir: Path | None, resume: bool) -> _Job:
     if resume:
         if out_dir is None:
             raise UserError("--resume needs the run folder (-o RUN_DIR)")
-        generation, saved, states = checkpoint.load(out_dir)
-        engine = saved.get("engine") if config.engine == "auto" else resolve_name(config.engine)
+        if config.optimizer == "cmaes":
+            generation, saved, search, log = checkpoint.load_search(out_dir)
+            states: list[PopState] = []
+        else:
+            generation, saved, states = checkpoint.load(out_dir)
+        saved = upgrade_settings(saved)
+        engine = (saved.get("engine") if config.engine == "auto"
+                  else resolve_name(config.engine, config.needs))
         settings = config.settings(engine=engine)
         diff = diff_settings(saved, settings)
         if diff:
@@ -138,6 +158,9 @@ def _prepare(config: EvolveConfig, out_dir: Path | None, resume: bool) -> _Job:
             raise UserError(f"--resume with settings that differ from the checkpoint's: {shown}"
                             + (f" and {len(diff) - 3} more" if len(diff) > 3 else ""),
                             where=str(out_dir))
+        if config.optimizer == "cmaes":
+            return _Job(config, str(engine), settings, out_dir, [], resumed_from=generation,
+                        search=search, iteration=generation, search_log=log)
         if len(states) != config.populations or any(s.generation != generation for s in states):
             raise UserError("corrupt checkpoint: population records do not match its settings",
                             where=str(checkpoint.path_of(out_dir)))
@@ -145,10 +168,15 @@ def _prepare(config: EvolveConfig, out_dir: Path | None, resume: bool) -> _Job:
     if out_dir is not None and out_dir.exists() and any(out_dir.iterdir()):
         raise UserError("the run folder exists; pass --resume to continue it, or choose a new "
                         "folder", where=str(out_dir))
-    engine = resolve_name(config.engine)
+    engine = resolve_name(config.engine, config.needs)
     ev = evolver_for(config, engine)
+    settings = config.settings(engine=engine, plant=ev.plant)
+    if config.optimizer == "cmaes":
+        from evolve import cmaes_job
+
+        return _Job(config, engine, settings, out_dir, [], search=cmaes_job.start(config, ev))
     states = [ev.init_state(p) for p in range(config.populations)]
-    return _Job(config, engine, config.settings(engine=engine, plant=ev.plant), out_dir, states)
+    return _Job(config, engine, settings, out_dir, states)
 
 
 def _targets(job: _Job) -> list[int]:
@@ -182,13 +210,39 @@ def _evolve(job: _Job, executor: Any, progress: str) -> None:
         bar.close()
 
 
+def _evolve_search(job: _Job, progress: str) -> None:
+    """A CMA-ES run (`evolve.cmaes_job`), checkpointed every `checkpoint_every` iterations."""
+    from evolve import cmaes_job
+
+    ev = evolver_for(job.config, job.engine)
+    bar = _Progress(job, progress)
+    k = job.config.checkpoint_every if job.out_dir is not None else 0
+    try:
+        while job.search.stopped is None:
+            until = (job.iteration // k + 1) * k if k > 0 else 10**18
+            job.iteration = cmaes_job.advance(job.search, ev, job.iteration, until,
+                                              job.search_log, bar.update)
+            if k > 0:
+                checkpoint.save_search(job.out_dir, job.iteration, job.settings, job.search,
+                                       job.search_log)
+                bar.checkpoint(job.iteration)
+    finally:
+        bar.close()
+
+
 def _finalize(jobs: list[_Job], executor: Any) -> list[list[FinalResult]]:
+    from evolve import cmaes_job
+
+    searches = {id(j): [cmaes_job.finalize(j.search, j.config, evolver_for(j.config, j.engine))]
+                for j in jobs if j.config.optimizer == "cmaes"}
+    if len(searches) == len(jobs):
+        return [searches[id(j)] for j in jobs]
     tasks = [(job, st) for job in jobs for st in job.states]
     res = executor.map(finalize_task, [j.config for j, _ in tasks], [j.engine for j, _ in tasks],
                        [s for _, s in tasks])
     out, i = [], 0
     for job in jobs:
-        out.append(res[i:i + len(job.states)])
+        out.append(searches.get(id(job)) or res[i:i + len(job.states)])
         i += len(job.states)
     return out
 
@@ -201,16 +255,16 @@ def _result(job: _Job, finals: list[FinalResult], executor: Any) -> Result:
     i = best_pop.best
     genome = best_pop.genomes[i]
     fitness = float(best_pop.final_fitness[i])
-    source = "hall_of_fame" if i < best_pop.n_hof else "population"
+    source = best_pop.source(i)
     ev = evolver_for(cfg, job.engine)
-    wp = Scenario(ev.plant, waypoint_references(dt=ev.plant.dt), cfg.noise,
-                  derived_seed(cfg.seed, ROBUST, 0))
-    wp_rmsae = float(ev.engine(ev.layout, genome[None, :], wp)[0])
+    wp_rmsae = float(ev.engine(ev.layout, genome[None, :], _waypoints(cfg, ev))[0])
     meta = {"name": f"evolved-{cfg.controller}", "fitness": fitness,
             "fitness_kind": f"mean RMSAE [m] over {cfg.final_episodes} final episodes",
             "train_fitness": float(best_pop.train_fitness[i]), "population": best_pop.index,
             "source": source, "seed": cfg.seed, "generations": cfg.generations,
             "waypoint_rmsae": wp_rmsae}
+    if cfg.preset != "paper" or cfg.optimizer != "ga":
+        meta.update(preset=cfg.preset, optimizer=cfg.optimizer, world=cfg.world)
     net = ev.layout.network(genome, meta=meta)
     hof = []
     for f in finals:
@@ -218,8 +272,7 @@ def _result(job: _Job, finals: list[FinalResult], executor: Any) -> Result:
             m = {"name": f"hof-pop{f.index}-{r}", "fitness": float(f.final_fitness[r]),
                  "train_fitness": float(f.train_fitness[r]), "population": f.index, "rank": r}
             hof.append((ev.layout.network(f.genomes[r], meta=m), float(f.final_fitness[r])))
-    logbook = sorted((rec for st in job.states for rec in st.logbook),
-                     key=lambda r: (r["gen"], r["pop"]))
+    logbook = job.logbook()
     res = Result(net, fitness, genome.copy(), best_pop.index, source, logbook, finals,
                  job.settings, job.engine, wp_rmsae, out_dir=job.out_dir,
                  resumed_from=job.resumed_from, hall_of_fame=hof)
@@ -233,22 +286,46 @@ def robustness(config: EvolveConfig, genome: np.ndarray, engine: str | None = No
     """RMSAE of one genome on the evaluation waypoints for `n` randomized plants (+-pct %,
     default the run's --randomize-plant or 10 %), and on the nominal plant."""
     from evolve.plants import randomized
-    from snnir.episode import Scenario, waypoint_references
 
     ev = evolver_for(config, engine or config.engine)
     pct = float(pct if pct is not None else (config.randomize_plant or 10.0))
-    wp = Scenario(ev.plant, waypoint_references(dt=ev.plant.dt), config.noise,
-                  derived_seed(config.seed, ROBUST, 0))
+    wp = _waypoints(config, ev)
     g = np.asarray(genome, dtype=np.float64)[None, :]
+    nominal = float(ev.engine(ev.layout, g, wp)[0])
+    if ev.flight is not None:     # the flight model draws a plant per episode from its seed
+        from snnir.episode import Scenario
+
+        model = ev.flight.replace(randomize_pct=pct)
+        vals = [float(ev.engine(ev.layout, g, Scenario.of_flight(
+            model, wp.references, derived_seed(config.seed, ROBUST, 1, i)))[0])
+            for i in range(n)]
+        arr = np.array(vals)
+        return {"plants": n, "pct": pct, "nominal_rmsae": nominal, "rmsae": vals,
+                "mean": float(arr.mean()), "sd": float(arr.std(ddof=1)) if n > 1 else 0.0,
+                "max": float(arr.max()), "min": float(arr.min()), "world": "flight"}
     plants = randomized(ev.plant, pct, derived_seed(config.seed, ROBUST, 1), n)
     vals = [float(ev.engine(ev.layout, g, wp.with_plant(p))[0]) for p in plants]
-    nominal = float(ev.engine(ev.layout, g, wp)[0])
     arr = np.array(vals)
     return {"plants": n, "pct": pct, "nominal_rmsae": nominal, "rmsae": vals,
             "mean": float(arr.mean()), "sd": float(arr.std(ddof=1)) if n > 1 else 0.0,
             "max": float(arr.max()), "min": float(arr.min()),
             "plant_coefficients": [{"d1": p.d1, "d2": p.d2, "n1": p.n1, "n2": p.n2}
                                    for p in plants]}
+
+
+def _waypoints(config: EvolveConfig, ev: Any) -> Any:
+    """The paper's evaluation waypoints (60 s holds) in the run's world: SPEC's episode from
+    0 m with the radar noise, or the flight model's (`fly --sim`'s) from 1.0 m."""
+    from snnir.episode import Scenario, waypoint_references
+
+    seed = derived_seed(config.seed, ROBUST, 0)
+    if ev.flight is not None:
+        from snnir.flight import flight_references
+        from snnir.paper import PAPER_HOLD_S, PAPER_WAYPOINTS
+
+        return Scenario.of_flight(ev.flight.replace(randomize_pct=0.0),
+                                  flight_references(PAPER_WAYPOINTS, PAPER_HOLD_S), seed)
+    return Scenario(ev.plant, waypoint_references(dt=ev.plant.dt), config.noise, seed)
 
 
 # ------------------------------------------------------------------------------- outputs
@@ -289,7 +366,7 @@ def _write_run(job: _Job, res: Result) -> None:
     rows = []
     for f in res.finals:
         for i in range(f.genomes.shape[0]):
-            rows.append((f.index, i, "hall_of_fame" if i < f.n_hof else "population",
+            rows.append((f.index, i, f.source(i),
                          float(f.train_fitness[i]), float(f.final_fitness[i])))
     write_csv(d / "final.csv", ("pop", "candidate", "source", "train_fitness", "final_fitness"),
               rows, seed=cfg.seed)
