@@ -65,7 +65,8 @@ def advance(search: Any, evolver: Evolver, iteration: int, until: int,
     while it < until and search.stopped is None:
         scores: list[np.ndarray] = []
 
-        def evaluate(x: np.ndarray, _evals: int, it: int = it) -> np.ndarray:
+        def evaluate(x: np.ndarray, _evals: int, it: int = it,
+                     scores: list[np.ndarray] = scores) -> np.ndarray:
             f = evolver.evaluate(to_domain(x, lay.low, lay.high), it)
             scores.append(f)
             return f

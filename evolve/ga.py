@@ -151,7 +151,6 @@ class Evolver:
 
     def episode(self, gen: int) -> tuple[np.ndarray, int]:
         """Generation `gen`'s training references (1, T) and noise seed."""
-        from snnir.episode import training_references
 
         s = derived_seed(self.config.seed, EPISODE, gen)
         return self._references(s, self.config.train_episodes), derived_seed(s, 0)

@@ -248,7 +248,6 @@ def _finalize(jobs: list[_Job], executor: Any) -> list[list[FinalResult]]:
 
 
 def _result(job: _Job, finals: list[FinalResult], executor: Any) -> Result:
-    from snnir.episode import Scenario, waypoint_references
 
     cfg = job.config
     best_pop = min(finals, key=lambda f: (f.final_fitness[f.best], f.index))

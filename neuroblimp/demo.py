@@ -2,7 +2,8 @@
 
 Stages (each a function, so tests and benchmarks can call one alone):
 
-1. evolve the SNN, the ANN and the PID with the paper's protocol (`evolve.run`), once per seed;
+1. evolve the SNN, the ANN and the PID with the paper's protocol (`evolve.run`), once per seed,
+   and with the default recipe (`evolve --preset recipe`) for the recipe seeds;
 2. compile the best SNN: quantize it, build the CPU kernel in f64 and fixed point, the Lava
    graph, and measure the quantization error;
 3. fly every evolved controller over the evaluation waypoints (3, 2, 1, 2.5, 1.5 m, 60 s each)
@@ -45,13 +46,17 @@ class DemoConfig:
     latency_steps: int = 20_000
     callgrind: bool = True
     quick: bool = False
+    recipe_seeds: tuple[int, ...] = (1,)   # seeds of the default recipe beside the paper's
+    recipe: dict[str, Any] = field(default_factory=dict)   # overrides of the recipe's settings
     extra: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
     def quick_config(cls, out: Path) -> DemoConfig:
         """The reduced configuration of the test suite: every stage, small numbers."""
         return cls(out=out, seeds=(1, 2), populations=2, population=12, generations=4,
-                   hold_s=6.0, lava_steps=60, latency_steps=500, callgrind=False, quick=True)
+                   hold_s=6.0, lava_steps=60, latency_steps=500, callgrind=False, quick=True,
+                   recipe={"generations": 1, "population": 4, "hold_s": 2.0, "n_setpoints": 2,
+                           "train_episodes": 1, "final_episodes": 1})
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -155,6 +160,29 @@ def stage_evolve(cfg: DemoConfig) -> dict[str, list[Any]]:
     return runs
 
 
+def stage_evolve_recipe(cfg: DemoConfig) -> dict[str, list[Any]]:
+    """The default recipe (`evolve --preset recipe`) for each controller and recipe seed; the
+    run folders go to OUT/runs/KIND-recipe-sSEED. In the flight world, so on the numpy engine
+    until the Rust engine has it (minutes per run instead of seconds)."""
+    import evolve
+    from evolve.config import preset_config
+    from evolve.engines import resolve_name
+
+    runs: dict[str, list[Any]] = {}
+    for kind in CONTROLLERS:
+        runs[kind] = []
+        for seed in cfg.recipe_seeds:
+            ecfg = preset_config("recipe", kind, seed=seed, checkpoint_every=0, **cfg.recipe)
+            if resolve_name("auto", ecfg.needs) != "rust" and not cfg.quick:
+                print(f"[demo] recipe {kind} seed {seed} on the numpy flight model (minutes)",
+                      file=sys.stderr, flush=True)
+            out = cfg.out / "runs" / f"{kind}-recipe-s{seed}"
+            if out.exists():
+                shutil.rmtree(out)
+            runs[kind].append(evolve.run(ecfg, out, progress="none"))
+    return runs
+
+
 def best_of(runs: list[Any]) -> Any:
     """The run whose result has the lowest final fitness (the paper's selection)."""
     return min(runs, key=lambda r: r.fitness)
@@ -184,8 +212,10 @@ def stage_compile(cfg: DemoConfig, snn: Any) -> dict[str, Any]:
     return info
 
 
-def stage_fly(cfg: DemoConfig, runs: dict[str, list[Any]]) -> dict[str, list[dict[str, Any]]]:
-    """Fly every evolved controller over the waypoints through `neuroblimp fly --sim`."""
+def stage_fly(cfg: DemoConfig, runs: dict[str, list[Any]], tag: str = ""
+              ) -> dict[str, list[dict[str, Any]]]:
+    """Fly every evolved controller over the waypoints through `neuroblimp fly --sim`
+    (`tag`: "-recipe" for the runs of `stage_evolve_recipe`)."""
     from blimp import metrics
     from hardware import fly
     from nbcore.fileio import read_csv
@@ -195,8 +225,8 @@ def stage_fly(cfg: DemoConfig, runs: dict[str, list[Any]]) -> dict[str, list[dic
         flights[kind] = []
         for run in kind_runs:
             seed = int(run.settings["seed"])
-            net_path = cfg.out / "runs" / f"{kind}-s{seed}" / "best.json"
-            log = cfg.out / "flights" / f"{kind}-s{seed}.csv"
+            net_path = cfg.out / "runs" / f"{kind}{tag}-s{seed}" / "best.json"
+            log = cfg.out / "flights" / f"{kind}{tag}-s{seed}.csv"
             log.parent.mkdir(parents=True, exist_ok=True)
             if log.exists():
                 log.unlink()
@@ -408,10 +438,13 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
     with prog.stage("evolve SNN, ANN and PID"):
         runs = stage_evolve(cfg)
     best = {k: best_of(v) for k, v in runs.items()}
+    with prog.stage("evolve SNN, ANN and PID with the default recipe"):
+        recipe_runs = stage_evolve_recipe(cfg)
     with prog.stage("compile the best SNN (CPU f64, fixed, Lava)"):
         compiled = stage_compile(cfg, best["snn"].best_net)
     with prog.stage("fly the waypoints in the hardware-in-the-loop simulation"):
         flights = stage_fly(cfg, runs)
+        recipe_flights = stage_fly(cfg, recipe_runs, "-recipe")
     best_seed = int(best["snn"].settings["seed"])
     snn_flight = next(f for f in flights["snn"] if f["seed"] == best_seed)
     table = read_csv(cfg.out / snn_flight["log"])
@@ -437,6 +470,11 @@ def run_demo(cfg: DemoConfig) -> dict[str, Any]:
                       "engine": r.engine} for r in v] for k, v in runs.items()},
         "flights": flights, "fixed": fixed, "lava": lava, "latency": latency,
         "callgrind": callgrind, "counters": counters, "energy": energy_est,
+        "recipe": {"runs": {k: [{"seed": int(r.settings["seed"]), "fitness": r.fitness,
+                                 "waypoint_rmsae": r.waypoint_rmsae, "wall_s": r.wall_s,
+                                 "engine": r.engine, "source": r.source} for r in v]
+                            for k, v in recipe_runs.items()},
+                   "flights": recipe_flights},
         "stage_seconds": prog.times, "provenance": provenance(seeds=list(cfg.seeds)),
     }
     with prog.stage("report and figures"):

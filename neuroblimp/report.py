@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from neuroblimp.claims import CONTROLLERS, PAPER_REAL_FLIGHT_RMSAE
+from neuroblimp.claims import CONTROLLERS, PAPER_REAL_FLIGHT_RMSAE, RECIPE_CLAIMS
 from snnir.paper import PAPER_WAYPOINTS
 
 METRIC_KEYS = ("rmsae", "control_effort", "total_variation", "time_in_band")
@@ -71,7 +71,8 @@ def write(out: Path, results: dict[str, Any], runs: dict[str, list[Any]], compil
     tracking = tracking_table(results["flights"])
     ops = ops_per_step(results["counters"])
     fig_files = _figures(out, figs, results, runs, compiled, errors)
-    sections = (_header(results), _tracking(results, tracking), _op_counts(ops),
+    sections = (_header(results), _tracking(results, tracking), _recipe(results, tracking),
+                _op_counts(ops),
                 _energy_section(results, ops), _latency(results), _lava(results),
                 _figure_list(fig_files), _stage_times(results))
     write_text(out / "report.md", "\n".join(line for sec in sections for line in sec) + "\n")
@@ -132,6 +133,37 @@ def _tracking(results: dict[str, Any], tracking: dict[str, dict[str, Any]]) -> l
         rs = results["runs"][kind]
         lines.append(f"| {kind.upper()} | " + " | ".join(f"{r['fitness']:.3f}" for r in rs) +
                      f" | {sum(r['wall_s'] for r in rs):.1f} |")
+    return lines + [""]
+
+
+def _recipe(results: dict[str, Any], tracking: dict[str, dict[str, Any]]) -> list[str]:
+    """The paper preset (the reproduction) beside the default recipe, and the recipe's claims."""
+    rec = results.get("recipe")
+    if not rec:
+        return []
+    mine = tracking_table(rec["flights"])
+    seeds = ", ".join(str(r["seed"]) for r in next(iter(rec["runs"].values()), []))
+    lines = ["## Paper preset and default recipe\n",
+             "`neuroblimp evolve --preset paper` (the reproduction, seeds as above) beside the "
+             f"default `--preset recipe` (seeds {seeds}; FORMATS.md, presets), both flown by "
+             "`fly --sim` on the same waypoints: RMSAE [m] and time within ±0.2 m.\n",
+             "| controller | paper preset RMSAE | recipe RMSAE | paper preset in ±0.2 m [%] | "
+             "recipe in ±0.2 m [%] | recipe result kept |", "|---|---|---|---|---|---|"]
+    for kind in (k for k in CONTROLLERS if k in tracking and k in mine):
+        a, b = tracking[kind], mine[kind]
+        kept = ", ".join(sorted({str(r.get("source")) for r in rec["runs"][kind]}))
+        lines.append(f"| {kind.upper()} | {_pm(a['rmsae'])} | {_pm(b['rmsae'])} | "
+                     f"{100 * a['time_in_band']['mean']:.1f} | "
+                     f"{100 * b['time_in_band']['mean']:.1f} | {kept} |")
+    lines += ["", "| claim (issue 14, default recipe) | measured | met |", "|---|---|---|"]
+    for claim, kind, how, bound in RECIPE_CLAIMS:
+        if kind not in mine or (how == "vs_pid" and "pid" not in mine):
+            continue
+        v = mine[kind]["rmsae"]["mean"]
+        if how == "vs_pid":
+            v = v / mine["pid"]["rmsae"]["mean"]
+        lines.append(f"| {claim} | {v:.3f}{' x' if how == 'vs_pid' else ' m'} | "
+                     f"{'yes' if v <= bound else 'no'} |")
     return lines + [""]
 
 

@@ -122,8 +122,9 @@ def test_resume_refuses_other_settings_and_missing_checkpoints(tmp_path, make_co
 
 def test_sigkill_at_a_random_point_loses_at_most_k_generations(tmp_path, h):
     k, gens = 4, 40
-    args = [h.neuroblimp, "evolve", "--preset", "paper", "--controller", "pid", "--populations", "2",
-            "--population", "16", "--generations", str(gens), "--engine", "numpy",
+    args = [h.neuroblimp, "evolve", "--preset", "paper", "--controller", "pid",
+            "--populations", "2", "--population", "16", "--generations", str(gens),
+            "--engine", "numpy",
             "--checkpoint-every", str(k), "--seed", "3", "--progress", "plain"]
     ref = tmp_path / "ref"
     subprocess.run(args + ["-o", str(ref)], check=True, env=h.env(), capture_output=True)

@@ -7,8 +7,9 @@ import subprocess
 
 import pytest
 
-SMALL = ["--preset", "paper", "--controller", "pid", "--populations", "2", "--population", "10", "--generations",
-         "4", "--checkpoint-every", "2", "--engine", "numpy", "--progress", "none"]
+SMALL = ["--preset", "paper", "--controller", "pid", "--populations", "2", "--population",
+         "10", "--generations", "4", "--checkpoint-every", "2", "--engine", "numpy",
+         "--progress", "none"]
 
 
 def _run(h, *args, threads: str | None = None):
@@ -53,7 +54,8 @@ def test_run_folder_and_one_line_errors(tmp_path, h):
     _one_line_error(_run(h, "--resume", "-o", str(d)), "corrupt")
     _one_line_error(_run(h, *SMALL[:-4], "--engine", "nope", "-o", str(tmp_path / "x")),
                     "unknown engine")
-    _one_line_error(_run(h, "--preset", "paper", "--tournament", "0", "-o", str(tmp_path / "y")), "tournament")
+    _one_line_error(_run(h, "--preset", "paper", "--tournament", "0", "-o",
+                         str(tmp_path / "y")), "tournament")
 
 
 def test_resume_takes_the_checkpoint_settings(tmp_path, h):
@@ -69,8 +71,9 @@ def test_resume_takes_the_checkpoint_settings(tmp_path, h):
 
 @pytest.mark.parametrize("controller", ["snn"])
 def test_same_seed_same_best_whatever_the_threads(tmp_path, h, controller):
-    args = ["--preset", "paper", "--controller", controller, "--populations", "2", "--population", "10",
-            "--generations", "3", "--progress", "none", "--seed", "5"]   # engine: auto
+    args = ["--preset", "paper", "--controller", controller, "--populations", "2",
+            "--population", "10", "--generations", "3", "--progress", "none",
+            "--seed", "5"]   # engine: auto
     docs = []
     for threads in ("1", "2"):
         d = tmp_path / f"t{threads}"
