@@ -115,8 +115,9 @@ def one_row(name: str, what: str, controller: str, spec: dict[str, Any], seed: i
     t0 = time.perf_counter()
     res = run(cfg, progress="none")
     wall = time.perf_counter() - t0
-    recipe = cr.Recipe(edges=tuple(cfg.edges), hidden=int(cfg.hidden or 5)) \
-        if controller == "snn" else cr.Recipe()
+    recipe = cr.Recipe()
+    if controller == "snn":
+        recipe = cr.Recipe(edges=tuple(cfg.edges or cr.PAPER_EDGES), hidden=int(cfg.hidden or 5))
     base = {"kind": controller, "seed": seed, "wall_s": wall, "steps": steps_of(res, cfg),
             "settings": res.settings}
     out = [{"recipe": name, "what": what, **base, **cr.score(controller, res.genome, recipe,
