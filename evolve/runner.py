@@ -259,7 +259,7 @@ def _result(job: _Job, finals: list[FinalResult], executor: Any) -> Result:
     wp_rmsae = float(ev.engine(ev.layout, genome[None, :], _waypoints(cfg, ev))[0])
     meta = {"name": f"evolved-{cfg.controller}", "fitness": fitness,
             "fitness_kind": f"mean RMSAE [m] over {cfg.final_episodes} final episodes",
-            "train_fitness": float(best_pop.train_fitness[i]), "population": best_pop.index,
+            "train_fitness": _finite(best_pop.train_fitness[i]), "population": best_pop.index,
             "source": source, "seed": cfg.seed, "generations": cfg.generations,
             "waypoint_rmsae": wp_rmsae}
     if cfg.preset != "paper" or cfg.optimizer != "ga":
@@ -484,3 +484,10 @@ class _Progress:
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
+
+
+def _finite(x: Any) -> float | None:
+    """A float for JSON, None where it is not finite (a CMA-ES mean or start has no training
+    score of its own)."""
+    v = float(x)
+    return v if np.isfinite(v) else None

@@ -134,3 +134,12 @@ def test_flags_reach_the_config(tmp_path):
         assert dest in _FIELDS
     with pytest.raises(UserError, match="unknown preset"):
         preset_config("fast")
+
+
+def test_no_search_keeps_the_start_and_writes_valid_files(tmp_path):
+    """--generations 0: the final choice among the start alone; a candidate without a
+    training score of its own has train_fitness null in best.json."""
+    d = tmp_path / "run"
+    assert _main(*TINY[2:], "--generations", "0", "-o", str(d)) == 0
+    best = json.loads((d / "best.json").read_text())
+    assert best["meta"]["train_fitness"] is None and best["meta"]["source"] in ("mean", "start")
