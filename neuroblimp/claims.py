@@ -146,6 +146,24 @@ def _energy(results: Mapping[str, Any]) -> Finding | None:
                    "little sparsity to exploit")
 
 
+def _recipe_on_par(results: Mapping[str, Any]) -> Finding | None:
+    """The same claim for the default recipe (issue 14) beside the paper preset's row."""
+    rec = results.get("recipe")
+    if not rec:
+        return None
+    from neuroblimp.report import tracking_table
+
+    mine = tracking_table(rec["flights"])
+    if "snn" not in mine or "pid" not in mine:
+        return None
+    snn, pid = mine["snn"]["rmsae"]["mean"], mine["pid"]["rmsae"]["mean"]
+    here = f"SNN {snn:.3f}, PID {pid:.3f} m (`fly --sim`, `--preset recipe`)"
+    ratio = snn / pid
+    verdict = "partly" if ratio <= 1.10 else "no"
+    return Finding(here, verdict, f"{SIMULATED}; the recipe's SNN is {ratio:.2f} x the PID of "
+                   "the same recipe (target 1.10 x)")
+
+
 CLAIMS: list[Claim] = [
     _rmsae_claim("snn"), _rmsae_claim("ann"), _rmsae_claim("pid"),
     Claim("snn-on-par", "The SNN performs like the ANN and the PID",
@@ -158,6 +176,8 @@ CLAIMS: list[Claim] = [
           "conclusion (future work): on board neuromorphic controllers such as Loihi", _loihi),
     Claim("loihi-energy", "On Loihi the SNN would save energy",
           "conclusion (future work): advantages in processing time and energy", _energy),
+    Claim("recipe-snn-on-par", "The SNN performs like the PID (evolved by the default recipe)",
+          "RMSAE SNN 0.27, PID 0.29 m (real flights)", _recipe_on_par),
 ]
 
 
@@ -179,3 +199,12 @@ def claims_table(results: Mapping[str, Any]) -> list[dict[str, Any]]:
         rows.append({"key": c.key, "claim": c.claim, "paper": c.paper, "here": f.here,
                      **f.columns, "reproduced": f.reproduced, "why": f.why})
     return rows
+
+
+#: Targets of issue 14 that the report checks for the default recipe beside the paper preset:
+#: (claim, controller, kind of check, bound). "abs": RMSAE [m] in fly --sim <= bound;
+#: "vs_pid": RMSAE <= bound x the PID's of the same recipe.
+RECIPE_CLAIMS: tuple[tuple[str, str, str, float], ...] = (
+    ("recipe SNN RMSAE in fly --sim <= 0.45 m", "snn", "abs", 0.45),
+    ("recipe SNN RMSAE <= 1.10 x the recipe PID's (fly --sim)", "snn", "vs_pid", 1.10),
+)
