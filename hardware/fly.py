@@ -82,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
     from hardware.controller import make_controller
     from hardware.flightlog import FlightLog, default_log_path
     from hardware.live.station import open_live
-    from hardware.loop import FlightLoop, Schedule
+    from hardware.loop import EXIT_DIVERGED, FlightLoop, Schedule
     from hardware.outputs import open_outputs
     from hardware.radar_input import RadarInput, build_pipeline, open_device
     from hardware.realtime import current, raise_priority
@@ -234,7 +234,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"neuroblimp: {result.reason} (exit {result.exit_code}); {s.get('ticks', 0)} "
               f"ticks, {s.get('deadline_misses', 0)} deadline misses, log {log_path}",
               file=sys.stderr)
-        if s.get("rmsae_m") is not None:
+        if s.get("rmsae_m") is not None and result.exit_code != EXIT_DIVERGED:   # one line
             print(f"neuroblimp: RMSAE {s['rmsae_m']:.3f} m, {100 * s['time_in_band']:.1f} % of "
                   f"ticks within +-{s['band_m']:g} m of h_ref ({s['tracking_altitude']})",
                   file=sys.stderr)

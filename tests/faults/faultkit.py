@@ -184,7 +184,8 @@ def writers(i: SimpleNamespace, out: Path) -> dict[str, tuple[list[Any], list[Pa
         "log plot": (["log", "plot", i.flight, "-o", out / "f.png"], [out / "f.png"]),
         "log compare": (["log", "compare", i.flight, i.mocap, "-o", out / "cmp.csv"],
                         [out / "cmp.csv"]),
-        "evolve": (["evolve", "--controller", "pid", "--populations", "1", "--population", "6",
+        "evolve": (["evolve", "--preset", "paper", "--controller", "pid", "--populations", "1",
+                    "--population", "6",
                     "--generations", "2", "--engine", "numpy", "--checkpoint-every", "1",
                     "--final-episodes", "1", "-o", out / "run"], [out / "run"]),
     }

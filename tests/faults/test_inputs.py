@@ -143,7 +143,8 @@ def test_fly_sim_stops_a_diverging_flight(tmp_path, inputs, runaway):
 
 def test_evolve_whose_best_diverged_says_so(tmp_path, runaway):
     out = tmp_path / "run"
-    r = nb("evolve", "--controller", "pid", "--populations", "1", "--population", "4",
+    r = nb("evolve", "--preset", "paper", "--controller", "pid", "--populations", "1",
+           "--population", "4",
            "--generations", "1", "--engine", "numpy", "--final-episodes", "1",
            "--checkpoint-every", "0", "--plant", runaway, "-o", out)
     one_line(r, "no controller found", "+inf", "no best.json")

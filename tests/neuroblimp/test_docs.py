@@ -54,7 +54,7 @@ FOREIGN = [re.compile(p) for p in ("FACTS" + r"\.md", r"\.\./" + "shared", "shar
                                    # /root/ is the Pi's (and the service's) home: not ours
                                    r"(?<![\w.])/(?:" + "work|home|Users|mnt" + r")/")]
 # a placeholder in a command line (bench/results/FILE.json): a name, not a file
-PLACEHOLDER = re.compile(r"/[A-Z][A-Z_]*\.\w+$")
+PLACEHOLDER = re.compile(r"/[^/]*\b[A-Z]{2,}[A-Z_]*\b[^/]*\.\w+$")
 
 
 def _tracked() -> list:

@@ -47,7 +47,7 @@ def readme_workflow() -> list[list[str]]:
 def test_readme_names_the_simulated_steps() -> None:
     cmds = readme_workflow()
     names = [c[0] if c[0] not in ("ir", "log") else " ".join(c[:2]) for c in cmds]
-    assert names == ["teleop", "identify", "evolve", "evolve", "ir show", "ir quantize",
+    assert names == ["teleop", "identify", "evolve", "evolve", "evolve", "ir show", "ir quantize",
                      "compile", "compile", "compile", "compile", "simulate", "fly", "log plot",
                      "log errors", "infer"]
     fly = next(c for c in cmds if c[0] == "fly")

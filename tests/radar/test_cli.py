@@ -49,7 +49,8 @@ def test_altitude_csv_and_json(sim):
 
 def test_altitude_background_choices(sim):
     def csv(*extra):
-        r = run("radar", "altitude", str(sim / "f.npz"), "-o", str(sim / "b.csv"), *extra)
+        r = run("radar", "altitude", str(sim / "f.npz"), "-o", str(sim / "b.csv"), "--force",
+                *extra)
         assert r.returncode == 0, r.stderr
         rows = [ln.split(",") for ln in (sim / "b.csv").read_text().splitlines()
                 if not ln.startswith("#")][1:]
@@ -61,7 +62,7 @@ def test_altitude_background_choices(sim):
     assert states == {"none"}
     states, reasons = csv("--background", str(sim / "cal.npz"))
     assert states == {"file"} and reasons == {"ok"}
-    r = run("radar", "altitude", str(sim / "f.npz"), "-o", str(sim / "b.csv"),
+    r = run("radar", "altitude", str(sim / "f.npz"), "-o", str(sim / "b.csv"), "--force",
             "--background", "none", "--calibration", str(sim / "cal.npz"))
     _one_line_error(r)
 
