@@ -18,10 +18,11 @@ demo: venv native
 
 test: test-rust test-python
 
-# pytest-xdist: one worker per core (TEST_WORKERS=0 runs in this process, serially)
+# pytest-xdist: one worker per core, a test file per worker (module fixtures built once);
+# TEST_WORKERS=0 runs in this process, serially
 TEST_WORKERS ?= auto
 test-python: venv native
-	$(PY) -m pytest -n $(TEST_WORKERS)
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile
 
 test-rust:
 	cargo test --workspace --exclude neuroblimp-native --release

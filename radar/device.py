@@ -25,7 +25,7 @@ import time
 from collections import deque
 from dataclasses import replace
 
-from radar import protocol as P
+from radar import protocol
 from radar.frames import Frame, RadarParams
 from radar.source import SourceEnded
 
@@ -42,22 +42,22 @@ class RadarDisconnected(RadarError):
 
 class Position2Go:
     def __init__(self, port: str, *, params: RadarParams | None = None, packing: str = "lsb",
-                 endpoint: int = P.DEFAULT_ENDPOINT, timeout: float = 1.0,
-                 configure: P.FrameFormat | None = None) -> None:
+                 endpoint: int = protocol.DEFAULT_ENDPOINT, timeout: float = 1.0,
+                 configure: protocol.FrameFormat | None = None) -> None:
         import serial  # pyserial: a core dependency, imported here to keep `--help` fast
 
-        if packing not in P.PACKINGS:
+        if packing not in protocol.PACKINGS:
             raise RadarError(f"unknown packing {packing!r} (choose from "
-                             f"{', '.join(P.PACKINGS)})")
+                             f"{', '.join(protocol.PACKINGS)})")
         self.port, self.packing, self.endpoint, self.timeout = port, packing, endpoint, timeout
         self._serial_exc = (serial.SerialException, OSError)
         try:
             self._ser = serial.Serial(port, baudrate=921600, timeout=0.02, write_timeout=timeout)
         except self._serial_exc as exc:
             raise RadarDisconnected(f"cannot open radar port {port}: {exc}") from None
-        self._parser = P.StreamParser()
-        self._frames: deque[P.Message] = deque()
-        self._replies: deque[P.Message | P.Status] = deque()
+        self._parser = protocol.StreamParser()
+        self._frames: deque[protocol.Message] = deque()
+        self._replies: deque[protocol.Message | protocol.Status] = deque()
         self._closed = False
         self._gone: str | None = None
         self.skipped = 0              # frames lost: undecodable, or missing from the numbering
@@ -68,37 +68,38 @@ class Position2Go:
         if configure is not None:
             self.set_frame_format(configure)
         ff = self.get_frame_format()
-        if ff.signal != P.SIGNAL_IQ:
+        if ff.signal != protocol.SIGNAL_IQ:
             raise RadarError(f"device sends data format {ff.signal}; the pipeline needs "
-                             f"complex I/Q ({P.SIGNAL_IQ})")
+                             f"complex I/Q ({protocol.SIGNAL_IQ})")
         self.frame_format = ff
         self.params = replace(params, n_rx=ff.n_rx, n_chirps=ff.chirps, n_samples=ff.samples)
-        self._parser.max_payload = P.FRAME_HEADER_SIZE + P.packed_size(
+        self._parser.max_payload = protocol.FRAME_HEADER_SIZE + protocol.packed_size(
             ff.n_rx * ff.chirps * ff.samples * 2, 16, "u16le")
 
     # -- commands -------------------------------------------------------------------------
 
-    def get_frame_format(self) -> P.FrameFormat:
-        msg = self._command(P.cmd_get_frame_format(), want_message=P.CMD_GET_FRAME_FORMAT)
+    def get_frame_format(self) -> protocol.FrameFormat:
+        msg = self._command(protocol.cmd_get_frame_format(),
+                            want_message=protocol.CMD_GET_FRAME_FORMAT)
         try:
-            return P.decode_frame_format(msg.payload)
-        except P.ProtocolError as exc:
+            return protocol.decode_frame_format(msg.payload)
+        except protocol.ProtocolError as exc:
             raise RadarError(f"bad frame format reply: {exc}") from None
 
-    def set_frame_format(self, ff: P.FrameFormat) -> None:
-        self._command(P.encode_frame_format(ff))
+    def set_frame_format(self, ff: protocol.FrameFormat) -> None:
+        self._command(protocol.encode_frame_format(ff))
 
     def start(self, period: float | None = None) -> None:
         """Automatic trigger: one frame every `period` s (default: params.frame_period)."""
-        self._command(P.cmd_auto_trigger(period if period is not None else
+        self._command(protocol.cmd_auto_trigger(period if period is not None else
                                          self.params.frame_period))
 
     def stop(self) -> None:
-        self._command(P.cmd_auto_trigger(0.0))
+        self._command(protocol.cmd_auto_trigger(0.0))
 
     def request_frame(self, timeout: float | None = None) -> Frame | None:
         """Ask for one frame (get frame data) and wait for it."""
-        self._write(P.encode_message(self.endpoint, P.cmd_get_frame(True)))
+        self._write(protocol.encode_message(self.endpoint, protocol.cmd_get_frame(True)))
         return self.read_frame(timeout)
 
     # -- the source interface -------------------------------------------------------------
@@ -122,7 +123,7 @@ class Position2Go:
         self._closed = True
         try:
             if self._gone is None:
-                self._write(P.encode_message(self.endpoint, P.cmd_auto_trigger(0.0)))
+                self._write(protocol.encode_message(self.endpoint, protocol.cmd_auto_trigger(0.0)))
         except RadarError:
             pass
         try:
@@ -138,16 +139,16 @@ class Position2Go:
 
     # -- internals ------------------------------------------------------------------------
 
-    def _decode(self, msg: P.Message) -> Frame | None:
+    def _decode(self, msg: protocol.Message) -> Frame | None:
         try:
-            head, iq = P.decode_frame(msg.payload, self.packing)
-        except P.ProtocolError:
+            head, iq = protocol.decode_frame(msg.payload, self.packing)
+        except protocol.ProtocolError:
             self.skipped += 1
             self._unaccounted += 1
             return None
         p = self.params
         if (head.rx, head.chirps, head.samples) != (p.n_rx, p.n_chirps, p.n_samples) or \
-                head.data_format != P.SIGNAL_IQ:
+                head.data_format != protocol.SIGNAL_IQ:
             self.skipped += 1
             self._unaccounted += 1
             return None
@@ -174,7 +175,8 @@ class Position2Go:
         if not data:
             return
         for item in self._parser.feed(data):
-            if isinstance(item, P.Message) and item.payload[:1] == bytes([P.CMD_GET_FRAME]):
+            if isinstance(item, protocol.Message) and \
+                    item.payload[:1] == bytes([protocol.CMD_GET_FRAME]):
                 self._frames.append(item)
             else:
                 self._replies.append(item)
@@ -189,18 +191,18 @@ class Position2Go:
             self._gone = f"radar disconnected ({self.port}): {exc}"
             raise RadarDisconnected(self._gone) from None
 
-    def _command(self, payload: bytes, want_message: int | None = None) -> P.Message | None:
+    def _command(self, payload: bytes, want_message: int | None = None) -> protocol.Message | None:
         """Send a command; wait for its status (and its reply message when one is due)."""
         self._replies.clear()
-        self._write(P.encode_message(self.endpoint, payload))
+        self._write(protocol.encode_message(self.endpoint, payload))
         deadline = time.monotonic() + self.timeout
-        reply: P.Message | None = None
+        reply: protocol.Message | None = None
         while time.monotonic() < deadline:
             self._pump()
             while self._replies:
                 item = self._replies.popleft()
-                if isinstance(item, P.Status):
-                    if item.code != P.STATUS_OK:
+                if isinstance(item, protocol.Status):
+                    if item.code != protocol.STATUS_OK:
                         raise RadarError(f"radar refused command 0x{payload[0]:02x}: "
                                          f"status 0x{item.code:04x}")
                     if want_message is None or reply is not None:

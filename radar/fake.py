@@ -28,17 +28,17 @@ from collections.abc import Callable
 
 import numpy as np
 
-from radar import protocol as P
+from radar import protocol
 
 
 class FakePosition2Go:
     def __init__(self, frames: Callable[[int], np.ndarray], *,
-                 frame_format: P.FrameFormat | None = None, adc_bits: int = 12,
+                 frame_format: protocol.FrameFormat | None = None, adc_bits: int = 12,
                  packing: str = "lsb", interleaved: bool = False,
                  faults: dict[int, str] | None = None, seed: int = 0,
                  respond: bool = True) -> None:
         self.frames = frames
-        self.ff = frame_format or P.FrameFormat()
+        self.ff = frame_format or protocol.FrameFormat()
         self.adc_bits, self.packing, self.interleaved = adc_bits, packing, interleaved
         self.faults = dict(faults or {})
         self.respond = respond          # False: a device that never answers commands
@@ -79,7 +79,7 @@ class FakePosition2Go:
     # -- the device -----------------------------------------------------------------------
 
     def _run(self) -> None:
-        parser = P.StreamParser()
+        parser = protocol.StreamParser()
         while not self._stop.is_set():
             wait = 0.01
             if self._period and not self._silent:
@@ -90,38 +90,38 @@ class FakePosition2Go:
             except (OSError, TypeError, ValueError):
                 return
             for item in parser.feed(data):
-                if isinstance(item, P.Message) and item.payload:
+                if isinstance(item, protocol.Message) and item.payload:
                     self._on_command(item)
             if self._period and not self._silent and time.monotonic() >= self._next_t:
                 self._next_t += self._period
                 self._send_frame()
 
-    def _on_command(self, msg: P.Message) -> None:
+    def _on_command(self, msg: protocol.Message) -> None:
         cmd = msg.payload[0]
         self.commands.append(cmd)
         if not self.respond:
             return
         ep = msg.endpoint
-        if cmd == P.CMD_GET_FRAME_FORMAT:
-            self._write(P.encode_message(ep, P.encode_frame_format(
-                self.ff, P.CMD_GET_FRAME_FORMAT)))
-            self._write(P.encode_status(ep, P.STATUS_OK))
-        elif cmd == P.CMD_SET_FRAME_FORMAT:
+        if cmd == protocol.CMD_GET_FRAME_FORMAT:
+            self._write(protocol.encode_message(ep, protocol.encode_frame_format(
+                self.ff, protocol.CMD_GET_FRAME_FORMAT)))
+            self._write(protocol.encode_status(ep, protocol.STATUS_OK))
+        elif cmd == protocol.CMD_SET_FRAME_FORMAT:
             try:
-                self.ff = P.decode_frame_format(msg.payload)
-                self._write(P.encode_status(ep, P.STATUS_OK))
-            except P.ProtocolError:
-                self._write(P.encode_status(ep, 0x0001))
-        elif cmd == P.CMD_AUTO_TRIGGER and len(msg.payload) == 5:
+                self.ff = protocol.decode_frame_format(msg.payload)
+                self._write(protocol.encode_status(ep, protocol.STATUS_OK))
+            except protocol.ProtocolError:
+                self._write(protocol.encode_status(ep, 0x0001))
+        elif cmd == protocol.CMD_AUTO_TRIGGER and len(msg.payload) == 5:
             period_us = int.from_bytes(msg.payload[1:5], "little")
             self._period = period_us * 1e-6 if period_us else None
             self._next_t = time.monotonic() + (self._period or 0.0)
-            self._write(P.encode_status(ep, P.STATUS_OK))
-        elif cmd == P.CMD_GET_FRAME:
+            self._write(protocol.encode_status(ep, protocol.STATUS_OK))
+        elif cmd == protocol.CMD_GET_FRAME:
             self._send_frame()
-            self._write(P.encode_status(ep, P.STATUS_OK))
+            self._write(protocol.encode_status(ep, protocol.STATUS_OK))
         else:
-            self._write(P.encode_status(ep, 0x0002))   # unknown command
+            self._write(protocol.encode_status(ep, 0x0002))   # unknown command
 
     def _send_frame(self) -> None:
         n = self._n
@@ -138,11 +138,11 @@ class FakePosition2Go:
         iq = np.asarray(self.frames(n))
         if fault == "shape":
             iq = iq[:, :, : iq.shape[2] // 2]
-        payload = P.encode_frame(iq, n, adc_bits=self.adc_bits, packing=self.packing,
+        payload = protocol.encode_frame(iq, n, adc_bits=self.adc_bits, packing=self.packing,
                                  interleaved=self.interleaved)
         if fault == "short":
             payload = payload[:-10]
-        msg = P.encode_message(1, payload)
+        msg = protocol.encode_message(1, payload)
         if fault == "corrupt":
             msg = msg[:-2] + b"\x00\x00"
         elif fault == "bad_length":

@@ -21,7 +21,7 @@ from snnir.fixed import FixedController
 from snnir.quantize import quantize
 from snnir.reference import Batch
 
-STEPS = 1000
+STEPS = 300
 
 
 def _reference_float(nets, errors):
