@@ -151,12 +151,15 @@ def _recipe_on_par(results: Mapping[str, Any]) -> Finding | None:
     rec = results.get("recipe")
     if not rec:
         return None
-    from neuroblimp.report import tracking_table
-
-    mine = tracking_table(rec["flights"])
-    if "snn" not in mine or "pid" not in mine:
+    flights = rec.get("flights", {})
+    if not flights.get("snn") or not flights.get("pid"):
         return None
-    snn, pid = mine["snn"]["rmsae"]["mean"], mine["pid"]["rmsae"]["mean"]
+
+    def mean(kind: str) -> float:
+        vals = [f["metrics"]["rmsae"] for f in flights[kind]]
+        return sum(vals) / len(vals)
+
+    snn, pid = mean("snn"), mean("pid")
     here = f"SNN {snn:.3f}, PID {pid:.3f} m (`fly --sim`, `--preset recipe`)"
     ratio = snn / pid
     verdict = "partly" if ratio <= 1.10 else "no"
