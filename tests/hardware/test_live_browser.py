@@ -137,5 +137,7 @@ def test_page_plots_live_steers_and_stops_the_flight(browser, flight, tmp_path):
     t_cmd = next(t for t, text in data["events"] if text == "command: setpoint 1.7 m")
     after = data["t"] > t_cmd + 1e-6
     assert after.sum() >= 1 and np.all(data["h_ref"][after] == 1.7)
-    assert np.all(data["h_ref"][~after] == 1.2)
+    # the tick that logged the command may already fly it: only earlier ticks must be 1.2
+    before = data["t"] < t_cmd - 1e-6
+    assert np.all(data["h_ref"][before] == 1.2)
     assert data["summary"]["exit_code"] == 4
