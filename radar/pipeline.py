@@ -328,35 +328,51 @@ class AltitudePipeline:
             det.reason = "warming_up"
         return det
 
-    def _process_file(self, iq: np.ndarray) -> Detection:
-        """The first release's pipeline with a calibration: output unchanged bit for bit."""
-        p, cfg = self.params, self.config
-        pm = self.range_doppler(iq)
-        noise = self.noise_level(pm)
-        self.last_map, self.last_noise = pm, noise
+    def _peak(self, pm: np.ndarray, noise: float) -> tuple[int, int, float, float, str | None]:
+        """The strongest cell in the gate's range bins and searched Doppler cells: (kd, kr,
+        power, SNR in dB, the reason it is rejected or None)."""
         cut = pm[self.cut_d, self.k_lo: self.k_hi + 1]
         i_d, i_r = np.unravel_index(int(np.argmax(cut)), cut.shape)
         kd, kr = int(self.cut_d[i_d]), int(self.k_lo + i_r)
         peak = float(pm[kd, kr])
         snr_db = 10 * math.log10(peak / noise) if noise > 0 and peak > 0 else -math.inf
         if not peak > self.alpha * noise:
-            return Detection(math.nan, math.nan, snr_db, False, "no_detection", kr, kd,
-                             background="file")
+            return kd, kr, peak, snr_db, "no_detection"
         # a maximum on the gate's edge that keeps rising outside belongs to something else
         if (kr == self.k_lo and kr > 0 and pm[kd, kr - 1] > peak) or (
                 kr == self.k_hi and pm[kd, kr + 1] > peak):
-            return Detection(math.nan, math.nan, snr_db, False, "outside_gate", kr, kd,
-                             background="file")
-        nc = p.n_chirps
+            return kd, kr, peak, snr_db, "outside_gate"
+        return kd, kr, peak, snr_db, None
+
+    def _velocity(self, pm: np.ndarray, kd: int, kr: int, peak: float) -> float:
+        nc = self.params.n_chirps
         dd = _parabolic(pm[(kd - 1) % nc, kr], peak, pm[(kd + 1) % nc, kr])
-        v = (kd - nc // 2 + dd) * self.dv
-        fit = None
-        if cfg.refine == "none":
-            f = kr * self.bin_hz
-        elif cfg.refine == "parabolic" or kr == 0:
-            f = (kr + _parabolic(pm[kd, kr - 1] if kr else peak, peak, pm[kd, kr + 1])) \
+        return (kd - nc // 2 + dd) * self.dv
+
+    def _coarse_frequency(self, pm: np.ndarray, kd: int, kr: int, peak: float) -> float | None:
+        """The beat frequency of `refine` none or parabolic (and of bin 0); None when the
+        caller fits it."""
+        if self.config.refine == "none":
+            return kr * self.bin_hz
+        if self.config.refine == "parabolic" or kr == 0:
+            return (kr + _parabolic(pm[kd, kr - 1] if kr else peak, peak, pm[kd, kr + 1])) \
                 * self.bin_hz
-        else:
+        return None
+
+    def _process_file(self, iq: np.ndarray) -> Detection:
+        """The first release's pipeline with a calibration: output unchanged bit for bit."""
+        p, cfg = self.params, self.config
+        pm = self.range_doppler(iq)
+        noise = self.noise_level(pm)
+        self.last_map, self.last_noise = pm, noise
+        kd, kr, peak, snr_db, rejected = self._peak(pm, noise)
+        if rejected:
+            return Detection(math.nan, math.nan, snr_db, False, rejected, kr, kd,
+                             background="file")
+        v = self._velocity(pm, kd, kr, peak)
+        fit = None
+        f = self._coarse_frequency(pm, kd, kr, peak)
+        if f is None:
             f = self._fit(iq, kr * self.bin_hz, v)
             fit = self._quality(self._derotated(iq - self.background, v), f, noise, False)
         r = float(p.range_of(f))
@@ -378,26 +394,13 @@ class AltitudePipeline:
         noise = float(pm[self.train_d, self.k_train_lo: self.k_noise + 1].mean())
         self._last_noise = noise
         self.last_map, self.last_noise = pm, noise      # for display (the ground station)
-        cut = pm[self.cut_d, self.k_lo: self.k_hi + 1]
-        i_d, i_r = np.unravel_index(int(np.argmax(cut)), cut.shape)
-        kd, kr = int(self.cut_d[i_d]), int(self.k_lo + i_r)
-        peak = float(pm[kd, kr])
-        snr_db = 10 * math.log10(peak / noise) if noise > 0 and peak > 0 else -math.inf
-        if not peak > self.alpha * noise:
-            return Detection(math.nan, math.nan, snr_db, False, "no_detection", kr, kd), None
-        if (kr == self.k_lo and kr > 0 and pm[kd, kr - 1] > peak) or (
-                kr == self.k_hi and pm[kd, kr + 1] > peak):
-            return Detection(math.nan, math.nan, snr_db, False, "outside_gate", kr, kd), None
-        nc = p.n_chirps
-        dd = _parabolic(pm[(kd - 1) % nc, kr], peak, pm[(kd + 1) % nc, kr])
-        v = (kd - nc // 2 + dd) * self.dv
+        kd, kr, peak, snr_db, rejected = self._peak(pm, noise)
+        if rejected:
+            return Detection(math.nan, math.nan, snr_db, False, rejected, kr, kd), None
+        v = self._velocity(pm, kd, kr, peak)
         fit = None
-        if cfg.refine == "none":
-            f = kr * self.bin_hz
-        elif cfg.refine == "parabolic" or kr == 0:
-            f = (kr + _parabolic(pm[kd, kr - 1] if kr else peak, peak, pm[kd, kr + 1])) \
-                * self.bin_hz
-        else:
+        f = self._coarse_frequency(pm, kd, kr, peak)
+        if f is None:
             y = self._derotated(x, v)
             f, search, j_best = self._search[near].run(y, kr * self.bin_hz, wide=near)
             fit = self._quality(y, f, noise, near, (search, j_best))
