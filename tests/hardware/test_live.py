@@ -340,7 +340,11 @@ def test_fly_live_stream_status_token_and_commands(tmp_path):
         assert STEP_FIELDS <= set(steps[0])
         seqs = [m["seq"] for m in steps]
         assert seqs == sorted(seqs) and len(set(seqs)) == len(seqs)
-        assert np.all(np.diff([m["t"] for m in steps]) > 0.1)     # one message a tick
+        # one message a tick: the loop's tick count and clock both advance from each to the
+        # next (the clock is the wall's, so the spacing itself is not asserted: a late tick
+        # followed by an on-time one is closer than a period)
+        assert np.all(np.diff([m["ticks"] for m in steps]) >= 1)
+        assert np.all(np.diff([m["t"] for m in steps]) > 0)
         # the snapshot
         code, _, body = request(port, "GET", "/status")
         st = json.loads(body)
