@@ -5,11 +5,11 @@ under the same recipe, scored the same way (`bench/control_research.py`'s `score
     .venv/bin/python bench/control.py --table bench/results/control.json   (markdown)
 
 Every row is one `evolve.run` of an `EvolveConfig` (`ROWS`: the paper preset, then levers
-from `evolve.config.RECIPE`), so it is what `neuroblimp evolve` does with those flags. The
-flight world trains on the engine "flight-jit" registered here: the compiled numba twin of
-`snnir.flight` (`bench/flight_jit.py`, equal to the numpy model to 1e-9) for flight scenarios
-and the Rust evaluator for SPEC's; with the Rust engine's own "flight" feature `--engine auto`
-takes that instead.
+from `evolve.config.RECIPE`), so it is what `neuroblimp evolve` does with those flags, on the
+engine `neuroblimp evolve` takes (`--engine auto`: the Rust evaluator, its flight model
+included). `--engine flight-jit` trains flight scenarios on the compiled numba twin of
+`snnir.flight` (`bench/flight_jit.py`, equal to the numpy model to 1e-9) instead, as the rows
+of 0.2's first table did.
 """
 
 from __future__ import annotations
@@ -28,7 +28,8 @@ sys.path.append(os.path.dirname(os.path.abspath(__file__)))   # flight_jit, cont
 
 import numpy as np  # noqa: E402
 
-ENGINE = "flight-jit"
+JIT = "flight-jit"
+ENGINE = "auto"
 
 
 def jit_evaluate(layout: Any, genomes: Any, scenario: Any) -> np.ndarray:
@@ -51,7 +52,7 @@ def jit_evaluate(layout: Any, genomes: Any, scenario: Any) -> np.ndarray:
 def register() -> None:
     from evolve.engines import register_engine
 
-    register_engine(ENGINE, jit_evaluate, ("flight", "effort"))
+    register_engine(JIT, jit_evaluate, ("flight", "effort"))
 
 
 def _paper(**kw: Any) -> dict[str, Any]:
@@ -68,10 +69,12 @@ _CMA = dict(optimizer="cmaes", populations=1, population=24, generations=200, si
 _SCHED = dict(hold_s=60.0, n_setpoints=5, setpoint_range=(0.5, 3.0), train_episodes=4,
               final_episodes=8)
 ROWS: list[tuple[str, str, str, dict[str, Any]]] = [
-    ("recipe", "the default recipe (CMA-ES from the PD template in the flight world, guarded)",
-     "snn", _recipe()),
-    ("recipe", "PID under the same recipe (random start)", "pid", _recipe()),
-    ("recipe", "ANN under the same recipe (random start)", "ann", _recipe()),
+    ("recipe", "the default recipe: + the PID template (6 integrator neurons) on the dense "
+     "encoder, H 50 (CMA-ES over its gains in the flight world, guarded)", "snn", _recipe()),
+    ("recipe", "PID under the same recipe (CMA-ES over its gains, random start)", "pid",
+     _recipe()),
+    ("recipe", "ANN under the same recipe (CMA-ES over the genome, random start)", "ann",
+     _recipe()),
     ("paper", "the paper's GA (--preset paper)", "snn", _paper()),
     ("+cmaes", "CMA-ES (IPOP, lambda 24, 200 iterations) from a random start, SPEC episode",
      "snn", _paper(**_CMA)),
@@ -82,16 +85,24 @@ ROWS: list[tuple[str, str, str, dict[str, Any]]] = [
     ("+encoder", "+ fine edges, H 24", "snn",
      _paper(**{**_CMA, "init": "template", "sigma0": 0.03, **_SCHED, "generations": 60,
                "edges": "fine", "hidden": 24})),
+    ("+flight", "+ the flight world (0.2's first recipe: genome search from the PD template, "
+     "guarded)", "snn", _recipe(template="pd", space="genome", edges="fine", hidden=24,
+                                population=24, generations=60, sigma0=0.03)),
+    ("+gains", "+ the search over the PD template's gains instead of its genome", "snn",
+     _recipe(template="pd", edges="fine", hidden=24)),
     ("template", "the recipe's start alone (no search: --generations 0)", "snn",
      _recipe(generations=0)),
 ]
 
+#: rows flown by `fly --sim` on unseen schedules too (seed s: schedules s and s + 5)
+FLY_UNSEEN = {("recipe", "snn"), ("recipe", "pid")}
 
-def config_of(controller: str, spec: dict[str, Any], seed: int) -> Any:
+
+def config_of(controller: str, spec: dict[str, Any], seed: int, engine: str = ENGINE) -> Any:
     from evolve.config import preset_config
 
     kw = {k: v for k, v in spec.items() if k != "preset"}
-    return preset_config(spec["preset"], controller, seed=seed, engine=ENGINE,
+    return preset_config(spec["preset"], controller, seed=seed, engine=engine,
                          checkpoint_every=0, **kw)
 
 
@@ -104,14 +115,14 @@ def steps_of(res: Any, cfg: Any) -> int:
 
 
 def one_row(name: str, what: str, controller: str, spec: dict[str, Any], seed: int,
-            fly: bool) -> list[dict[str, Any]]:
+            fly: bool, engine: str = ENGINE) -> list[dict[str, Any]]:
     """The row's run and its scores; the recipe's SNN row also scores the search's own
     result without the guard (the last run's mean) as the row `recipe-unguarded`."""
     import control_research as cr
 
     from evolve import run
 
-    cfg = config_of(controller, spec, seed)
+    cfg = config_of(controller, spec, seed, engine)
     t0 = time.perf_counter()
     res = run(cfg, progress="none")
     wall = time.perf_counter() - t0
@@ -119,10 +130,12 @@ def one_row(name: str, what: str, controller: str, spec: dict[str, Any], seed: i
     if controller == "snn":
         recipe = cr.Recipe(edges=tuple(cfg.edges or cr.PAPER_EDGES), hidden=int(cfg.hidden or 5))
     base = {"kind": controller, "seed": seed, "wall_s": wall, "steps": steps_of(res, cfg),
-            "settings": res.settings}
+            "settings": res.settings, "engine": res.engine}
+    unseen = (seed % 5, seed % 5 + 5) if fly and (name, controller) in FLY_UNSEEN else ()
     out = [{"recipe": name, "what": what, **base, **cr.score(controller, res.genome, recipe,
-                                                           fly=fly),
-            "source": res.source, "genome": res.genome.tolist()}]
+                                                           fly=fly, fly_unseen=unseen),
+            "source": res.source, "genome": res.genome.tolist(),
+            "template": res.best_net.meta.get("template")}]
     fin = res.finals[0]
     if name == "recipe" and controller == "snn" and fin.labels:
         g = fin.genomes[fin.labels.index("mean")]
@@ -138,7 +151,8 @@ def table(rows: list[dict[str, Any]]) -> str:
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for r in rows:
         groups.setdefault((r["recipe"], r["kind"]), []).append(r)
-    cols = ("spec_wp", "flight_wp", "flight_unseen", "flight_rand20", "sd_last30", "fly_wp")
+    cols = ("spec_wp", "spec_unseen", "flight_wp", "flight_unseen", "flight_rand20",
+            "sd_last30", "fly_wp", "fly_unseen")
     out = ["| row | controller | what | seeds | " + " | ".join(cols)
            + " | network steps | wall s | kept |", "|---" * (len(cols) + 7) + "|"]
     for (name, kind), rs in groups.items():
@@ -169,8 +183,10 @@ def write_examples(rows: list[dict[str, Any]], folder: Path, seed: int = 0) -> l
         cfg = EvolveConfig.from_settings(r["settings"])
         meta = {"name": f"{r['kind']}-recipe", "preset": "recipe", "seed": seed,
                 "source": r["source"], "made_by": f"neuroblimp evolve --controller {r['kind']} "
-                f"--seed {seed} (bench/control.py, engine {ENGINE})",
+                f"--seed {seed} (bench/control.py, engine {r.get('engine', JIT)})",
                 "flight_wp_rmsae": r["flight_wp"], "fly_wp_rmsae": r.get("fly_wp")}
+        if r.get("template"):
+            meta["template"] = r["template"]
         net = from_genome(r["kind"], np.asarray(r["genome"]), edges=cfg.edges,
                           hidden=cfg.hidden if r["kind"] != "pid" else None, meta=meta)
         path = folder / f"{r['kind']}-recipe.json"
@@ -183,7 +199,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     ap.add_argument("--rows", nargs="*", help="only these row names (default: all)")
-    ap.add_argument("--no-fly", action="store_true", help="skip fly --sim (fly_wp)")
+    ap.add_argument("--no-fly", action="store_true", help="skip fly --sim (fly_wp, fly_unseen)")
+    ap.add_argument("--engine", default=ENGINE, help=f"training engine ({ENGINE}; {JIT}: the "
+                    "numba twin of the flight model)")
     ap.add_argument("--out", type=Path, help="results JSON (rewritten after every row)")
     ap.add_argument("--table", nargs="*", type=Path, help="print the table of result files")
     ap.add_argument("--examples", type=Path, metavar="DIR", help="with --table: write "
@@ -205,7 +223,7 @@ def main(argv: list[str] | None = None) -> int:
         for name, what, kind, spec in ROWS:
             if (args.rows and name not in args.rows) or (name, kind, seed) in done:
                 continue
-            for row in one_row(name, what, kind, spec, seed, not args.no_fly):
+            for row in one_row(name, what, kind, spec, seed, not args.no_fly, args.engine):
                 print(json.dumps({k: v for k, v in row.items()
                                   if k not in ("genome", "settings")}), flush=True)
                 rows.append(row)

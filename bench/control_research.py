@@ -15,7 +15,8 @@ on the total variation of u. Every evolved controller is scored the same way (`s
 - `flight_wp`: the flight model (`fly --sim`'s world), paper waypoints from 1.0 m, 5 seeds of
   the model's streams (mean);
 - `flight_unseen`: the flight model on 10 fixed schedules of 5 waypoints in U[0.5, 3] m held 60 s
-  (schedule seed 14), from 1.0 m;
+  (schedule seed 14), from 1.0 m; `spec_unseen` the same schedules in SPEC's episode (from 0 m);
+  `fly_unseen` (where asked) `fly --sim` on some of them;
 - `flight_rand20`: the flight model on the paper waypoints with 20 plants randomized +-20 %;
 - `sd_last30`: the true-altitude sd over the last 30 s of each paper hold (flight model);
 - with `--fly`, `fly_wp`: `neuroblimp fly --sim` on the paper waypoints (seed 0).
@@ -133,7 +134,8 @@ def _flight_eval(kind: str, genomes: np.ndarray, model: Any, refs: np.ndarray, s
 
 
 def score(kind: str, genome: np.ndarray, recipe: Recipe, *, fly: bool = False,
-          fly_seeds: tuple[int, ...] = (0,)) -> dict[str, Any]:
+          fly_seeds: tuple[int, ...] = (0,),
+          fly_unseen: tuple[int, ...] = ()) -> dict[str, Any]:
     from evolve.plants import resolve_plant
     from snnir.episode import waypoint_references
     from snnir.flight import FlightModel, flight_references
@@ -143,6 +145,10 @@ def score(kind: str, genome: np.ndarray, recipe: Recipe, *, fly: bool = False,
     plant = resolve_plant(None)
     out: dict[str, Any] = {}
     out["spec_wp"] = float(_rust(kind, g, plant, waypoint_references(), 0.1, 1, recipe)[0])
+    sched = unseen_schedules()
+    out["spec_unseen"] = float(np.mean(
+        [_rust(kind, g, plant, waypoint_references(s), 0.1, 1 + i, recipe)[0]
+         for i, s in enumerate(sched)]))
     m = FlightModel()
     wp = flight_references(WAYPOINTS, 60.0)
     out["flight_wp"] = float(np.mean([_flight_eval(kind, g, m, wp, s, **opts)[0, 0]
@@ -155,6 +161,10 @@ def score(kind: str, genome: np.ndarray, recipe: Recipe, *, fly: bool = False,
     out["sd_last30"] = sd_last30(kind, genome, recipe)
     if fly:
         out["fly_wp"] = float(np.mean([fly_sim(kind, genome, recipe, s) for s in fly_seeds]))
+    if fly_unseen:       # fly --sim on these unseen schedules (seed 0 each)
+        out["fly_unseen"] = float(np.mean([fly_sim(kind, genome, recipe, 0, sched[i])
+                                           for i in fly_unseen]))
+        out["fly_unseen_schedules"] = list(fly_unseen)
     return out
 
 

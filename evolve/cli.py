@@ -18,6 +18,7 @@ _FIELDS = {
     "sigma0": "sigma0", "train_hold": "hold_s", "setpoints": "n_setpoints",
     "setpoint_range": "setpoint_range", "edges": "edges", "hidden": "hidden",
     "effort": "effort", "world": "world", "train_episodes": "train_episodes",
+    "template": "template", "space": "space",
 }
 
 #: options of the GA only (refused under --optimizer cmaes)
@@ -25,16 +26,16 @@ _GA_ONLY = ("tournament", "p_individual", "p_gene", "hof_size")
 
 PRESET_HELP = (
     "presets: 'recipe' (the default) is the recipe that flies best (BENCHMARKS.md, issue 14): "
-    "CMA-ES (--optimizer cmaes, lambda 24, 60 iterations, sigma0 0.03) started from a PD "
-    "template SNN (--init template: fast-minus-slow trace pairs on the fine encoder, --edges "
-    "fine, --hidden 24, Kp 2 V/m, lead gain 3, slow decay 0.7), trained in the flight world "
-    "(--world flight: fly --sim's radar frames, filter, actuator and supervisor) on 4 fresh "
-    "episodes per iteration of 5 set-points in [0.5, 3] m held 60 s, then a guarded final "
-    "choice: the search's mean, best sample and its start re-scored on 8 held-out flight "
-    "episodes, the lowest kept (so a search that does not beat the template keeps it); for "
-    "ann and pid the same without the template (random start, sigma0 0.2). 'paper' is the "
-    "paper's protocol (GA, 5 x 100, 300 generations, 15 s holds in SPEC's episode) and "
-    "EvolveConfig()'s defaults. A flag given overrides its part of the preset.")
+    "a PID template SNN (--init template --template pid: fast-minus-slow trace pairs for P and "
+    "D and 6 integrator neurons on the dense encoder, --edges dense, --hidden 50) whose four "
+    "gains CMA-ES tunes (--optimizer cmaes --space gains, lambda 16, 40 iterations, sigma0 "
+    "0.2) in the flight world (--world flight: fly --sim's radar frames, filter, actuator and "
+    "supervisor) on 4 fresh episodes per iteration of 5 set-points in [0.5, 3] m held 60 s, "
+    "then a guarded final choice: the search's mean, best sample and its start re-scored on 8 "
+    "held-out flight episodes, the lowest kept; for ann and pid CMA-ES over the genome from a "
+    "random start (lambda 24, 60 iterations, sigma0 0.2). 'paper' is the paper's protocol "
+    "(GA, 5 x 100, 300 generations, 15 s holds in SPEC's episode) and EvolveConfig()'s "
+    "defaults. A flag given overrides its part of the preset.")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -58,11 +59,16 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "--population is then lambda of the first run, --generations the budget in "
                    "iterations of it (paper: ga; recipe: cmaes)")
     p.add_argument("--init", metavar="random|template|FILE", help="where the search starts: "
-                   "random, the PD template (snn only), or a network file of the run's layout "
+                   "random, the --template SNN (snn only), or a network file of the run's layout "
                    "(GA: it and N-1 mutants; CMA-ES: the mean) (paper: random; recipe: "
                    "template for snn)")
+    p.add_argument("--template", choices=("p", "pd", "pi", "pid"), help="the control law "
+                   "--init template builds (snnir.templates) (pd; recipe: pid)")
+    p.add_argument("--space", choices=("genome", "gains"), help="what CMA-ES searches: every "
+                   "gene, or the template's gains (kp, lead gain, slow decay, ki) (genome; "
+                   "recipe: gains for snn)")
     p.add_argument("--sigma0", type=float, metavar="S", help="CMA-ES initial step as a share "
-                   "of each gene's domain (recipe: 0.03 from the template, 0.2 from random)")
+                   "of each searched value's box (0.2)")
     p.add_argument("--world", choices=("spec", "flight"), help="training world: SPEC's "
                    "episode, or the flight model of fly --sim (SPEC section 5b) (paper: spec; "
                    "recipe: flight)")
@@ -74,10 +80,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="training set-points uniform in [LOW, HIGH] m (paper 0 3, recipe 0.5 3)")
     p.add_argument("--train-episodes", type=int, metavar="R", help="fresh training episodes "
                    "per generation (paper 1, recipe 4)")
-    p.add_argument("--edges", metavar="paper|wide|fine|LIST", help="SNN encoder edges in m: a "
-                   "name or comma-separated increasing numbers (paper: paper; recipe: fine)")
+    p.add_argument("--edges", metavar="paper|wide|fine|dense|LIST", help="SNN encoder edges "
+                   "in m: a name or comma-separated increasing numbers (paper: paper; recipe: "
+                   "dense)")
     p.add_argument("--hidden", metavar="H", help="hidden neurons (snn: H; ann: widths "
-                   "W,W,...) (paper: 5 / 3,2; recipe: 24 for snn)")
+                   "W,W,...) (paper: 5 / 3,2; recipe: 50 for snn)")
     p.add_argument("--effort", type=float, metavar="W", help="fitness = RMSAE + W x mean "
                    "|u_k - u_(k-1)| [V] (0; the RMSAE is reported alone as well)")
     p.add_argument("--plant", metavar="PLANT.json", help="plant model (default: blimp.model's)")

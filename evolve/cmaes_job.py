@@ -8,6 +8,8 @@ batched evaluator, its checkpoint, and its guarded final choice.
     final       the last run's mean, the best sample ever and the start (for --init template or
                 FILE) are re-scored on the --final-episodes held-out episodes; the lowest wins,
                 so a search that does not beat its start keeps the start (the guard)
+    space       what is searched (`evolve.space`, `--space`): the genome in its domains, or
+                the template's gains in their boxes (each candidate built as the template)
 
 Randomness: the search's generator is seeded with stream (2, 0) of the run seed, the
 episodes as in `evolve.ga`. A checkpoint (`evolve.checkpoint.save_search`) holds the search
@@ -35,18 +37,22 @@ def search_config(config: Any, evolver: Evolver) -> Any:
 
 
 def start(config: Any, evolver: Evolver) -> Any:
-    """A fresh search: its mean is the start's genome in normalized coordinates (random: a
-    uniform draw of stream (2, 0))."""
-    from evolve.cmaes import Restarts, from_domain
+    """A fresh search: its mean is the start in the space's normalized coordinates (random: a
+    uniform draw of stream (2, 0); the gains space: the template's default gains)."""
+    from evolve.cmaes import Restarts
+    from evolve.space import GainSpace, space_of
     from evolve.starts import start_genome
 
-    lay = evolver.layout
-    g = start_genome(config, lay)
-    if g is None:
-        rng = np.random.Generator(np.random.PCG64(derived_seed(config.seed, POPULATION, 1)))
-        x0 = rng.random(lay.size)
+    space = space_of(config, evolver.layout)
+    if isinstance(space, GainSpace):
+        x0 = space.encode_gains({})
     else:
-        x0 = from_domain(g, lay.low, lay.high)
+        g = start_genome(config, evolver.layout)
+        if g is None:
+            rng = np.random.Generator(np.random.PCG64(derived_seed(config.seed, POPULATION, 1)))
+            x0 = rng.random(space.size)
+        else:
+            x0 = space.encode(g)
     search = Restarts.start(search_config(config, evolver), x0)
     if config.generations == 0:       # no search: the final choice among the start alone
         search.stopped = "budget"
@@ -58,16 +64,16 @@ def advance(search: Any, evolver: Evolver, iteration: int, until: int,
             on_iteration: Callable[[int, list[dict[str, Any]]], None] | None = None) -> int:
     """Iterate the search from `iteration` to `until` (exclusive) or its end; returns the
     next iteration index. Appends one logbook record per iteration."""
-    from evolve.cmaes import to_domain
+    from evolve.space import space_of
 
-    lay = evolver.layout
+    space = space_of(evolver.config, evolver.layout)
     it = iteration
     while it < until and search.stopped is None:
         scores: list[np.ndarray] = []
 
         def evaluate(x: np.ndarray, _evals: int, it: int = it,
                      scores: list[np.ndarray] = scores) -> np.ndarray:
-            f = evolver.evaluate(to_domain(x, lay.low, lay.high), it)
+            f = evolver.evaluate(space.decode(x), it)
             scores.append(f)
             return f
 
@@ -87,21 +93,20 @@ def advance(search: Any, evolver: Evolver, iteration: int, until: int,
 
 def finalize(search: Any, config: Any, evolver: Evolver) -> FinalResult:
     """The guarded final choice among the run's mean, best sample and start."""
-    from evolve.cmaes import to_domain
-    from evolve.starts import start_genome
+    from evolve.space import space_of
 
-    lay = evolver.layout
-    cands = [to_domain(search.run.mean, lay.low, lay.high)]
+    space = space_of(config, evolver.layout)
+    xs = [search.run.mean]
     labels = [LABELS[0]]
     if search.best_x is not None:
-        cands.append(to_domain(search.best_x, lay.low, lay.high))
+        xs.append(search.best_x)
         labels.append(LABELS[1])
-    g = start_genome(config, lay)
-    if g is not None:
-        cands.append(to_domain(search.x0, lay.low, lay.high))
+    if config.init != "random":
+        xs.append(search.x0)
         labels.append(LABELS[2])
-    genomes = np.vstack(cands)
+    genomes = np.vstack([space.decode(x) for x in xs])
     train = np.full(genomes.shape[0], np.nan)
     if search.best_x is not None:
         train[1] = search.best_f
-    return FinalResult(0, genomes, train, evolver.final_scores(genomes), 0, labels)
+    return FinalResult(0, genomes, train, evolver.final_scores(genomes), 0, labels,
+                       [space.describe(x) for x in xs])

@@ -26,28 +26,28 @@ EDGE_SETS: dict[str, tuple[float, ...]] = {
     "paper": (-0.4, -0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3, 0.4),
     "wide": (-1.6, -0.8, -0.4, -0.2, 0.0, 0.2, 0.4, 0.8, 1.6),
     "fine": (-1.6, -0.8, -0.4, -0.2, -0.1, -0.05, 0.0, 0.05, 0.1, 0.2, 0.4, 0.8, 1.6),
+    # 2.5 cm steps at the set-point, 0.4 m at 1.6 m: the recipe's (one threshold per level)
+    "dense": (-1.6, -1.2, -0.8, -0.6, -0.4, -0.3, -0.2, -0.15, -0.1, -0.05, -0.025, 0.0,
+              0.025, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.6, 0.8, 1.2, 1.6),
 }
-
-#: The gains of the PD template that `init="template"` starts from (`snnir.templates`):
-#: Kp 2 V/m, lead gain 3, slow trace decay 0.7 (BENCHMARKS.md, "Control research")
-TEMPLATE = {"kind": "pd", "kp": 2.0, "kd_gain": 3.0, "slow": 0.7}
 
 #: The settings added after 0.1 and their paper values: a checkpoint or run.json without them
 #: is the paper preset (`upgrade_settings`)
 ADDED_SETTINGS: dict[str, Any] = {
     "preset": "paper", "optimizer": "ga", "init": "random", "sigma0": 0.2,
     "setpoint_range": [0.0, 3.0], "edges": None, "effort": 0.0, "world": "spec",
-    "train_episodes": 1,
+    "train_episodes": 1, "template": "pd", "space": "genome",
 }
 
-#: The default preset `recipe`: the PD-template SNN tuned by CMA-ES in the flight world
-#: (`fly --sim`'s), with a guarded final choice; for ann/pid the same without the template.
-#: Every field not named here is the paper's.
+#: The default preset `recipe`: the PID-template SNN (PD trace pairs and integrators on the
+#: dense encoder) whose gains CMA-ES tunes in the flight world (`fly --sim`'s), with a guarded
+#: final choice; for ann/pid CMA-ES over the genome from a random start. Every field not
+#: named here is the paper's.
 RECIPE: dict[str, Any] = {
-    "optimizer": "cmaes", "init": "template", "world": "flight", "populations": 1,
-    "population": 24, "generations": 60, "hold_s": 60.0, "n_setpoints": 5,
-    "setpoint_range": (0.5, 3.0), "edges": "fine", "hidden": 24, "train_episodes": 4,
-    "sigma0": 0.03, "final_episodes": 8,
+    "optimizer": "cmaes", "init": "template", "template": "pid", "space": "gains",
+    "world": "flight", "populations": 1, "population": 16, "generations": 40, "hold_s": 60.0,
+    "n_setpoints": 5, "setpoint_range": (0.5, 3.0), "edges": "dense", "hidden": 50,
+    "train_episodes": 4, "sigma0": 0.2, "final_episodes": 8,
 }
 
 
@@ -59,8 +59,11 @@ def preset_config(preset: str, controller: str = "snn", **given: Any) -> EvolveC
     if preset == "recipe":
         kw = dict(RECIPE)
         if controller != "snn":      # the template, its gains and its encoder are the SNN's
-            kw.update(init="random", sigma0=0.2, edges=None, hidden=None)
+            kw.update(init="random", sigma0=0.2, edges=None, hidden=None, template="pd",
+                      space="genome", population=24, generations=60)
     kw.update(given)
+    if "space" not in given and (kw.get("optimizer") != "cmaes" or kw.get("init") != "template"):
+        kw["space"] = "genome"       # another start or the GA: the genome is what is searched
     if kw.get("optimizer") == "cmaes" and "populations" not in given:
         kw["populations"] = 1        # one search per seed
     return EvolveConfig(preset=preset, controller=controller, **kw)
@@ -84,8 +87,8 @@ def resolve_edges(edges: Any) -> tuple[float, ...] | None:
         try:
             edges = [float(x) for x in edges.split(",") if x.strip()]
         except ValueError:
-            raise UserError(f"edges must be paper, wide, fine or numbers separated by commas, "
-                            f"got {edges!r}") from None
+            raise UserError(f"edges must be paper, wide, fine, dense or numbers separated by "
+                            f"commas, got {edges!r}") from None
     try:
         e = tuple(float(x) for x in edges)
     except (TypeError, ValueError):
@@ -130,13 +133,15 @@ class EvolveConfig:
     hidden: Any = None               # network sizes (None: the paper's 10-5-1 / 1-3-2-1)
     preset: str = "paper"            # the preset these settings came from (a label)
     optimizer: str = "ga"            # ga (the paper's) | cmaes (evolve.cmaes)
-    init: str = "random"             # random | template (snn: TEMPLATE) | a network file
+    init: str = "random"             # random | template (snn: --template) | a network file
     sigma0: float = 0.2              # cmaes: initial step, a share of each gene's domain
     setpoint_range: Any = (0.0, 3.0)  # training set-points uniform in [low, high] m
     edges: Any = None                # encoder edges (None: the paper's), a name or a list
     effort: float = 0.0              # fitness + effort * TV(u) / T (RMSAE reported alone too)
     world: str = "spec"              # spec (SPEC's episode) | flight (snnir.flight)
     train_episodes: int = 1          # training episodes per generation (fresh each one)
+    template: str = "pd"             # --init template's law (snnir.templates.KINDS)
+    space: str = "genome"            # cmaes: what it searches (evolve.space.SPACES)
     extra: dict[str, Any] = field(default_factory=dict)  # free-form, recorded in run.json
 
     def __post_init__(self) -> None:
@@ -153,6 +158,21 @@ class EvolveConfig:
         object.__setattr__(self, "edges", resolve_edges(self.edges))
         if self.init == "template" and self.controller != "snn":
             raise UserError(f"--init template is for snn only, not {self.controller}")
+        from evolve.space import SPACES
+        from snnir.templates import KINDS, min_hidden
+
+        if self.template not in KINDS:
+            raise UserError(f"unknown template {self.template!r} (expected {', '.join(KINDS)})")
+        if self.space not in SPACES:
+            raise UserError(f"unknown space {self.space!r} (expected {', '.join(SPACES)})")
+        if self.space == "gains" and (self.optimizer != "cmaes" or self.init != "template"):
+            raise UserError("--space gains searches the template's gains: it needs "
+                            "--optimizer cmaes and --init template")
+        h = self.hidden if self.hidden is not None else 5
+        if (self.init == "template" and isinstance(h, numbers.Integral)
+                and h < min_hidden(self.template)):
+            raise UserError(f"a {self.template} template needs --hidden >= "
+                            f"{min_hidden(self.template)}, got {h}")
         try:
             lo, hi = (float(v) for v in self.setpoint_range)
         except (TypeError, ValueError):

@@ -101,6 +101,7 @@ class FinalResult:
     final_fitness: np.ndarray       # (k + N,) mean RMSAE over the final episodes
     n_hof: int
     labels: list[str] | None = None  # where each candidate came from (None: hof/population)
+    notes: list[dict[str, Any] | None] | None = None  # per candidate (e.g. a template's gains)
 
     def source(self, i: int) -> str:
         if self.labels is not None:

@@ -288,6 +288,9 @@ def _result(job: _Job, finals: list[FinalResult], executor: Any) -> Result:
             "waypoint_rmsae": wp_rmsae}
     if cfg.preset != "paper" or cfg.optimizer != "ga":
         meta.update(preset=cfg.preset, optimizer=cfg.optimizer, world=cfg.world)
+    note = best_pop.notes[i] if best_pop.notes else None
+    if note:
+        meta["template"] = note          # the gains the network was built with
     net = ev.layout.network(genome, meta=meta)
     hof = []
     for f in finals:

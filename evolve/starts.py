@@ -1,4 +1,4 @@
-"""Where a search starts (`--init`): random, the PD template (snn) or a network file.
+"""Where a search starts (`--init`): random, a template (snn, `--template`) or a network file.
 
 A start is a genome of the run's layout; a file whose network has another layout (kind,
 encoder edges, hidden sizes) is refused in one line, since its genes would mean something
@@ -19,12 +19,10 @@ def start_network(config: Any, layout: Any) -> Any:
     if config.init == "random":
         return None
     if config.init == "template":
-        from evolve.config import TEMPLATE
-        from snnir.templates import template
+        from snnir.templates import from_gains
 
-        return template(TEMPLATE["kind"], layout.edges, layout.hidden[0], kp=TEMPLATE["kp"],
-                        kd_gain=TEMPLATE["kd_gain"], slow=TEMPLATE["slow"],
-                        u_max=layout.u_max, dt=layout.dt)
+        return from_gains(config.template, layout.edges, layout.hidden[0], {},
+                          u_max=layout.u_max, dt=layout.dt)
     import snnir
 
     try:

@@ -23,7 +23,14 @@ Building blocks (SPEC section 2; bins j = #{edges <= e}):
   leaks with a time constant of 4096 steps (819 s at 5 Hz); `tests/snnir/test_templates.py`
   measures it.
 
+- **PID**: the PD pairs plus `integrators` thermometer neurons at the innermost thresholds
+  (half on each side) with the integrator trace: their readout increments
+  Ki dt (r_i - r_{i-1}) / u_max integrate the inner staircase, i.e. the error clipped to the
+  outermost integrator level, which bounds the wind-up during a large set-point change.
+
 All parameters stay inside the SPEC search domains, so a template is a valid genome.
+`GAINS` names each kind's gains with the box a search over them (`evolve --space gains`) keeps
+them in, and `DEFAULTS` the values a template starts from.
 """
 
 from __future__ import annotations
@@ -35,7 +42,24 @@ import numpy as np
 from snnir import network as net_mod
 from snnir.nodes import PAPER_EDGES
 
-KINDS = ("p", "pd", "pi")
+KINDS = ("p", "pd", "pi", "pid")
+
+#: Each kind's gains and their search box (low, high): kp [V/m], kd_gain (lead gain g),
+#: slow (the slow trace's decay lam), ki [V/(m s)]
+GAINS: dict[str, dict[str, tuple[float, float]]] = {
+    "p": {"kp": (0.2, 6.0)},
+    "pd": {"kp": (0.2, 6.0), "kd_gain": (0.0, 20.0), "slow": (0.3, 0.95)},
+    "pi": {"kp": (0.2, 6.0), "ki": (0.0, 1.0)},
+    "pid": {"kp": (0.2, 6.0), "kd_gain": (0.0, 20.0), "slow": (0.3, 0.95), "ki": (0.0, 1.0)},
+}
+
+#: The gains a template starts from (BENCHMARKS.md, "Control ablation")
+DEFAULTS: dict[str, dict[str, float]] = {
+    "p": {"kp": 2.0},
+    "pd": {"kp": 2.0, "kd_gain": 3.0, "slow": 0.7},
+    "pi": {"kp": 2.0, "ki": 0.05},
+    "pid": {"kp": 2.0, "kd_gain": 4.0, "slow": 0.7, "ki": 0.05},
+}
 
 
 def _sides(edges: np.ndarray, n_pos: int, n_neg: int) -> tuple[list[int], list[int]]:
@@ -89,17 +113,42 @@ def _thermometer(edges: np.ndarray, idx: list[int], positive: bool) -> np.ndarra
     return w
 
 
+def _integral_levels(edges: np.ndarray, idx: list[int], ki: float, dt: float,
+                     u_max: float) -> np.ndarray:
+    """Readout increments of integrator neurons at the thresholds `idx` (one side, from the
+    dead zone outwards): Ki dt times the step of the level midpoints, so that the summed
+    traces integrate the staircase of the error."""
+    out = []
+    for m in idx:
+        nxt = m + 1 if edges[m] > 0 else m - 1
+        far = abs(edges[nxt]) if 0 <= nxt < len(edges) and (edges[nxt] > 0) == (edges[m] > 0) \
+            else 2.0 * abs(edges[m])
+        out.append(0.5 * (abs(edges[m]) + far))
+    r = np.diff(np.concatenate([[0.0], out]))
+    return ki * dt * r / u_max
+
+
+def min_hidden(kind: str, integrators: int = 6) -> int:
+    """The fewest neurons a template of `kind` is built from."""
+    return {"pi": 3, "pid": integrators + 1}.get(kind, 1)
+
+
 def template(kind: str, edges: Any = PAPER_EDGES, hidden: int = 5, *, kp: float = 4.0,
-             kd_gain: float = 1.0, slow: float = 0.8, ki: float = 0.05, u_max: float = 3.3,
-             dt: float = 0.2, meta: dict[str, Any] | None = None) -> net_mod.Network:
-    """An SNN of `hidden` neurons implementing `kind` (p, pd, pi) on `edges`:
-    kp [V/m], kd_gain g and slow trace decay lam (PD), ki [V/(m s)] (PI)."""
+             kd_gain: float = 1.0, slow: float = 0.8, ki: float = 0.05, integrators: int = 6,
+             u_max: float = 3.3, dt: float = 0.2,
+             meta: dict[str, Any] | None = None) -> net_mod.Network:
+    """An SNN of `hidden` neurons implementing `kind` (p, pd, pi, pid) on `edges`:
+    kp [V/m], kd_gain g and slow trace decay lam (PD, PID), ki [V/(m s)] (PI, PID), and for
+    PID the number of integrator neurons (the rest are PD pairs)."""
     if kind not in KINDS:
         raise ValueError(f"unknown template {kind!r} (expected {', '.join(KINDS)})")
     e = np.asarray(edges, dtype=np.float64)
     h = int(hidden)
-    if h < (3 if kind == "pi" else 1):
-        raise ValueError(f"a {kind} template needs at least {3 if kind == 'pi' else 1} neurons")
+    if kind == "pid" and integrators < 2:
+        raise ValueError("a pid template needs at least 2 integrator neurons")
+    if h < min_hidden(kind, integrators):
+        raise ValueError(f"a {kind} template needs at least {min_hidden(kind, integrators)} "
+                         "neurons")
     rows: list[np.ndarray] = []
     tau_t: list[float] = []
     alpha_t: list[float] = []
@@ -120,18 +169,31 @@ def template(kind: str, edges: Any = PAPER_EDGES, hidden: int = 5, *, kp: float 
         if neg:
             add(_thermometer(e, neg, False), -scale * _levels(e, neg, kp, u_max), decay, gain)
 
+    def pd_part(n: int) -> None:
+        pairs = n // 2
+        if pairs == 0:
+            p_part(n)
+            return
+        p_part(pairs, 1.0 + kd_gain)
+        p_part(pairs, -kd_gain, slow, 1.0 - slow)
+        if n % 2:       # a spare neuron at the outermost positive edge, silent readout
+            top = [m for m, b in enumerate(e) if b > 0][-1:] or [len(e) - 1]
+            add(_thermometer(e, top, True), np.zeros(1), 0.0, 1.0)
+
     if kind == "p":
         p_part(h)
     elif kind == "pd":
-        pairs = h // 2
-        if pairs == 0:
-            p_part(h)
-        else:
-            p_part(pairs, 1.0 + kd_gain)
-            p_part(pairs, -kd_gain, slow, 1.0 - slow)
-            if h % 2:       # a spare neuron at the outermost positive edge, silent readout
-                top = [m for m, b in enumerate(e) if b > 0][-1:] or [len(e) - 1]
-                add(_thermometer(e, top, True), np.zeros(1), 0.0, 1.0)
+        pd_part(h)
+    elif kind == "pid":
+        pd_part(h - integrators)
+        n_pos = (integrators + 1) // 2
+        pos = [m for m, b in enumerate(e) if b > 0][:n_pos]
+        neg = [m for m, b in enumerate(e) if b < 0][::-1][:integrators - n_pos]
+        if pos:
+            add(_thermometer(e, pos, True), _integral_levels(e, pos, ki, dt, u_max), 1.0, 1.0)
+        if neg:
+            add(_thermometer(e, neg, False), -_integral_levels(e, neg, ki, dt, u_max), 1.0,
+                1.0)
     else:
         p_part(h - 2)
         pos, neg = _sides(e, 1, 1)
@@ -158,4 +220,12 @@ def staircase(edges: Any, e: float, kp: float, hidden: int, u_max: float = 3.3) 
     return float(c.step(float(e)))
 
 
-__all__ = ["KINDS", "staircase", "template"]
+def from_gains(kind: str, edges: Any, hidden: int, gains: dict[str, float], *,
+               u_max: float = 3.3, dt: float = 0.2,
+               meta: dict[str, Any] | None = None) -> net_mod.Network:
+    """`template` with the gains of `kind` from `gains` (the others at `DEFAULTS`)."""
+    g = {**DEFAULTS[kind], **{k: float(v) for k, v in gains.items() if k in GAINS[kind]}}
+    return template(kind, edges, hidden, u_max=u_max, dt=dt, meta=meta, **g)
+
+
+__all__ = ["DEFAULTS", "GAINS", "KINDS", "from_gains", "min_hidden", "staircase", "template"]

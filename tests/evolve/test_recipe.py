@@ -34,13 +34,18 @@ def test_python_default_is_the_paper_and_the_recipe_resolves():
     assert EvolveConfig().optimizer == "ga" and EvolveConfig().preset == "paper"
     cfg = preset_config("recipe")
     assert (cfg.optimizer, cfg.world, cfg.init, cfg.hidden, cfg.populations) == (
-        "cmaes", "flight", "template", 24, 1)
-    assert cfg.edges[0] == -1.6 and len(cfg.edges) == 13
+        "cmaes", "flight", "template", 50, 1)
+    assert (cfg.template, cfg.space) == ("pid", "gains")
+    assert cfg.edges[0] == -1.6 and len(cfg.edges) == 23 and 0.025 in cfg.edges
     pid = preset_config("recipe", "pid")
     assert pid.init == "random" and pid.edges is None and pid.sigma0 == 0.2
+    assert (pid.space, pid.population, pid.generations) == ("genome", 24, 60)
     # a flag overrides its part of the preset
     assert preset_config("recipe", hold_s=30.0).hold_s == 30.0
     assert preset_config("recipe", optimizer="ga").populations == RECIPE["populations"]
+    # another start or optimizer searches the genome unless --space is given
+    assert preset_config("recipe", init="random").space == "genome"
+    assert preset_config("recipe", optimizer="ga").space == "genome"
 
 
 def test_recipe_end_to_end_on_a_tiny_budget(tmp_path, capsys):
@@ -49,10 +54,21 @@ def test_recipe_end_to_end_on_a_tiny_budget(tmp_path, capsys):
     info = json.loads((d / "run.json").read_text())
     s = info["settings"]
     assert s["preset"] == "recipe" and s["optimizer"] == "cmaes" and s["world"] == "flight"
-    assert s["hidden"] == 24 and s["setpoint_range"] == [0.5, 3.0] and s["hold_s"] == 2.0
+    assert s["hidden"] == 50 and s["setpoint_range"] == [0.5, 3.0] and s["hold_s"] == 2.0
     assert info["layout"]["edges"] == s["edges"]
     best = json.loads((d / "best.json").read_text())
     assert best["meta"]["source"] in ("mean", "best_sample", "start")
+    # the gains it was built with rebuild it: the search kept the template's structure
+    import snnir
+    from snnir.genome import to_genome
+    from snnir.templates import GAINS, from_gains
+
+    tmpl = best["meta"]["template"]
+    assert tmpl["kind"] == "pid" and set(tmpl["gains"]) == set(GAINS["pid"])
+    assert all(lo <= tmpl["gains"][g] <= hi for g, (lo, hi) in GAINS["pid"].items())
+    again = from_gains("pid", s["edges"], 50, tmpl["gains"])
+    assert np.allclose(to_genome(again), to_genome(snnir.load(d / "best.json")), rtol=0,
+                       atol=1e-12)
     final = [ln for ln in (d / "final.csv").read_text().splitlines() if not ln.startswith("#")]
     assert [r.split(",")[2] for r in final[1:]] == ["mean", "best_sample", "start"]
     assert np.isfinite(best["meta"]["waypoint_rmsae"])
@@ -87,6 +103,9 @@ def test_cmaes_resume_is_bit_equal(tmp_path, monkeypatch):
     (["--optimizer", "cmaes", "--p-gene", "0.5", "--hof-size", "2"], ("--p-gene", "--hof-size")),
     (["--optimizer", "cmaes", "--populations", "3"], ("populations",)),
     (["--controller", "pid", "--init", "template"], ("template", "snn")),
+    (["--space", "gains", "--optimizer", "ga"], ("--space gains", "cmaes")),
+    (["--space", "gains", "--init", "random"], ("--space gains", "--init template")),
+    (["--hidden", "5"], ("pid template", "--hidden >= 7")),
     (["--controller", "pid", "--hidden", "4"], ("pid", "hidden")),
     (["--controller", "ann", "--edges", "fine"], ("edges",)),
     (["--edges", "0.1,0.1"], ("strictly increasing",)),
@@ -114,7 +133,7 @@ def test_init_file_of_another_layout_is_refused(tmp_path, capsys):
     f = tmp_path / "h5.json"
     snnir.save(template("pd", hidden=5), f)          # paper edges, H 5
     assert _main(*TINY, "--init", str(f), "-o", str(tmp_path / "r")) == 2
-    _one_line(capsys, "does not match", "H 5", "H 24")
+    _one_line(capsys, "does not match", "H 5", "H 50")
     # the same file with its layout's flags is a valid start (GA: it plus mutants)
     cfg = preset_config("paper", init=str(f), hidden=5, populations=1, population=4,
                         generations=0, engine="numpy")
@@ -130,7 +149,7 @@ def test_flags_reach_the_config(tmp_path):
     from evolve.cli import _FIELDS
 
     for dest in ("optimizer", "init", "sigma0", "train_hold", "setpoints", "setpoint_range",
-                 "edges", "hidden", "effort", "world", "train_episodes"):
+                 "edges", "hidden", "effort", "world", "train_episodes", "template", "space"):
         assert dest in _FIELDS
     with pytest.raises(UserError, match="unknown preset"):
         preset_config("fast")
@@ -143,3 +162,28 @@ def test_no_search_keeps_the_start_and_writes_valid_files(tmp_path):
     assert _main(*TINY[2:], "--generations", "0", "-o", str(d)) == 0
     best = json.loads((d / "best.json").read_text())
     assert best["meta"]["train_fitness"] is None and best["meta"]["source"] in ("mean", "start")
+
+
+def test_gain_space_decodes_to_templates_and_starts_at_the_defaults():
+    from evolve.space import GainSpace, GenomeSpace, space_of
+    from snnir.genome import layout, to_genome
+    from snnir.templates import DEFAULTS, GAINS, from_gains, template
+
+    cfg = preset_config("recipe")
+    lay = layout("snn", edges=cfg.edges, hidden=50)
+    space = space_of(cfg, lay)
+    assert isinstance(space, GainSpace) and space.size == len(GAINS["pid"]) == 4
+    x0 = space.encode_gains({})
+    assert space.gains(x0) == pytest.approx(DEFAULTS["pid"], rel=1e-12)
+    assert np.array_equal(space.decode(x0), to_genome(template("pid", cfg.edges, 50,
+                                                               **DEFAULTS["pid"])))
+    # outside [0, 1] the box reflects (evolve.cmaes.to_domain): every candidate is a template
+    # inside its gains' box and inside the genome's domains
+    xs = np.array([[-0.3, 1.4, 0.5, 2.2], [0.1, 0.9, -1.0, 0.0]])
+    gs = space.decode(xs)
+    for x, g in zip(xs, gs):
+        gains = space.gains(x)
+        assert all(lo <= gains[k] <= hi for k, (lo, hi) in GAINS["pid"].items())
+        assert np.array_equal(g, to_genome(from_gains("pid", cfg.edges, 50, gains)))
+        assert np.all(g >= lay.low) and np.all(g <= lay.high)
+    assert isinstance(space_of(preset_config("recipe", "pid"), layout("pid")), GenomeSpace)

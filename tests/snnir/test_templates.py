@@ -98,3 +98,50 @@ def test_quantized_pi_leaks_with_4096_steps():
         c.step(0.5)
     u0 = c.step(0.0)
     assert all(c.step(0.0) == u0 for _ in range(1500))
+
+
+DENSE = (-1.6, -1.2, -0.8, -0.6, -0.4, -0.3, -0.2, -0.15, -0.1, -0.05, -0.025, 0.0, 0.025,
+         0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.6, 0.8, 1.2, 1.6)
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.sampled_from([WIDE, DENSE]), st.integers(2, 8), st.floats(0.01, 1.0),
+       st.floats(-2.5, 2.5))
+def test_pid_integrates_the_inner_staircase(edges, n_i, ki, e):
+    """The integrator neurons' share of tanh's argument grows by Ki dt r / u_max per step, r
+    the level of the error's step clipped to the outermost integrator threshold's level (no
+    wind-up beyond it), and holds in the dead zone."""
+    h = 20 + n_i
+    net = template("pid", edges, h, kp=1.0, kd_gain=2.0, slow=0.7, ki=ki, integrators=n_i)
+    assert net.nodes[1].n_out == h and _inside_domains(net)
+    integ = np.flatnonzero(net.nodes[2].tau_t == 1.0)
+    assert len(integ) == n_i
+    w = net.nodes[3].weights[integ]
+    side = [b for b in edges if b > 0] if e >= 0 else [-b for b in edges if b < 0][::-1]
+    k = (n_i + 1) // 2 if e >= 0 else n_i // 2
+    mids = [0.5 * (side[m] + (side[m + 1] if m + 1 < len(side) else 2 * side[m]))
+            for m in range(k)]
+    inside = [m for m in range(k) if abs(e) >= side[m]]
+    r = np.sign(e) * (mids[inside[-1]] if inside else 0.0)
+    c = ref_compile(net)
+    prev = 0.0
+    for _ in range(5):
+        c.step(e)
+        now = float(w @ c.get_state()["x"][integ])
+        assert now - prev == pytest.approx(ki * 0.2 * r / 3.3, rel=1e-9, abs=1e-15)
+        prev = now
+    held = [float(w @ (c.step(0.0), c.get_state()["x"])[1][integ]) for _ in range(5)]
+    assert held == [prev] * 5
+
+
+def test_from_gains_uses_the_defaults_and_the_kind_s_gains_only():
+    from snnir.templates import DEFAULTS, GAINS, from_gains
+
+    a = from_gains("pid", DENSE, 30, {"kp": 1.5, "zeta": 9.0})
+    b = template("pid", DENSE, 30, **{**DEFAULTS["pid"], "kp": 1.5})
+    assert np.array_equal(to_genome(a), to_genome(b))
+    for kind, box in GAINS.items():
+        assert set(box) == set(DEFAULTS[kind])
+        assert all(lo <= DEFAULTS[kind][g] <= hi for g, (lo, hi) in box.items())
+    with pytest.raises(ValueError, match="at least 7 neurons"):
+        template("pid", DENSE, 6)
