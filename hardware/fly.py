@@ -74,29 +74,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_live_arguments(p)
 
 
-def run(args: argparse.Namespace) -> int:
+def _checked(args: argparse.Namespace, cfg: Any) -> tuple[Any, Any, float]:
+    """The network, schedule and duration the arguments name, refused in one line where they
+    do not fit this runtime or the safety envelope."""
     import snnir
-    from hardware.clock import MonotonicClock, VirtualClock
-    from hardware.command import CommandPort
-    from hardware.config import load_config
-    from hardware.controller import make_controller
-    from hardware.flightlog import FlightLog, default_log_path
-    from hardware.live.station import open_live
-    from hardware.loop import EXIT_DIVERGED, FlightLoop, Schedule
-    from hardware.outputs import open_outputs
-    from hardware.radar_input import RadarInput, build_pipeline, open_device
-    from hardware.realtime import current, raise_priority
-    from hardware.watchdog import Watchdog, sd_notify, timeout_for, watchdog_outputs, worst_case
+    from blimp.sim import parse_waypoints
+    from hardware.loop import Schedule
 
-    cfg = load_config(args.config)
-    if args.sim:
-        cfg = cfg.with_("pins", factory="mock")
     net = snnir.load(args.controller)
     if not 0.01 <= net.dt <= 5.0:
         raise UserError(f"the network's dt ({net.dt:g} s) is not a loop period this runtime "
                         "supports (0.01..5 s)")
-    from blimp.sim import parse_waypoints
-
     waypoints = parse_waypoints(args.waypoints)
     if not args.hold > 0:
         raise UserError(f"--hold must be > 0, got {args.hold}")
@@ -110,60 +98,136 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--duration must be > 0, got {args.duration}")
     if args.sim_fault_rate < 0 or args.sim_fault_rate >= 1:
         raise UserError(f"--sim-fault-rate must be in [0, 1), got {args.sim_fault_rate}")
-    controller, backend, note = make_controller(net, args.backend)
-    if note:
-        print(f"neuroblimp: warning: {note}", file=sys.stderr)
-
     port_arg = getattr(args, "port", None)
     if port_arg is not None and not -1 <= port_arg <= 65535:
         raise UserError(f"--port must be -1 (off), 0 (any free port) or 1..65535, got "
                         f"{port_arg}")
-    log_path = default_log_path(args.log)
+    if not (args.outputs in ("gpio", "none") or args.outputs.startswith("record:")):
+        raise UserError(f"--outputs must be gpio, record:PATH or none, got {args.outputs!r}")
+    return net, schedule, duration
+
+
+def _open_radar(args: argparse.Namespace, cfg: Any, clock: Any,
+                outputs: Any) -> tuple[Any, Any, Any]:
+    """(radar input, world, outputs): the device, or under --sim the simulated blimp, its
+    radar and scene (the outputs then also drive the simulated actuators)."""
+    from hardware.radar_input import RadarInput, build_pipeline, open_device
+
+    world = None
+    if args.sim:
+        from blimp.model import load_plant
+        from hardware.sim import FaultPlan, SimOutputs, SimRadar, SimWorld, parse_faults
+        from radar.simulate import Scene, random_scene
+
+        plant = load_plant(args.plant) if args.plant else None
+        world = SimWorld(clock, h0=args.sim_h0, plant=plant, actuator=cfg.actuator_config())
+        faults = FaultPlan(parse_faults(args.sim_faults), args.sim_fault_rate, args.seed)
+        scene = random_scene(args.seed, snr_db=args.sim_snr) \
+            if args.sim_scene == "random" else Scene(snr_db=args.sim_snr)
+        source = SimRadar(world, clock, scene=scene, seed=args.seed, faults=faults)
+        pipeline, flt = build_pipeline(
+            cfg, source.params, source.background() if args.sim_calibration else None)
+        outputs = SimOutputs(outputs, world)
+    else:
+        source = open_device(cfg, args.radar)
+        pipeline, flt = build_pipeline(cfg, source.params)
+    return (RadarInput(source, pipeline, flt, clock, stale_timeout=cfg.safety.stale_timeout),
+            world, outputs)
+
+
+def _flight_meta(args: argparse.Namespace, cfg: Any, net: Any, backend: str,
+                 schedule: Any, duration: float) -> dict[str, Any]:
+    """The flight log's `# meta` (FORMATS.md)."""
+    meta = {"controller": str(args.controller), "kind": net.kind, "backend": backend,
+            "sim": bool(args.sim), "clock": args.clock if args.sim else "monotonic",
+            "config": cfg.source, "waypoints": list(schedule.waypoints), "hold_s": args.hold,
+            "duration_s": duration}
+    if args.sim:
+        meta.update(seed=args.seed, sim_h0=args.sim_h0, sim_faults=args.sim_faults,
+                    sim_scene=args.sim_scene, sim_calibration=bool(args.sim_calibration),
+                    sim_fault_rate=args.sim_fault_rate)
+    return meta
+
+
+def _arm_watchdog(args: argparse.Namespace, cfg: Any, net: Any, sched: Any, log: Any,
+                  log_path: Any) -> Any:
+    """The watchdog process (None when off), its settings written to the log."""
+    from hardware.watchdog import Watchdog, timeout_for, watchdog_outputs, worst_case
+
+    if not cfg.watchdog.enabled or args.no_watchdog:
+        return None
+    wd_timeout = timeout_for(cfg, net.dt)
+    wd_spec = watchdog_outputs(cfg, args.outputs, args.sim)
+    if wd_spec == "none" and not args.sim:
+        log.event(0.0, f"warning: pin factory {cfg.pins.factory!r}: the watchdog can kill a "
+                  "frozen loop but cannot zero the outputs (use pigpio)")
+    watchdog = Watchdog(outputs=wd_spec, timeout=wd_timeout, config=args.config,
+                        log=str(log_path), start_timeout=cfg.watchdog.start_timeout,
+                        rt_priority=sched.watchdog_rt_priority())
+    how = "set in the config" if cfg.watchdog.timeout is not None else \
+        f"derived from dt {net.dt:g} s"
+    log.event(0.0, f"watchdog pid {watchdog.pid}, timeout {wd_timeout:g} s ({how}; "
+              f"{worst_case(wd_timeout)}), outputs {wd_spec}")
+    return watchdog
+
+
+def _report(args: argparse.Namespace, result: Any, log_path: Any) -> None:
+    """The run's summary: one JSON document, or two lines on stderr."""
+    from hardware.loop import EXIT_DIVERGED
+
+    if args.json:
+        from nbcore.console import print_json
+
+        print_json({"log": str(log_path), **result.summary})
+        return
+    s = result.summary
+    print(f"neuroblimp: {result.reason} (exit {result.exit_code}); {s.get('ticks', 0)} "
+          f"ticks, {s.get('deadline_misses', 0)} deadline misses, log {log_path}",
+          file=sys.stderr)
+    if s.get("rmsae_m") is not None and result.exit_code != EXIT_DIVERGED:   # one line
+        print(f"neuroblimp: RMSAE {s['rmsae_m']:.3f} m, {100 * s['time_in_band']:.1f} % of "
+              f"ticks within +-{s['band_m']:g} m of h_ref ({s['tracking_altitude']})",
+              file=sys.stderr)
+
+
+def run(args: argparse.Namespace) -> int:
+    from hardware.clock import MonotonicClock, VirtualClock
+    from hardware.command import CommandPort
+    from hardware.config import load_config
+    from hardware.controller import make_controller
+    from hardware.flightlog import FlightLog, default_log_path
+    from hardware.live.station import open_live
+    from hardware.loop import FlightLoop
+    from hardware.outputs import open_outputs
+    from hardware.realtime import current, raise_priority
+    from hardware.watchdog import sd_notify
     from nbcore.outputs import claim
 
+    cfg = load_config(args.config)
+    if args.sim:
+        cfg = cfg.with_("pins", factory="mock")
+    net, schedule, duration = _checked(args, cfg)
+    controller, backend, note = make_controller(net, args.backend)
+    if note:
+        print(f"neuroblimp: warning: {note}", file=sys.stderr)
+    log_path = default_log_path(args.log)
     # the log is not an input, a folder or a special file (its own exists-rule is below)
     claim([log_path], force=True, inputs=[args.controller, args.config, args.plant])
     if log_path.exists() and not args.force:
         raise UserError("flight log exists; logs are append-only, choose a new name or --force",
                         where=str(log_path))
-    outputs_spec = args.outputs
-    if not (outputs_spec in ("gpio", "none") or outputs_spec.startswith("record:")):
-        raise UserError(f"--outputs must be gpio, record:PATH or none, got {outputs_spec!r}")
 
-    wd_timeout = timeout_for(cfg, net.dt)
     realtime = not args.sim or args.clock == "real"
     # a virtual-clock simulation computes flat out: never at real-time priority
     sched = raise_priority(cfg.loop.nice, cfg.loop.rt_priority) if realtime else current()
     opened: list[Any] = []          # closed in reverse order whatever happens
     try:
-        clock: Any
-        world = None
-        if args.sim:
-            clock = MonotonicClock() if args.clock == "real" else \
-                VirtualClock(charge_compute=args.clock == "charged")
-        else:
-            clock = MonotonicClock()
-        outputs = open_outputs(cfg, outputs_spec)
+        clock: Any = MonotonicClock()
+        if args.sim and args.clock != "real":
+            clock = VirtualClock(charge_compute=args.clock == "charged")
+        outputs = open_outputs(cfg, args.outputs)
         opened.append(outputs)
-        if args.sim:
-            from blimp.model import load_plant
-            from hardware.sim import FaultPlan, SimOutputs, SimRadar, SimWorld, parse_faults
-            from radar.simulate import Scene, random_scene
-
-            plant = load_plant(args.plant) if args.plant else None
-            world = SimWorld(clock, h0=args.sim_h0, plant=plant,
-                             actuator=cfg.actuator_config())
-            faults = FaultPlan(parse_faults(args.sim_faults), args.sim_fault_rate, args.seed)
-            scene = random_scene(args.seed, snr_db=args.sim_snr) \
-                if args.sim_scene == "random" else Scene(snr_db=args.sim_snr)
-            source = SimRadar(world, clock, scene=scene, seed=args.seed, faults=faults)
-            pipeline, flt = build_pipeline(
-                cfg, source.params, source.background() if args.sim_calibration else None)
-            outputs = SimOutputs(outputs, world)
-        else:
-            source = open_device(cfg, args.radar)
-            pipeline, flt = build_pipeline(cfg, source.params)
-        radar = RadarInput(source, pipeline, flt, clock, stale_timeout=cfg.safety.stale_timeout)
+        radar, world, outputs = _open_radar(args, cfg, clock, outputs)
         opened.append(radar)
 
         port_no = args.port if args.port is not None else (0 if args.sim else
@@ -172,14 +236,7 @@ def run(args: argparse.Namespace) -> int:
         if port is not None:
             opened.append(port)
 
-        meta = {"controller": str(args.controller), "kind": net.kind, "backend": backend,
-                "sim": bool(args.sim), "clock": args.clock if args.sim else "monotonic",
-                "config": cfg.source, "waypoints": list(waypoints), "hold_s": args.hold,
-                "duration_s": duration}
-        if args.sim:
-            meta.update(seed=args.seed, sim_h0=args.sim_h0, sim_faults=args.sim_faults,
-                        sim_scene=args.sim_scene, sim_calibration=bool(args.sim_calibration),
-                        sim_fault_rate=args.sim_fault_rate)
+        meta = _flight_meta(args, cfg, net, backend, schedule, duration)
         log = FlightLog(log_path, meta=meta, fsync_interval=cfg.loop.fsync_interval,
                         overwrite=args.force)
         opened.append(log)
@@ -194,20 +251,7 @@ def run(args: argparse.Namespace) -> int:
         live = open_live(args, net=net, radar=radar, log=log, port=port,
                          meta={**meta, "envelope": list(cfg.safety.envelope), "dt": net.dt})
         opened.append(live)
-
-        watchdog = None
-        if cfg.watchdog.enabled and not args.no_watchdog:
-            wd_spec = watchdog_outputs(cfg, outputs_spec, args.sim)
-            if wd_spec == "none" and not args.sim:
-                log.event(0.0, f"warning: pin factory {cfg.pins.factory!r}: the watchdog can "
-                          "kill a frozen loop but cannot zero the outputs (use pigpio)")
-            watchdog = Watchdog(outputs=wd_spec, timeout=wd_timeout, config=args.config,
-                                log=str(log_path), start_timeout=cfg.watchdog.start_timeout,
-                                rt_priority=sched.watchdog_rt_priority())
-            how = "set in the config" if cfg.watchdog.timeout is not None else \
-                f"derived from dt {net.dt:g} s"
-            log.event(0.0, f"watchdog pid {watchdog.pid}, timeout {wd_timeout:g} s ({how}; "
-                      f"{worst_case(wd_timeout)}), outputs {wd_spec}")
+        watchdog = _arm_watchdog(args, cfg, net, sched, log, log_path)
         loop = FlightLoop(cfg=cfg, controller=controller, dt=net.dt, clock=clock, radar=radar,
                           outputs=outputs, log=live.log, schedule=schedule, duration=duration,
                           world=world, port=live.port, watchdog=watchdog,
@@ -225,19 +269,7 @@ def run(args: argparse.Namespace) -> int:
             except Exception:  # noqa: BLE001,S110 - the cause is already on its way
                 pass
         sched.restore()
-    if args.json:
-        from nbcore.console import print_json
-
-        print_json({"log": str(log_path), **result.summary})
-    else:
-        s = result.summary
-        print(f"neuroblimp: {result.reason} (exit {result.exit_code}); {s.get('ticks', 0)} "
-              f"ticks, {s.get('deadline_misses', 0)} deadline misses, log {log_path}",
-              file=sys.stderr)
-        if s.get("rmsae_m") is not None and result.exit_code != EXIT_DIVERGED:   # one line
-            print(f"neuroblimp: RMSAE {s['rmsae_m']:.3f} m, {100 * s['time_in_band']:.1f} % of "
-                  f"ticks within +-{s['band_m']:g} m of h_ref ({s['tracking_altitude']})",
-                  file=sys.stderr)
+    _report(args, result, log_path)
     return result.exit_code
 
 
