@@ -146,6 +146,41 @@ def one_row(name: str, what: str, controller: str, spec: dict[str, Any], seed: i
     return out
 
 
+def reused(files: list[Path], seeds: list[int], names: list[str] | None,
+           done: set[tuple[str, str, int]]) -> list[dict[str, Any]]:
+    """Rows of earlier runs that this script would run identically: the SPEC world (its
+    evaluator is Rust under "flight-jit" too), every setting but the engine's name equal;
+    the columns added since are scored from the stored genome."""
+    import control_research as cr
+
+    out = []
+    for f in files:
+        for r in json.loads(f.read_text())["rows"]:
+            key = (r["recipe"], r["kind"], r["seed"])
+            spec = next((sp for n, _, k, sp in ROWS if (n, k) == key[:2]), None)
+            if spec is None or key in done or r["seed"] not in seeds or \
+                    (names and r["recipe"] not in names):
+                continue
+            cfg = config_of(r["kind"], spec, r["seed"])
+            want = {k: v for k, v in cfg.settings().items() if k != "engine"}
+            have = {k: v for k, v in r["settings"].items() if k != "engine"}
+            from evolve.config import upgrade_settings
+
+            if cfg.world != "spec" or want != upgrade_settings(have):
+                continue
+            row = dict(r, reused_from=str(f))
+            if "spec_unseen" not in row:
+                recipe = cr.Recipe()
+                if r["kind"] == "snn":
+                    recipe = cr.Recipe(edges=tuple(cfg.edges or cr.PAPER_EDGES),
+                                       hidden=int(cfg.hidden or 5))
+                row["spec_unseen"] = cr.spec_unseen(r["kind"], np.asarray(r["genome"]),
+                                                    recipe)
+            out.append(row)
+            done.add(key)
+    return out
+
+
 def table(rows: list[dict[str, Any]]) -> str:
     """Mean +- sd (sample) per row of the ablation, markdown."""
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
@@ -203,6 +238,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--engine", default=ENGINE, help=f"training engine ({ENGINE}; {JIT}: the "
                     "numba twin of the flight model)")
     ap.add_argument("--out", type=Path, help="results JSON (rewritten after every row)")
+    ap.add_argument("--reuse", nargs="*", type=Path, metavar="FILE", help="take over the SPEC-"
+                    "world rows of earlier result files whose settings equal this script's "
+                    "(those runs train on Rust under either engine), adding missing columns")
     ap.add_argument("--table", nargs="*", type=Path, help="print the table of result files")
     ap.add_argument("--examples", type=Path, metavar="DIR", help="with --table: write "
                     "DIR/KIND-recipe.json from the recipe rows of seed 0")
@@ -218,6 +256,9 @@ def main(argv: list[str] | None = None) -> int:
     rows: list[dict[str, Any]] = []
     if args.out and args.out.exists():            # continue: skip the rows already there
         rows = json.loads(args.out.read_text())["rows"]
+    if args.reuse:
+        rows += reused(args.reuse, args.seeds, args.rows,
+                       {(r["recipe"], r["kind"], r["seed"]) for r in rows})
     done = {(r["recipe"], r["kind"], r["seed"]) for r in rows}
     for seed in args.seeds:
         for name, what, kind, spec in ROWS:

@@ -146,9 +146,7 @@ def score(kind: str, genome: np.ndarray, recipe: Recipe, *, fly: bool = False,
     out: dict[str, Any] = {}
     out["spec_wp"] = float(_rust(kind, g, plant, waypoint_references(), 0.1, 1, recipe)[0])
     sched = unseen_schedules()
-    out["spec_unseen"] = float(np.mean(
-        [_rust(kind, g, plant, waypoint_references(s), 0.1, 1 + i, recipe)[0]
-         for i, s in enumerate(sched)]))
+    out["spec_unseen"] = spec_unseen(kind, genome, recipe)
     m = FlightModel()
     wp = flight_references(WAYPOINTS, 60.0)
     out["flight_wp"] = float(np.mean([_flight_eval(kind, g, m, wp, s, **opts)[0, 0]
@@ -166,6 +164,16 @@ def score(kind: str, genome: np.ndarray, recipe: Recipe, *, fly: bool = False,
                                            for i in fly_unseen]))
         out["fly_unseen_schedules"] = list(fly_unseen)
     return out
+
+
+def spec_unseen(kind: str, genome: np.ndarray, recipe: Recipe) -> float:
+    """SPEC's episode (from 0 m, noise 0.1 m) on the unseen schedules, mean RMSAE."""
+    from evolve.plants import resolve_plant
+    from snnir.episode import waypoint_references
+
+    g, plant = np.atleast_2d(genome), resolve_plant(None)
+    return float(np.mean([_rust(kind, g, plant, waypoint_references(s), 0.1, 1 + i, recipe)[0]
+                          for i, s in enumerate(unseen_schedules())]))
 
 
 def sd_last30(kind: str, genome: np.ndarray, recipe: Recipe) -> float:

@@ -205,8 +205,8 @@ def stage_evolve(cfg: DemoConfig) -> dict[str, list[Any]]:
 
 def stage_evolve_recipe(cfg: DemoConfig) -> dict[str, list[Any]]:
     """The default recipe (`evolve --preset recipe`) for each controller and recipe seed; the
-    run folders go to OUT/runs/KIND-recipe-sSEED. In the flight world, so on the numpy engine
-    until the Rust engine has it (minutes per run instead of seconds)."""
+    run folders go to OUT/runs/KIND-recipe-sSEED. In the flight world: the Rust engine's
+    flight model (seconds per run), or numpy where the extension is missing (minutes)."""
     import evolve
     from evolve.config import preset_config
     from evolve.engines import resolve_name
