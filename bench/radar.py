@@ -121,19 +121,37 @@ def _uncal_trajectory(params: RadarParams, band: tuple[float, float], seed: int,
     return t[:n_frames], h[:n_frames], v[:n_frames]
 
 
+def _targets_scene(seed: int) -> Scene:
+    """The scene of the issue's targets: `random_scene` per recording (clutter 3-15 cm at
+    -12..0 dB, a second tone, floor +-6 dB), multipath at 2R -12 dB, -5 dB per sample."""
+    return random_scene(1600 + seed, snr_db=-5.0, multipath_db=-12.0)
+
+
+def issue_scene(seed: int) -> Scene:
+    """The scene the issue was filed on: gondola clutter at 8 cm, -6 dB (and the envelope's
+    tone 12 dB below it at 22 cm, as in `Scene()`), no DC offset, multipath at 2R -12 dB,
+    -5 dB per sample, a new floor every frame; the hardware's phases drawn per seed."""
+    return Scene(snr_db=-5.0, clutter=((0.08, -6.0), (0.22, -18.0)), dc_codes=0.0,
+                 hardware_seed=seed)
+
+
+ISSUE_BAND = (0.8, 3.8)
+
+
 def uncalibrated(params: RadarParams, n_frames: int, seeds: int, baseline: str) -> list[dict]:
-    """The issue-16 scene: `random_scene` per recording (clutter 3-15 cm at -12..0 dB, a
-    second tone, floor +-6 dB), multipath at 2R -12 dB, -5 dB per complex sample; no
-    calibration file for the uncalibrated rows, a calibration for the calibrated one."""
+    """No calibration file for the uncalibrated rows, a calibration of the same scene for the
+    calibrated one: the targets' scene (`_targets_scene`) per band and still hover, and the
+    scene the issue was filed on (`issue_scene`, hover 0.8-3.8 m with a 5 mm bob)."""
     old = baseline_pipeline(baseline)
-    cases = [(f"{lo}-{hi} m", (lo, hi), 0.005) for lo, hi in BANDS] + \
-        [(f"still {a} m", (a, a), None) for a in HOVER_ALTITUDES]
+    cases = [(f"{lo}-{hi} m", (lo, hi), 0.005, _targets_scene) for lo, hi in BANDS] + \
+        [(f"still {a} m", (a, a), None, _targets_scene) for a in HOVER_ALTITUDES] + \
+        [(f"issue scene {ISSUE_BAND[0]}-{ISSUE_BAND[1]} m", ISSUE_BAND, 0.005, issue_scene)]
     rows = []
-    for name, band, bob in cases:
+    for name, band, bob, make_scene in cases:
         acc: dict[str, list] = {k: [] for k in ("calibrated", "today_none", "self", "none",
                                                 "authors")}
         for s in range(seeds):
-            scene = random_scene(1600 + s, snr_db=-5.0, multipath_db=-12.0)
+            scene = make_scene(s)
             b = bob if bob is not None else 0.001 * s / max(seeds - 1, 1)   # 0..1 mm
             t, h, v = _uncal_trajectory(params, band, s, n_frames, b)
             rec = simulate_recording(params, scene, h, v, t, seed=16000 + s)
@@ -188,6 +206,10 @@ def timing(params: RadarParams, n: int = 2000, baseline: str | None = None) -> d
             ts[i] = time.perf_counter() - t0
         out[name] = {"median_ms": 1e3 * float(np.median(ts)),
                      "p99_ms": 1e3 * float(np.percentile(ts, 99))}
+    ref = out["ours_fit (calibrated)"]
+    for t in out.values():      # the load moves every figure alike: compare the ratios
+        t["median_x_calibrated"] = t["median_ms"] / ref["median_ms"]
+        t["p99_x_calibrated"] = t["p99_ms"] / ref["p99_ms"]
     return out
 
 
@@ -233,14 +255,20 @@ def main(argv: list[str] | None = None) -> int:
             print(f"| {r['case']} | {r['pipeline']} | {100 * r['valid']:.1f} % | "
                   f"{r['rmse_cm']:.2f} | {r['max_cm']:.1f} | {r['over_15cm']} |")
     print()
+    if tm:
+        load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+        print(f"load average {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} "
+              f"on {os.cpu_count()} cores (times are only comparable side by side)")
     for name, t in tm.items():
-        print(f"time per frame, one core, {name}: median {t['median_ms']:.3f} ms, "
-              f"p99 {t['p99_ms']:.3f} ms")
+        print(f"time per frame, one core, {name}: median {t['median_ms']:.3f} ms "
+              f"({t['median_x_calibrated']:.2f}x calibrated), p99 {t['p99_ms']:.3f} ms "
+              f"({t['p99_x_calibrated']:.2f}x)")
     if args.json:
         from nbcore.fileio import write_json
         from nbcore.provenance import provenance
 
         write_json(args.json, {"accuracy": rows, "uncalibrated": unc, "timing": tm,
+                               "load_average": list(os.getloadavg()),
                                "provenance": provenance(seed=args.seed)})
     return 0
 

@@ -55,10 +55,10 @@ from radar.frames import RadarParams
 
 @dataclass(frozen=True)
 class BackgroundConfig:
-    tau: float = 3.0               # s, time constant of the running mean
-    warm_frames: int = 20          # frames learned before the background is used
-    still_tau: float = 1.5         # s, time constant of the floor's coherence
-    still_coherence: float = 0.2   # coherence above which the floor is still: hold
+    tau: float = 1.5               # s, time constant of the running mean
+    warm_frames: int = 10          # frames learned before the background is used
+    motion_floor: float = 0.3      # floor change over motion_lag frames, re 2x its energy,
+    #                                below which the floor is still: hold (1 - cos 46 deg)
     hold_frames: int = 10          # valid readings this recent decide; older: the change test
     motion_lag: int = 5            # frames between the two chirp means the change test compares
     motion_ratio: float = 3.0      # their difference re its noise that shows motion ...
@@ -72,15 +72,13 @@ class SelfBackground:
 
     def __init__(self, params: RadarParams, config: BackgroundConfig | None = None) -> None:
         cfg = config or BackgroundConfig()
-        if not (cfg.tau > 0 and cfg.still_tau > 0 and cfg.warm_frames >= 1 and
-                0 < cfg.still_coherence <= 1 and cfg.reset_frames >= 1 and
+        if not (cfg.tau > 0 and cfg.warm_frames >= 1 and
+                cfg.motion_floor > 0 and cfg.reset_frames >= 1 and
                 cfg.hold_frames >= 1 and cfg.motion_ratio > 1 and cfg.motion_lag >= 1):
-            raise UserError("background: tau and still_tau must be > 0, warm_frames, "
-                            "reset_frames and hold_frames >= 1, motion_ratio > 1, "
-                            "0 < still_coherence <= 1")
+            raise UserError("background: tau and motion_floor must be > 0, warm_frames, "
+                            "reset_frames, hold_frames and motion_lag >= 1, motion_ratio > 1")
         self.params, self.config = params, cfg
         self.alpha = min(params.frame_period / cfg.tau, 1.0)
-        self.alpha_still = min(params.frame_period / cfg.still_tau, 1.0)
         self.resets = 0              # resets by the near-range residual, in total
         self.reset()
         self.resets = 0
@@ -89,12 +87,11 @@ class SelfBackground:
         p = self.params
         self._sum = np.zeros((p.n_rx, p.n_samples), complex)
         self._weight = 0.0
-        self._coh = np.zeros(p.n_rx, complex)
-        self._coh_abs = 0.0
         self._since_valid = 1 << 30
         self._over = 0
         self._prev: deque[np.ndarray] = deque(maxlen=self.config.motion_lag)
         self.change = math.nan       # the last frame-to-frame change re its noise
+        self.floor_change = math.nan  # and re twice the fitted floor's energy
         self.learned = 0
         self.state = "cold"
         self.resets += 1
@@ -108,23 +105,16 @@ class SelfBackground:
         """The background (rx, samples), complex128 (zeros before the first frame)."""
         return self._sum / self._weight if self._weight > 0 else self._sum
 
-    @property
-    def coherence(self) -> float:
-        """|mean(a)| / mean(|a|) of the floor's recent amplitudes (1: still, 0: moving)."""
-        return float(np.linalg.norm(self._coh) / self._coh_abs) if self._coh_abs > 0 \
-            else 1.0
-
-    def observe(self, iq: np.ndarray, *, noise_var: float, floor_amp: Any = None,
-                floor_model: Any = None, near_excess_db: float = math.nan,
-                near_energy: float = math.inf) -> None:
+    def observe(self, iq: np.ndarray, *, noise_var: float, floor_model: Any = None,
+                near_excess_db: float = math.nan, near_energy: float = math.inf) -> None:
         """Learn from frame `iq` (rx, chirps, samples) whose complex noise variance per
         sample is `noise_var`.
 
-        `floor_amp` (rx,): the floor's amplitude of a valid reading (the still test);
-        `floor_model` (rx, samples): the floor in the chirp mean of a valid reading that
-        needed no background (taken out before learning); `near_excess_db`: the reset
-        statistic of the frame minus this background (NaN: not computed); `near_energy`:
-        the energy of the chirp mean in the near-range subspace but DC, noise removed."""
+        `floor_model` (rx, samples): the floor (and its multipath) in the chirp mean as this
+        frame's fit found it (taken out before learning; its energy is what the motion test
+        compares the frame's change with); `near_excess_db`: the reset statistic of the
+        frame minus this background (NaN: not computed); `near_energy`: the energy of the
+        chirp mean in the near-range subspace but DC, noise removed."""
         cfg, p = self.config, self.params
         if self.usable and math.isfinite(near_excess_db):
             self._over = self._over + 1 if near_excess_db > cfg.reset_db else 0
@@ -133,6 +123,7 @@ class SelfBackground:
                 return
         xbar = iq.mean(axis=1)
         moved = False
+        floor_moved: bool | None = None
         if len(self._prev) == cfg.motion_lag and noise_var > 0:
             d = xbar - self._prev[0]
             expect = 2 * noise_var / p.n_chirps * d.size
@@ -142,17 +133,20 @@ class SelfBackground:
             # itself, and it is no more than the near-range energy (a floor in view there)
             moved = self.change > cfg.motion_ratio and \
                 e - expect >= cfg.motion_share * near_energy
+            if floor_model is not None:
+                # the clutter is rigid: what changed is the floor (and noise). A floor
+                # whose phase turned by phi changed by 2 (1 - cos phi) of its energy
+                f = np.asarray(floor_model)
+                e_floor = float((f.real ** 2 + f.imag ** 2).sum())
+                self.floor_change = (e - expect) / (2 * e_floor) if e_floor > 0 \
+                    else math.nan
+                floor_moved = self.floor_change >= cfg.motion_floor
         self._prev.append(xbar)
-        if floor_amp is not None:
-            a = np.asarray(floor_amp)
-            b = self.alpha_still
-            self._coh = (1 - b) * self._coh + b * a
-            self._coh_abs = (1 - b) * self._coh_abs + b * float(np.linalg.norm(a))
-            self._since_valid = 0
-        else:
-            self._since_valid += 1
-        if self._since_valid < cfg.hold_frames:
-            moving = self.coherence <= cfg.still_coherence
+        self._since_valid = 0 if floor_model is not None else self._since_valid + 1
+        if floor_moved is not None:
+            moving = floor_moved
+        elif self._since_valid < cfg.hold_frames:
+            moving = False       # a floor measured lately, not now: nothing to tell it by
         else:
             # no floor seen lately: a warm background holds; a cold one learns only on
             # a change of the chirp mean far above noise (the floor moves)

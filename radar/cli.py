@@ -43,6 +43,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--clutter-db", type=float, default=0.0,
                    help="gondola clutter at 8 cm re the floor, dB (0)")
     p.add_argument("--no-clutter", action="store_true", help="no near clutter, no DC offset")
+    p.add_argument("--random-scene", action="store_true",
+                   help="draw the scene from --seed (radar.simulate.random_scene, FORMATS.md): "
+                   "gondola clutter at 3-15 cm, -12..0 dB, a second tone, floor "
+                   "reflectivity +-6 dB, a persistent floor (instead of --clutter-db and "
+                   "--hardware-seed)")
     p.add_argument("--calibration-scene", action="store_true",
                    help="nothing in view: frames to calibrate the background from")
     p.add_argument("--calibration-out", metavar="CAL.npz",
@@ -153,16 +158,25 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from nbcore.errors import UserError
     from radar.calibration import save_calibration
     from radar.frames import RadarParams, save_recording
-    from radar.simulate import Scene, altitude_profile, simulate_recording
+    from radar.simulate import Scene, altitude_profile, random_scene, simulate_recording
 
+    if args.random_scene and (args.no_clutter or args.clutter_db != 0.0 or
+                              args.hardware_seed != 0):
+        raise UserError("--random-scene draws the clutter and the hardware from --seed: "
+                        "drop --no-clutter, --clutter-db and --hardware-seed")
     claim([args.output, args.calibration_out], force=args.force)
     params = RadarParams()
     _check_frames(args, params.frame_period)
-    clutter = () if args.no_clutter else ((0.08, args.clutter_db), (0.22, args.clutter_db - 12))
-    scene = Scene(snr_db=args.snr_db, snr_ref_range=args.snr_ref_range,
+    common = dict(snr_db=args.snr_db, snr_ref_range=args.snr_ref_range,
                   multipath_db=None if args.no_multipath else args.multipath_db,
-                  clutter=clutter, dc_codes=0.0 if args.no_clutter else 20.0,
-                  floor=not args.calibration_scene, hardware_seed=args.hardware_seed)
+                  floor=not args.calibration_scene)
+    if args.random_scene:
+        scene = random_scene(args.seed, **common)
+    else:
+        clutter = () if args.no_clutter else \
+            ((0.08, args.clutter_db), (0.22, args.clutter_db - 12))
+        scene = Scene(clutter=clutter, dc_codes=0.0 if args.no_clutter else 20.0,
+                      hardware_seed=args.hardware_seed, **common)  # type: ignore[arg-type]
     if args.calibration_scene:
         n = args.frames or 100
         t, h, v = np.arange(n) * params.frame_period, np.ones(n), np.zeros(n)
@@ -190,7 +204,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.json:
         print_json({"output": args.output, "frames": len(rec), "duration_s": float(t[-1]),
                     "snr_db": args.snr_db, "seed": args.seed,
-                    "calibration": args.calibration_out})
+                    "calibration": args.calibration_out,
+                    "scene": {"random": args.random_scene,
+                              "clutter": [list(c) for c in scene.clutter],
+                              "floor_db": scene.floor_db,
+                              "floor_memory": scene.floor_memory,
+                              "hardware_seed": scene.hardware_seed}})
     return 0
 
 

@@ -85,11 +85,12 @@ class PipelineConfig:
     near_range: float = 0.35                 # m, the near-range subspace spans tones 0..this
     near_rank: int = 3                       # its dimension (clutter left below -50 dB)
     max_range_sd: float = 0.035              # m, a reading predicted worse is invalid
+    max_range_sd_background: float = 0.055   # m, the same after a background
     max_residual_db: float = 6.0             # dB, fit residual re noise above which: mismatch
     ambiguous_range: float = 0.8            # m: a floor this close hides in the near range
     max_near_db: float = 6.0                 # dB re floor: near-range energy (but DC) that
     #                                          makes a reading under 2 ambiguous_range unsure
-    max_near_db_background: float = -12.0    # the same after a background (clutter removed)
+    max_near_db_background: float = -14.0    # the same after a background (clutter removed)
     max_multipath_db: float = -3.0           # dB re floor: a stronger echo at 2R is no fit
     fit_taper: float = 0.0                   # Tukey taper of the fit's weights (1: Hann)
     self_background: BackgroundConfig = field(default_factory=BackgroundConfig)
@@ -291,9 +292,10 @@ class AltitudePipeline:
             det.background = "none"
             return det
         # what the background learns from: the frame less the floor of a valid reading that
-        # needed no background (the floor it sees is all of the floor)
+        # needed no background (the floor it sees is all of the floor), or else the floor
+        # the background's own fit found (what the background holds of it is not learned
+        # again; `radar.background`)
         floor_model = self._chirp_mean_model(fit, det) if det.valid else None
-        floor_amp = fit.floor_amp if det.valid and fit is not None else None
         excess = math.nan
         if bg.usable:
             x = iq - bg.value[:, None, :]
@@ -304,6 +306,8 @@ class AltitudePipeline:
                 excess = self._near_excess_db(x)
             else:
                 excess = fit2.near_excess_db
+                if floor_model is None:
+                    floor_model = self._chirp_mean_model(fit2, det2)
                 # a background that no longer explains the near range vouches for nothing
                 if det2.valid and not excess <= bg.config.reset_db:
                     det2.valid, det2.reason, det2.range = False, "mismatch", math.nan
@@ -314,14 +318,13 @@ class AltitudePipeline:
                     det2.valid, det2.reason, det2.range = False, "mismatch", math.nan
             if det2.valid and (not det.valid or det2.range_sd <= det.range_sd):
                 det, fit = det2, fit2
-                floor_amp = fit2.floor_amp if fit2 is not None else None
             elif not det.valid and det.reason in ("uncertain", "no_detection", "outside_gate"):
                 det = det2                  # neither is valid: say why with the background
         noise_x = self._last_noise * self._noise_to_x
         c_ac = iq.mean(axis=1) @ self._near_ac.conj()
         near_e = float((c_ac.real ** 2 + c_ac.imag ** 2).sum()) - \
             noise_x / p.n_chirps * c_ac.size
-        bg.observe(iq, noise_var=noise_x, floor_amp=floor_amp, floor_model=floor_model,
+        bg.observe(iq, noise_var=noise_x, floor_model=floor_model,
                    near_excess_db=excess, near_energy=near_e)
         det.background = bg.state
         if not det.valid and det.reason == "uncertain" and not bg.usable:
@@ -413,7 +416,8 @@ class AltitudePipeline:
                 fit.range_sd, fit.near_db, fit.residual_db
         if not cfg.gate[0] <= r <= cfg.gate[1]:
             det.valid, det.reason = False, "outside_gate"
-        elif fit is not None and not fit.range_sd <= cfg.max_range_sd:
+        elif fit is not None and not fit.range_sd <= (
+                cfg.max_range_sd if near else cfg.max_range_sd_background):
             det.valid, det.reason = False, "uncertain"
         elif fit is not None and not fit.residual_db <= cfg.max_residual_db:
             det.valid, det.reason = False, "mismatch"

@@ -118,3 +118,23 @@ def test_malformed_recordings_get_one_line(sim, tmp_path):
     _one_line_error(r)
     r = run("radar", "simulate", "-o", str(tmp_path / "x.npz"))
     _one_line_error(r)
+
+
+def test_simulate_random_scene_is_drawn_from_the_seed(tmp_path, capsys):
+    from neuroblimp.cli import main
+    from radar.simulate import random_scene
+
+    outs = []
+    for name, seed in (("a", 5), ("b", 5), ("c", 6)):
+        out = tmp_path / f"{name}.npz"
+        assert main(["radar", "simulate", "--random-scene", "--seed", str(seed), "--altitudes",
+                     "0.6", "--frames", "3", "--json", "-o", str(out)]) == 0
+        outs.append((json.loads(capsys.readouterr().out), np.load(out)["iq"]))
+    (ja, a), (_, b), (jc, c) = outs
+    drawn = random_scene(5)
+    assert ja["scene"]["random"] and ja["scene"]["clutter"] == [list(x) for x in drawn.clutter]
+    assert ja["scene"]["floor_db"] == drawn.floor_db and jc["scene"] != ja["scene"]
+    assert np.array_equal(a, b) and not np.array_equal(a, c)
+    assert main(["radar", "simulate", "--random-scene", "--clutter-db", "-3", "--altitudes",
+                 "1", "-o", str(tmp_path / "x.npz")]) == 2
+    assert "--random-scene" in capsys.readouterr().err and not (tmp_path / "x.npz").exists()
