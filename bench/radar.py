@@ -20,6 +20,10 @@ import time
 if sys.path and os.path.abspath(sys.path[0]) == os.path.dirname(os.path.abspath(__file__)):
     sys.path.pop(0)
 
+# the benchmark runs on one core (main): one BLAS thread, or two would share it
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
 import numpy as np  # noqa: E402
 
 from radar.calibration import background_from  # noqa: E402
@@ -171,7 +175,10 @@ def uncalibrated(params: RadarParams, n_frames: int, seeds: int, baseline: str) 
             ok = np.isfinite(e)
             rmse, mx = _stats(e)
             rows.append({"case": name, "pipeline": key, "frames": int(len(e)),
-                         "valid": float(ok.mean()), "rmse_cm": 100 * rmse, "max_cm": 100 * mx,
+                         "valid": float(ok.mean()),
+                         # None: no valid reading (JSON has no NaN)
+                         "rmse_cm": 100 * rmse if ok.any() else None,
+                         "max_cm": 100 * mx if ok.any() else None,
                          "over_15cm": int((np.abs(e[ok]) > 0.15).sum())})
     return rows
 
@@ -252,8 +259,10 @@ def main(argv: list[str] | None = None) -> int:
               "RMSE over valid (cm) | max over valid (cm) | valid > 15 cm off |")
         print("|---|---|---|---|---|---|")
         for r in unc:
+            rmse = "-" if r["rmse_cm"] is None else f"{r['rmse_cm']:.2f}"
+            mx = "-" if r["max_cm"] is None else f"{r['max_cm']:.1f}"
             print(f"| {r['case']} | {r['pipeline']} | {100 * r['valid']:.1f} % | "
-                  f"{r['rmse_cm']:.2f} | {r['max_cm']:.1f} | {r['over_15cm']} |")
+                  f"{rmse} | {mx} | {r['over_15cm']} |")
     print()
     if tm:
         load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3

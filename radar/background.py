@@ -8,28 +8,40 @@ the background the pipeline subtracts (`AltitudePipeline(background="self")`).
 
 The running mean (per RX and sample, of the chirp mean of each frame):
 
-    B <- (1 - a) B + a (xbar - F),    a = frame_period / tau     (tau: `tau`, 3 s)
+    B <- (1 - a) B + a (xbar - F),    a = frame_period / tau     (tau: `tau`, 1.5 s)
 
 normalised by the sum of the weights, so it is a mean from the first frame on. F is the floor
-(and its multipath) as the joint fit of the frame without a background estimated it, when
-that reading is valid; otherwise 0 (the floor then averages out by its own motion).
+(and its multipath) as this frame's fit found it: the fit of the frame minus the background
+once there is one (valid or not: a floor the fit has found is no clutter), the joint fit of
+the frame alone while warming up when that reading is valid; otherwise 0 (the floor then
+averages out by its own motion). Taking the floor out keeps the background from taking in
+more of a floor it sees during a slow dwell, which would pull the floor's reading at the
+next altitude, within a resolution cell (c/2B = 0.75 m), by up to 20 cm (issue 16, 0.3-0.8
+m). What it cannot undo: the part of the floor learned while cold (no fit yet) that the floor
+tones of later altitudes also span stays in (the fit takes it for floor); it fades as the
+floor moves (measured: from -4 dB re a weak floor after warm-up to -11 dB 30 s later).
 
-- Warm-up: the background is used after `warm_frames` frames have gone into it (20: 3 s at
+- Warm-up: the background is used after `warm_frames` frames have gone into it (10: 1.5 s at
   150 ms). Before, and whenever it cannot help, the pipeline works without one (the joint fit
   of floor and near-range components), so a floor beyond about 0.8 m is measured from the
   first frame on; a lower one reads "warming_up" or "no_detection" (invalid) until then. The
   on-board loop starts in its "wait" mode (motors off until `resume_valid` valid readings in
   a row), so warm-up is never a stale radar in flight (tests/hardware/test_fly_sim.py).
-  While cold and with no valid reading, it learns only from frames whose chirp mean changed
+  While cold and with no floor fitted, it learns only from frames whose chirp mean changed
   far above noise over `motion_lag` frames (`motion_ratio`, `motion_share`): the floor moved.
 - Still hover: a blimp that hovers still (bob under ~1 mm) shows a floor that keeps its phase
-  too, and a mean would erase it. The floor's complex amplitude of the valid readings is
-  followed over `still_tau` (1.5 s); while its coherence |mean(a)| / mean(|a|) is above
-  `still_coherence` (0.2; a floor moving by more than ~2 mm over that time stays below) the
-  background stops learning and holds what it had (state "frozen"). The clutter is rigid, so
-  a held background stays right for as long as the hover lasts. Without a valid reading in
-  the last `hold_frames` (10) frames a warm background holds too (a floor that is not
-  measured cannot be told from clutter, so nothing is learned that might be floor).
+  too, and then a floor fitted slightly off would be learned as a fixed "correction" that
+  keeps the next readings off by as much. So the background learns only while the floor
+  moves: the clutter is rigid, so the change of the chirp mean over `motion_lag` (5) frames
+  is the floor's (and noise's); when it is less than `motion_floor` (0.3) of twice the fitted
+  floor's energy (a phase turn of under 46 degrees, about 0.8 mm of motion, in 0.75 s) the
+  background holds what it had (state "frozen"). This test needs no background, so a
+  background that is wrong cannot keep itself from being corrected (the fitted amplitude of
+  a floor seen through a wrong background keeps the wrong part's phase: a coherence of it
+  reads "still" for ever). A held background stays right for as long as the hover lasts.
+  Without a floor fitted in the last `hold_frames` (10) frames a warm background holds too
+  (a floor that is not measured cannot be told from clutter, so nothing is learned that
+  might be floor).
 - Reset: the background must explain the near-range cells. When the frame minus the
   background, after the floor's fit, leaves more than `reset_db` (10 dB) above noise in the
   near-range subspace (0..near_range, `radar.pipeline`) for `reset_frames` (5) frames in a

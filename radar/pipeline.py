@@ -39,8 +39,12 @@ Steps for one frame `iq` (rx, chirps, samples):
    noise); `near_db`, the energy left in the near-range subspace after the background and the
    floor, re the floor's (the clutter-to-target ratio the fit has to live with); `residual_db`,
    the fit's residual re the noise. A reading is valid only when `range_sd <= max_range_sd`
-   and `residual_db <= max_residual_db` (not with a calibration file, whose validity is the
-   first release's): a reading the pipeline cannot vouch for is invalid, with its reason.
+   (3.5 cm for the frame alone, whose fit of the near range is what the sd may miss;
+   `max_range_sd_background`, 5.5 cm, after the self background, where the predicted sd
+   matches the errors: 1.0-1.2 times it over 0.3-0.8 m with a perfect background, see
+   BENCHMARKS) and `residual_db <= max_residual_db` (not with a calibration file, whose
+   validity is the first release's): a reading the pipeline cannot vouch for is invalid,
+   with its reason.
 
 Output: `Detection(range, velocity, snr_db, valid, reason, ..., range_sd, near_db,
 residual_db, background)`; `snr_db` is the peak-to-noise ratio of the integrated map (about
