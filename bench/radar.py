@@ -26,6 +26,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
+from radar.background import SelfBackground  # noqa: E402
 from radar.calibration import background_from  # noqa: E402
 from radar.filters import AltitudeFilter, filter_track  # noqa: E402
 from radar.frames import RadarParams  # noqa: E402
@@ -142,6 +143,27 @@ def issue_scene(seed: int) -> Scene:
 ISSUE_BAND = (0.8, 3.8)
 
 
+class FixedBackground(SelfBackground):
+    """A self background that is the calibration from the start and learns nothing: the
+    self pipeline's fit and gates with a perfect background (the "self, perfect bg" rows)."""
+
+    def __init__(self, params: RadarParams, background: np.ndarray) -> None:
+        super().__init__(params)
+        self._fixed = np.asarray(background, complex)
+        self.state = "frozen"
+
+    @property
+    def usable(self) -> bool:
+        return True
+
+    @property
+    def value(self) -> np.ndarray:
+        return self._fixed
+
+    def observe(self, iq: np.ndarray, **kw: object) -> None:
+        pass
+
+
 def uncalibrated(params: RadarParams, n_frames: int, seeds: int, baseline: str) -> list[dict]:
     """No calibration file for the uncalibrated rows, a calibration of the same scene for the
     calibrated one: the targets' scene (`_targets_scene`) per band and still hover, and the
@@ -152,8 +174,8 @@ def uncalibrated(params: RadarParams, n_frames: int, seeds: int, baseline: str) 
         [(f"issue scene {ISSUE_BAND[0]}-{ISSUE_BAND[1]} m", ISSUE_BAND, 0.005, issue_scene)]
     rows = []
     for name, band, bob, make_scene in cases:
-        acc: dict[str, list] = {k: [] for k in ("calibrated", "today_none", "self", "none",
-                                                "authors")}
+        acc: dict[str, list] = {k: [] for k in ("calibrated", "today_none", "self",
+                                                "self, perfect bg", "none", "authors")}
         for s in range(seeds):
             scene = make_scene(s)
             b = bob if bob is not None else 0.001 * s / max(seeds - 1, 1)   # 0..1 mm
@@ -161,9 +183,12 @@ def uncalibrated(params: RadarParams, n_frames: int, seeds: int, baseline: str) 
             rec = simulate_recording(params, scene, h, v, t, seed=16000 + s)
             cal = simulate_recording(params, scene.without_floor(), np.ones(100),
                                      np.zeros(100), seed=16500 + s)
+            perfect = AltitudePipeline(params, background="self")
+            perfect.self_background = FixedBackground(params, background_from(cal))
             pipes = {"calibrated": AltitudePipeline(params, background=background_from(cal)),
                      "today_none": old(params),
                      "self": AltitudePipeline(params, background="self"),
+                     "self, perfect bg": perfect,
                      "none": AltitudePipeline(params, background="none")}
             for key, pipe in pipes.items():
                 dets = [pipe.process(f) for f in rec.iq]

@@ -18,8 +18,8 @@ averages out by its own motion). Taking the floor out keeps the background from 
 more of a floor it sees during a slow dwell, which would pull the floor's reading at the
 next altitude, within a resolution cell (c/2B = 0.75 m), by up to 20 cm (issue 16, 0.3-0.8
 m). What it cannot undo: the part of the floor learned while cold (no fit yet) that the floor
-tones of later altitudes also span stays in (the fit takes it for floor); it fades as the
-floor moves (measured: from -4 dB re a weak floor after warm-up to -11 dB 30 s later).
+tones of later altitudes also span stays in (the fit takes it for floor, so what is learned
+keeps it); it fades only as slowly as later floors, at other ranges, leave it unexplained.
 
 - Warm-up: the background is used after `warm_frames` frames have gone into it (10: 1.5 s at
   150 ms). Before, and whenever it cannot help, the pipeline works without one (the joint fit
@@ -33,9 +33,9 @@ floor moves (measured: from -4 dB re a weak floor after warm-up to -11 dB 30 s l
   too, and then a floor fitted slightly off would be learned as a fixed "correction" that
   keeps the next readings off by as much. So the background learns only while the floor
   moves: the clutter is rigid, so the change of the chirp mean over `motion_lag` (5) frames
-  is the floor's (and noise's); when it is less than `motion_floor` (0.3) of twice the fitted
-  floor's energy (a phase turn of under 46 degrees, about 0.8 mm of motion, in 0.75 s) the
-  background holds what it had (state "frozen"). This test needs no background, so a
+  (and over one, whichever is larger) is the floor's (and noise's); when it is less than
+  `motion_floor` (0.3) of twice the fitted floor's energy (a phase turn of under 46 degrees,
+  about 0.8 mm of motion, in 0.75 s) the background holds what it had (state "frozen"). This test needs no background, so a
   background that is wrong cannot keep itself from being corrected (the fitted amplitude of
   a floor seen through a wrong background keeps the wrong part's phase: a coherence of it
   reads "still" for ever). A held background stays right for as long as the hover lasts.
@@ -147,10 +147,14 @@ class SelfBackground:
                 e - expect >= cfg.motion_share * near_energy
             if floor_model is not None:
                 # the clutter is rigid: what changed is the floor (and noise). A floor
-                # whose phase turned by phi changed by 2 (1 - cos phi) of its energy
+                # whose phase turned by phi changed by 2 (1 - cos phi) of its energy; over
+                # one frame as well, so that a steady climb whose turn over motion_lag
+                # frames is a whole number of turns is no still floor
+                d1 = xbar - self._prev[-1]
+                e1 = float((d1.real ** 2 + d1.imag ** 2).sum())
                 f = np.asarray(floor_model)
                 e_floor = float((f.real ** 2 + f.imag ** 2).sum())
-                self.floor_change = (e - expect) / (2 * e_floor) if e_floor > 0 \
+                self.floor_change = (max(e, e1) - expect) / (2 * e_floor) if e_floor > 0 \
                     else math.nan
                 floor_moved = self.floor_change >= cfg.motion_floor
         self._prev.append(xbar)

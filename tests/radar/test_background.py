@@ -76,3 +76,29 @@ def test_random_scene_draws_within_the_documented_ranges():
         assert 0.15 <= r2 <= 0.35 and 6.0 <= d1 - d2 <= 18.0
         assert -6.0 <= s.floor_db <= 6.0 and s.floor_memory > 0
     assert random_scene(3) == random_scene(3) and random_scene(3) != random_scene(4)
+
+
+def test_learns_the_clutter_under_a_moving_floor_and_holds_under_a_still_one(params):
+    """observe() alone, on chirp-constant frames: clutter + a floor whose model is given (as
+    the fit would give it). A turning floor is taken out and the clutter learned; a floor
+    that keeps its phase freezes the background (it would otherwise learn the fit's error)."""
+    n = params.n_samples
+    rng = np.random.default_rng(3)
+    clutter = (rng.standard_normal((params.n_rx, n)) + 1j * rng.standard_normal((params.n_rx, n)))
+    tone = np.exp(2j * np.pi * 0.6 * np.arange(n) / n)[None, :] * np.ones((params.n_rx, 1))
+
+    def feed(bg, phases, model_gain=1.0):
+        for ph in phases:
+            floor = 2.0 * np.exp(1j * ph) * tone
+            iq = np.repeat((clutter + floor)[:, None, :], params.n_chirps, axis=1)
+            bg.observe(iq, noise_var=1e-6, floor_model=model_gain * floor)
+
+    bg = SelfBackground(params)
+    feed(bg, 1.3 * np.arange(40))                     # the floor turns 1.3 rad a frame
+    assert bg.usable and bg.state == "learning"
+    assert np.abs(bg.value - clutter).max() < 1e-9    # the floor taken out, not averaged
+    feed(bg, np.full(6, 0.7))                         # it stops (the last turn still learned)
+    held = bg.value.copy()
+    # still: a fit 10 % off would be learned as a fixed error; the background holds instead
+    feed(bg, np.full(12, 0.7), model_gain=0.9)
+    assert bg.state == "frozen" and np.abs(bg.value - held).max() < 1e-9
