@@ -35,13 +35,13 @@ keeps it); it fades only as slowly as later floors, at other ranges, leave it un
   moves: the clutter is rigid, so the change of the chirp mean over `motion_lag` (5) frames
   (and over one, whichever is larger) is the floor's (and noise's); when it is less than
   `motion_floor` (0.3) of twice the fitted floor's energy (a phase turn of under 46 degrees,
-  about 0.8 mm of motion, in 0.75 s) the background holds what it had (state "frozen"). This test needs no background, so a
-  background that is wrong cannot keep itself from being corrected (the fitted amplitude of
-  a floor seen through a wrong background keeps the wrong part's phase: a coherence of it
-  reads "still" for ever). A held background stays right for as long as the hover lasts.
-  Without a floor fitted in the last `hold_frames` (10) frames a warm background holds too
-  (a floor that is not measured cannot be told from clutter, so nothing is learned that
-  might be floor).
+  about 0.8 mm of motion, in 0.75 s) the background holds what it had (state "frozen").
+  This test needs no background, so a background that is wrong cannot keep itself from
+  being corrected (the fitted amplitude of a floor seen through a wrong background keeps
+  the wrong part's phase: a coherence of it reads "still" for ever). A held background stays
+  right for as long as the hover lasts. Without a floor fitted in the last `hold_frames` (10)
+  frames a warm background holds too (a floor that is not measured cannot be told from
+  clutter, so nothing is learned that might be floor).
 - Reset: the background must explain the near-range cells. When the frame minus the
   background, after the floor's fit, leaves more than `reset_db` (10 dB) above noise in the
   near-range subspace (0..near_range, `radar.pipeline`) for `reset_frames` (5) frames in a
