@@ -57,6 +57,7 @@ explain the frame), "warming_up" (uncertain while the self background is still b
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -89,13 +90,15 @@ class PipelineConfig:
     near_range: float = 0.35                 # m, the near-range subspace spans tones 0..this
     near_rank: int = 3                       # its dimension (clutter left below -50 dB)
     max_range_sd: float = 0.035              # m, a reading predicted worse is invalid
-    max_range_sd_background: float = 0.055   # m, the same after a background
+    max_range_sd_background: float = 0.05    # m, the same after a background (15 cm / 3)
     max_residual_db: float = 6.0             # dB, fit residual re noise above which: mismatch
     ambiguous_range: float = 0.8            # m: a floor this close hides in the near range
     max_near_db: float = 6.0                 # dB re floor: near-range energy (but DC) that
     #                                          makes a reading under 2 ambiguous_range unsure
     max_near_db_background: float = -14.0    # the same after a background (clutter removed)
     max_multipath_db: float = -3.0           # dB re floor: a stronger echo at 2R is no fit
+    difference_reading: bool = True          # self: read the frame minus an earlier one
+    difference_max_shift: float = 0.02       # m the floor may move between the two
     fit_taper: float = 0.0                   # Tukey taper of the fit's weights (1: Hann)
     self_background: BackgroundConfig = field(default_factory=BackgroundConfig)
 
@@ -260,11 +263,14 @@ class AltitudePipeline:
                         10 ** (cfg.max_multipath_db / 10))
         self.self_background = SelfBackground(params, cfg.self_background) \
             if self.mode == "self" else None
+        # the last frames, for the difference reading (`_difference_reading`)
+        self._recent: deque[np.ndarray] = deque(maxlen=cfg.self_background.motion_lag)
 
     def reset(self) -> None:
         """Forget what the self background learned (a new flight, another recording)."""
         if self.self_background is not None:
             self.self_background.reset()
+        self._recent.clear()
 
     # -- the stages -------------------------------------------------------------------------
 
@@ -330,10 +336,29 @@ class AltitudePipeline:
             noise_x / p.n_chirps * c_ac.size
         bg.observe(iq, noise_var=noise_x, floor_model=floor_model,
                    near_excess_db=excess, near_energy=near_e)
+        if not det.valid and self.config.difference_reading and \
+                len(self._recent) == self._recent.maxlen:
+            det3 = self._difference_reading(iq)
+            if det3 is not None:
+                det = det3
+        self._recent.append(iq.copy())     # the caller may reuse its buffer
         det.background = bg.state
         if not det.valid and det.reason == "uncertain" and not bg.usable:
             det.reason = "warming_up"
         return det
+
+    def _difference_reading(self, iq: np.ndarray) -> Detection | None:
+        """The floor read from the frame minus the one `motion_lag` frames before: the rigid
+        clutter cancels (and with it whatever the background got wrong), a floor that turned
+        its phase is left. Only a valid reading of a floor that moved less than
+        `difference_max_shift` in between counts (the two frames then see it at one range);
+        None otherwise. The map shown stays the frame's."""
+        keep = self.last_map, self.last_noise, self._last_noise
+        x = iq - self._recent[0]
+        det, _ = self._detect(x, x, near=False)
+        self.last_map, self.last_noise, self._last_noise = keep
+        shift = abs(det.velocity) * self._recent.maxlen * self.params.frame_period
+        return det if det.valid and shift <= self.config.difference_max_shift else None
 
     def _peak(self, pm: np.ndarray, noise: float) -> tuple[int, int, float, float, str | None]:
         """The strongest cell in the gate's range bins and searched Doppler cells: (kd, kr,
