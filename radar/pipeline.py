@@ -9,7 +9,11 @@ Steps for one frame `iq` (rx, chirps, samples):
      the one of the first release, unchanged bit for bit (tests/radar/test_calibrated_regression);
    - "self": a running background learned from the flight itself (`radar.background`): the
      clutter keeps its phase while the floor's turns with every millimetre of motion. Until it
-     is learned (and after a reset) the frame is handled as with "none";
+     is learned (and after a reset) the frame is handled as with "none". When neither reading
+     is valid, the frame minus the one `motion_lag` (5) frames before is read the same way
+     (the "difference reading": the rigid clutter, and whatever the background holds
+     wrongly, cancel; a floor that turned its phase stays), if the floor moved less than
+     `difference_max_shift` (2 cm) in between; a still floor cancels too and reads invalid;
    - "none": nothing is subtracted; the fit models the near range instead (step 5).
    Nothing is estimated from the frame alone: per-chirp mean removal takes the floor's own mean
    with it (a floor at 0.5 m is under one range bin and loses a large share of its energy to
@@ -40,9 +44,9 @@ Steps for one frame `iq` (rx, chirps, samples):
    floor, re the floor's (the clutter-to-target ratio the fit has to live with); `residual_db`,
    the fit's residual re the noise. A reading is valid only when `range_sd <= max_range_sd`
    (3.5 cm for the frame alone, whose fit of the near range is what the sd may miss;
-   `max_range_sd_background`, 5.5 cm, after the self background, where the predicted sd
-   matches the errors: 1.0-1.2 times it over 0.3-0.8 m with a perfect background, see
-   BENCHMARKS) and `residual_db <= max_residual_db` (not with a calibration file, whose
+   `max_range_sd_background`, 5 cm = 15 cm / 3, after the self background and for the
+   difference reading, where the predicted sd matches the errors: BENCHMARKS' "self, perfect
+   bg" rows) and `residual_db <= max_residual_db` (not with a calibration file, whose
    validity is the first release's): a reading the pipeline cannot vouch for is invalid,
    with its reason.
 

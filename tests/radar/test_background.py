@@ -102,3 +102,23 @@ def test_learns_the_clutter_under_a_moving_floor_and_holds_under_a_still_one(par
     # still: a fit 10 % off would be learned as a fixed error; the background holds instead
     feed(bg, np.full(12, 0.7), model_gain=0.9)
     assert bg.state == "frozen" and np.abs(bg.value - held).max() < 1e-9
+
+
+def test_difference_reading_reads_a_moving_floor_without_a_background(params):
+    """No background yet (warm-up never ends here): at 0.5 m the frame alone cannot tell the
+    floor from the clutter, the frame minus the one 5 frames before can (the clutter cancels),
+    while the floor bobs (5 mm) and stays at one range."""
+    from radar.pipeline import PipelineConfig
+
+    h, v = _bob(params, 40, 0.5, 0.005)
+    rec = simulate_recording(params, random_scene(5, snr_db=5.0), h, v, seed=2)
+    out = {}
+    for on in (True, False):
+        cfg = PipelineConfig(difference_reading=on,
+                             self_background=BackgroundConfig(warm_frames=10**6))
+        pipe = AltitudePipeline(params, cfg, background="self")
+        dets = [pipe.process(f) for f in rec.iq]
+        out[on] = (np.array([d.valid for d in dets]), np.array([d.range for d in dets]))
+    ok, r = out[True]
+    assert not out[False][0].any() and not ok[:5].any() and ok.sum() >= 10
+    assert np.all(np.abs(r[ok] - h[ok]) <= 0.15)
