@@ -104,6 +104,8 @@ class SelfBackground:
         self._prev: deque[np.ndarray] = deque(maxlen=self.config.motion_lag)
         self.change = math.nan       # the last frame-to-frame change re its noise
         self.floor_change = math.nan  # and re twice the fitted floor's energy
+        self.moved = False           # the last change test: the chirp mean changed far above
+        #                              noise and by a good part of its near-range energy
         self.learned = 0
         self.state = "cold"
         self.resets += 1
@@ -134,7 +136,7 @@ class SelfBackground:
                 self.reset()
                 return
         xbar = iq.mean(axis=1)
-        moved = False
+        moved = self.moved = False
         floor_moved: bool | None = None
         if len(self._prev) == cfg.motion_lag and noise_var > 0:
             d = xbar - self._prev[0]
@@ -145,6 +147,7 @@ class SelfBackground:
             # itself, and it is no more than the near-range energy (a floor in view there)
             moved = self.change > cfg.motion_ratio and \
                 e - expect >= cfg.motion_share * near_energy
+            self.moved = moved
             if floor_model is not None:
                 # the clutter is rigid: what changed is the floor (and noise). A floor
                 # whose phase turned by phi changed by 2 (1 - cos phi) of its energy; over

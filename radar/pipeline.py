@@ -12,8 +12,9 @@ Steps for one frame `iq` (rx, chirps, samples):
      is learned (and after a reset) the frame is handled as with "none". When neither reading
      is valid, the frame minus the one `motion_lag` (5) frames before is read the same way
      (the "difference reading": the rigid clutter, and whatever the background holds
-     wrongly, cancel; a floor that turned its phase stays), if the floor moved less than
-     `difference_max_shift` (2 cm) in between; a still floor cancels too and reads invalid;
+     wrongly, cancel; a floor that turned its phase stays), if the chirp mean changed by a
+     good part of its near-range energy (the background's change test) and the floor moved
+     less than `difference_max_shift` (2 cm) in between; a still floor reads invalid;
    - "none": nothing is subtracted; the fit models the near range instead (step 5).
    Nothing is estimated from the frame alone: per-chirp mean removal takes the floor's own mean
    with it (a floor at 0.5 m is under one range bin and loses a large share of its energy to
@@ -340,7 +341,10 @@ class AltitudePipeline:
             noise_x / p.n_chirps * c_ac.size
         bg.observe(iq, noise_var=noise_x, floor_model=floor_model,
                    near_excess_db=excess, near_energy=near_e)
-        if not det.valid and self.config.difference_reading and \
+        # the difference of a floor that hardly moved is mostly the clutter's jitter and the
+        # speckle's drift: only when the chirp mean changed by a good part of its near-range
+        # energy (the background's change test, over the same frames)
+        if not det.valid and self.config.difference_reading and bg.moved and \
                 len(self._recent) == self._recent.maxlen:
             det3 = self._difference_reading(iq)
             if det3 is not None:
