@@ -159,7 +159,6 @@ class _Fit:
     range_sd: float = math.nan
     near_db: float = math.nan
     residual_db: float = math.nan
-    floor_amp: np.ndarray | None = None   # (rx,) complex amplitude of the floor tone
     floor_model: np.ndarray | None = None  # (n, rx) floor + multipath in y
     near_excess_db: float = math.nan      # near-range residual re noise (the reset statistic)
     floor_snr_db: float = -math.inf       # |floor amplitude|^2 over its variance
@@ -638,7 +637,7 @@ class AltitudePipeline:
         amp_snr = float((np.abs(theta[0]) ** 2).sum()) / amp_var if amp_var > 0 else 0.0
         e_floor_raw = float((np.abs(floor) ** 2).sum())
         return _Fit(f, y, sd, _db(e_near / e_floor) if e_floor > 0 else math.inf,
-                    _db(ratio), theta[0].copy(), floor, _db(excess), _db(amp_snr),
+                    _db(ratio), floor, _db(excess), _db(amp_snr),
                     _db(e_near_ac / e_floor_raw) if e_floor_raw > 0 else math.inf)
 
     def _near_excess_db(self, x: np.ndarray) -> float:
