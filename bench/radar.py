@@ -20,8 +20,13 @@ import time
 if sys.path and os.path.abspath(sys.path[0]) == os.path.dirname(os.path.abspath(__file__)):
     sys.path.pop(0)
 
+# the benchmark runs on one core (main): one BLAS thread, or two would share it
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
 import numpy as np  # noqa: E402
 
+from radar.background import SelfBackground  # noqa: E402
 from radar.calibration import background_from  # noqa: E402
 from radar.filters import AltitudeFilter, filter_track  # noqa: E402
 from radar.frames import RadarParams  # noqa: E402
@@ -121,27 +126,69 @@ def _uncal_trajectory(params: RadarParams, band: tuple[float, float], seed: int,
     return t[:n_frames], h[:n_frames], v[:n_frames]
 
 
+def _targets_scene(seed: int) -> Scene:
+    """The scene of the issue's targets: `random_scene` per recording (clutter 3-15 cm at
+    -12..0 dB, a second tone, floor +-6 dB), multipath at 2R -12 dB, -5 dB per sample."""
+    return random_scene(1600 + seed, snr_db=-5.0, multipath_db=-12.0)
+
+
+def issue_scene(seed: int) -> Scene:
+    """The scene the issue was filed on: gondola clutter at 8 cm, -6 dB (and the envelope's
+    tone 12 dB below it at 22 cm, as in `Scene()`), no DC offset, multipath at 2R -12 dB,
+    -5 dB per sample, a new floor every frame; the hardware's phases drawn per seed."""
+    return Scene(snr_db=-5.0, clutter=((0.08, -6.0), (0.22, -18.0)), dc_codes=0.0,
+                 hardware_seed=seed)
+
+
+ISSUE_BAND = (0.8, 3.8)
+
+
+class FixedBackground(SelfBackground):
+    """A self background that is the calibration from the start and learns nothing: the
+    self pipeline's fit and gates with a perfect background (the "self, perfect bg" rows)."""
+
+    def __init__(self, params: RadarParams, background: np.ndarray) -> None:
+        super().__init__(params)
+        self._fixed = np.asarray(background, complex)
+        self.state = "frozen"
+
+    @property
+    def usable(self) -> bool:
+        return True
+
+    @property
+    def value(self) -> np.ndarray:
+        return self._fixed
+
+    def observe(self, iq: np.ndarray, **kw: object) -> None:
+        pass
+
+
 def uncalibrated(params: RadarParams, n_frames: int, seeds: int, baseline: str) -> list[dict]:
-    """The issue-16 scene: `random_scene` per recording (clutter 3-15 cm at -12..0 dB, a
-    second tone, floor +-6 dB), multipath at 2R -12 dB, -5 dB per complex sample; no
-    calibration file for the uncalibrated rows, a calibration for the calibrated one."""
+    """No calibration file for the uncalibrated rows, a calibration of the same scene for the
+    calibrated one: the targets' scene (`_targets_scene`) per band and still hover, and the
+    scene the issue was filed on (`issue_scene`, hover 0.8-3.8 m with a 5 mm bob)."""
     old = baseline_pipeline(baseline)
-    cases = [(f"{lo}-{hi} m", (lo, hi), 0.005) for lo, hi in BANDS] + \
-        [(f"still {a} m", (a, a), None) for a in HOVER_ALTITUDES]
+    cases = [(f"{lo}-{hi} m", (lo, hi), 0.005, _targets_scene) for lo, hi in BANDS] + \
+        [(f"still {a} m", (a, a), None, _targets_scene) for a in HOVER_ALTITUDES] + \
+        [(f"issue scene {ISSUE_BAND[0]}-{ISSUE_BAND[1]} m", ISSUE_BAND, 0.005, issue_scene)]
     rows = []
-    for name, band, bob in cases:
-        acc: dict[str, list] = {k: [] for k in ("calibrated", "today_none", "self", "none",
-                                                "authors")}
+    for name, band, bob, make_scene in cases:
+        acc: dict[str, list] = {k: [] for k in ("calibrated", "today_none", "self",
+                                                "self, perfect bg", "none", "authors")}
         for s in range(seeds):
-            scene = random_scene(1600 + s, snr_db=-5.0, multipath_db=-12.0)
+            scene = make_scene(s)
             b = bob if bob is not None else 0.001 * s / max(seeds - 1, 1)   # 0..1 mm
             t, h, v = _uncal_trajectory(params, band, s, n_frames, b)
             rec = simulate_recording(params, scene, h, v, t, seed=16000 + s)
             cal = simulate_recording(params, scene.without_floor(), np.ones(100),
                                      np.zeros(100), seed=16500 + s)
+            perfect = AltitudePipeline(params, background="self")
+            perfect.self_background = FixedBackground(params, background_from(cal))
             pipes = {"calibrated": AltitudePipeline(params, background=background_from(cal)),
                      "today_none": old(params),
                      "self": AltitudePipeline(params, background="self"),
+                     "self, perfect bg": perfect,
                      "none": AltitudePipeline(params, background="none")}
             for key, pipe in pipes.items():
                 dets = [pipe.process(f) for f in rec.iq]
@@ -153,7 +200,10 @@ def uncalibrated(params: RadarParams, n_frames: int, seeds: int, baseline: str) 
             ok = np.isfinite(e)
             rmse, mx = _stats(e)
             rows.append({"case": name, "pipeline": key, "frames": int(len(e)),
-                         "valid": float(ok.mean()), "rmse_cm": 100 * rmse, "max_cm": 100 * mx,
+                         "valid": float(ok.mean()),
+                         # None: no valid reading (JSON has no NaN)
+                         "rmse_cm": 100 * rmse if ok.any() else None,
+                         "max_cm": 100 * mx if ok.any() else None,
                          "over_15cm": int((np.abs(e[ok]) > 0.15).sum())})
     return rows
 
@@ -188,6 +238,10 @@ def timing(params: RadarParams, n: int = 2000, baseline: str | None = None) -> d
             ts[i] = time.perf_counter() - t0
         out[name] = {"median_ms": 1e3 * float(np.median(ts)),
                      "p99_ms": 1e3 * float(np.percentile(ts, 99))}
+    ref = out["ours_fit (calibrated)"]
+    for t in out.values():      # the load moves every figure alike: compare the ratios
+        t["median_x_calibrated"] = t["median_ms"] / ref["median_ms"]
+        t["p99_x_calibrated"] = t["p99_ms"] / ref["p99_ms"]
     return out
 
 
@@ -230,17 +284,25 @@ def main(argv: list[str] | None = None) -> int:
               "RMSE over valid (cm) | max over valid (cm) | valid > 15 cm off |")
         print("|---|---|---|---|---|---|")
         for r in unc:
+            rmse = "-" if r["rmse_cm"] is None else f"{r['rmse_cm']:.2f}"
+            mx = "-" if r["max_cm"] is None else f"{r['max_cm']:.1f}"
             print(f"| {r['case']} | {r['pipeline']} | {100 * r['valid']:.1f} % | "
-                  f"{r['rmse_cm']:.2f} | {r['max_cm']:.1f} | {r['over_15cm']} |")
+                  f"{rmse} | {mx} | {r['over_15cm']} |")
     print()
+    if tm:
+        load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+        print(f"load average {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} "
+              f"on {os.cpu_count()} cores (times are only comparable side by side)")
     for name, t in tm.items():
-        print(f"time per frame, one core, {name}: median {t['median_ms']:.3f} ms, "
-              f"p99 {t['p99_ms']:.3f} ms")
+        print(f"time per frame, one core, {name}: median {t['median_ms']:.3f} ms "
+              f"({t['median_x_calibrated']:.2f}x calibrated), p99 {t['p99_ms']:.3f} ms "
+              f"({t['p99_x_calibrated']:.2f}x)")
     if args.json:
         from nbcore.fileio import write_json
         from nbcore.provenance import provenance
 
         write_json(args.json, {"accuracy": rows, "uncalibrated": unc, "timing": tm,
+                               "load_average": list(os.getloadavg()),
                                "provenance": provenance(seed=args.seed)})
     return 0
 

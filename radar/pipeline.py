@@ -9,7 +9,12 @@ Steps for one frame `iq` (rx, chirps, samples):
      the one of the first release, unchanged bit for bit (tests/radar/test_calibrated_regression);
    - "self": a running background learned from the flight itself (`radar.background`): the
      clutter keeps its phase while the floor's turns with every millimetre of motion. Until it
-     is learned (and after a reset) the frame is handled as with "none";
+     is learned (and after a reset) the frame is handled as with "none". When neither reading
+     is valid, the frame minus the one `motion_lag` (5) frames before is read the same way
+     (the "difference reading": the rigid clutter, and whatever the background holds
+     wrongly, cancel; a floor that turned its phase stays), if the chirp mean changed by a
+     good part of its near-range energy (the background's change test) and the floor moved
+     less than `difference_max_shift` (2 cm) in between; a still floor reads invalid;
    - "none": nothing is subtracted; the fit models the near range instead (step 5).
    Nothing is estimated from the frame alone: per-chirp mean removal takes the floor's own mean
    with it (a floor at 0.5 m is under one range bin and loses a large share of its energy to
@@ -39,8 +44,12 @@ Steps for one frame `iq` (rx, chirps, samples):
    noise); `near_db`, the energy left in the near-range subspace after the background and the
    floor, re the floor's (the clutter-to-target ratio the fit has to live with); `residual_db`,
    the fit's residual re the noise. A reading is valid only when `range_sd <= max_range_sd`
-   and `residual_db <= max_residual_db` (not with a calibration file, whose validity is the
-   first release's): a reading the pipeline cannot vouch for is invalid, with its reason.
+   (3.5 cm for the frame alone, whose fit of the near range is what the sd may miss;
+   `max_range_sd_background`, 5 cm = 15 cm / 3, after the self background and for the
+   difference reading, where the predicted sd matches the errors: BENCHMARKS' "self, perfect
+   bg" rows) and `residual_db <= max_residual_db` (not with a calibration file, whose
+   validity is the first release's): a reading the pipeline cannot vouch for is invalid,
+   with its reason.
 
 Output: `Detection(range, velocity, snr_db, valid, reason, ..., range_sd, near_db,
 residual_db, background)`; `snr_db` is the peak-to-noise ratio of the integrated map (about
@@ -53,6 +62,7 @@ explain the frame), "warming_up" (uncertain while the self background is still b
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -85,12 +95,15 @@ class PipelineConfig:
     near_range: float = 0.35                 # m, the near-range subspace spans tones 0..this
     near_rank: int = 3                       # its dimension (clutter left below -50 dB)
     max_range_sd: float = 0.035              # m, a reading predicted worse is invalid
+    max_range_sd_background: float = 0.05    # m, the same after a background (15 cm / 3)
     max_residual_db: float = 6.0             # dB, fit residual re noise above which: mismatch
     ambiguous_range: float = 0.8            # m: a floor this close hides in the near range
     max_near_db: float = 6.0                 # dB re floor: near-range energy (but DC) that
     #                                          makes a reading under 2 ambiguous_range unsure
-    max_near_db_background: float = -12.0    # the same after a background (clutter removed)
+    max_near_db_background: float = -14.0    # the same after a background (clutter removed)
     max_multipath_db: float = -3.0           # dB re floor: a stronger echo at 2R is no fit
+    difference_reading: bool = True          # self: read the frame minus an earlier one
+    difference_max_shift: float = 0.02       # m the floor may move between the two
     fit_taper: float = 0.0                   # Tukey taper of the fit's weights (1: Hann)
     self_background: BackgroundConfig = field(default_factory=BackgroundConfig)
 
@@ -146,7 +159,6 @@ class _Fit:
     range_sd: float = math.nan
     near_db: float = math.nan
     residual_db: float = math.nan
-    floor_amp: np.ndarray | None = None   # (rx,) complex amplitude of the floor tone
     floor_model: np.ndarray | None = None  # (n, rx) floor + multipath in y
     near_excess_db: float = math.nan      # near-range residual re noise (the reset statistic)
     floor_snr_db: float = -math.inf       # |floor amplitude|^2 over its variance
@@ -255,11 +267,14 @@ class AltitudePipeline:
                         10 ** (cfg.max_multipath_db / 10))
         self.self_background = SelfBackground(params, cfg.self_background) \
             if self.mode == "self" else None
+        # the last frames, for the difference reading (`_difference_reading`)
+        self._recent: deque[np.ndarray] = deque(maxlen=cfg.self_background.motion_lag)
 
     def reset(self) -> None:
         """Forget what the self background learned (a new flight, another recording)."""
         if self.self_background is not None:
             self.self_background.reset()
+        self._recent.clear()
 
     # -- the stages -------------------------------------------------------------------------
 
@@ -291,9 +306,10 @@ class AltitudePipeline:
             det.background = "none"
             return det
         # what the background learns from: the frame less the floor of a valid reading that
-        # needed no background (the floor it sees is all of the floor)
+        # needed no background (the floor it sees is all of the floor), or else the floor
+        # the background's own fit found (what the background holds of it is not learned
+        # again; `radar.background`)
         floor_model = self._chirp_mean_model(fit, det) if det.valid else None
-        floor_amp = fit.floor_amp if det.valid and fit is not None else None
         excess = math.nan
         if bg.usable:
             x = iq - bg.value[:, None, :]
@@ -304,6 +320,8 @@ class AltitudePipeline:
                 excess = self._near_excess_db(x)
             else:
                 excess = fit2.near_excess_db
+                if floor_model is None:
+                    floor_model = self._chirp_mean_model(fit2, det2)
                 # a background that no longer explains the near range vouches for nothing
                 if det2.valid and not excess <= bg.config.reset_db:
                     det2.valid, det2.reason, det2.range = False, "mismatch", math.nan
@@ -314,19 +332,40 @@ class AltitudePipeline:
                     det2.valid, det2.reason, det2.range = False, "mismatch", math.nan
             if det2.valid and (not det.valid or det2.range_sd <= det.range_sd):
                 det, fit = det2, fit2
-                floor_amp = fit2.floor_amp if fit2 is not None else None
             elif not det.valid and det.reason in ("uncertain", "no_detection", "outside_gate"):
                 det = det2                  # neither is valid: say why with the background
         noise_x = self._last_noise * self._noise_to_x
         c_ac = iq.mean(axis=1) @ self._near_ac.conj()
         near_e = float((c_ac.real ** 2 + c_ac.imag ** 2).sum()) - \
             noise_x / p.n_chirps * c_ac.size
-        bg.observe(iq, noise_var=noise_x, floor_amp=floor_amp, floor_model=floor_model,
+        bg.observe(iq, noise_var=noise_x, floor_model=floor_model,
                    near_excess_db=excess, near_energy=near_e)
+        # the difference of a floor that hardly moved is mostly the clutter's jitter and the
+        # speckle's drift: only when the chirp mean changed by a good part of its near-range
+        # energy (the background's change test, over the same frames)
+        if not det.valid and self.config.difference_reading and bg.moved and \
+                len(self._recent) == self._recent.maxlen:
+            det3 = self._difference_reading(iq)
+            if det3 is not None:
+                det = det3
+        self._recent.append(iq.copy())     # the caller may reuse its buffer
         det.background = bg.state
         if not det.valid and det.reason == "uncertain" and not bg.usable:
             det.reason = "warming_up"
         return det
+
+    def _difference_reading(self, iq: np.ndarray) -> Detection | None:
+        """The floor read from the frame minus the one `motion_lag` frames before: the rigid
+        clutter cancels (and with it whatever the background got wrong), a floor that turned
+        its phase is left. Only a valid reading of a floor that moved less than
+        `difference_max_shift` in between counts (the two frames then see it at one range);
+        None otherwise. The map shown stays the frame's."""
+        keep = self.last_map, self.last_noise, self._last_noise
+        x = iq - self._recent[0]
+        det, _ = self._detect(x, x, near=False)
+        self.last_map, self.last_noise, self._last_noise = keep
+        shift = abs(det.velocity) * self._recent.maxlen * self.params.frame_period
+        return det if det.valid and shift <= self.config.difference_max_shift else None
 
     def _peak(self, pm: np.ndarray, noise: float) -> tuple[int, int, float, float, str | None]:
         """The strongest cell in the gate's range bins and searched Doppler cells: (kd, kr,
@@ -413,7 +452,8 @@ class AltitudePipeline:
                 fit.range_sd, fit.near_db, fit.residual_db
         if not cfg.gate[0] <= r <= cfg.gate[1]:
             det.valid, det.reason = False, "outside_gate"
-        elif fit is not None and not fit.range_sd <= cfg.max_range_sd:
+        elif fit is not None and not fit.range_sd <= (
+                cfg.max_range_sd if near else cfg.max_range_sd_background):
             det.valid, det.reason = False, "uncertain"
         elif fit is not None and not fit.residual_db <= cfg.max_residual_db:
             det.valid, det.reason = False, "mismatch"
@@ -597,7 +637,7 @@ class AltitudePipeline:
         amp_snr = float((np.abs(theta[0]) ** 2).sum()) / amp_var if amp_var > 0 else 0.0
         e_floor_raw = float((np.abs(floor) ** 2).sum())
         return _Fit(f, y, sd, _db(e_near / e_floor) if e_floor > 0 else math.inf,
-                    _db(ratio), theta[0].copy(), floor, _db(excess), _db(amp_snr),
+                    _db(ratio), floor, _db(excess), _db(amp_snr),
                     _db(e_near_ac / e_floor_raw) if e_floor_raw > 0 else math.inf)
 
     def _near_excess_db(self, x: np.ndarray) -> float:
