@@ -1,11 +1,12 @@
 //! A fixed amount of work for `valgrind --tool=callgrind` (instruction counts per step):
 //! `steps kernel N` runs N single-kernel steps of a paper-sized SNN; `steps eval N` evaluates
-//! 8 genomes (one lane group) for N closed-loop steps; `steps flight N` the same on the
-//! flight model (SPEC section 5b, N ticks). bench/kernel.py takes the difference of two N to
-//! remove the fixed cost.
+//! 32 genomes (one lane group of SPEC's episode) for N closed-loop steps, `steps baseline N`
+//! the same on the kept baseline (`episode::baseline`); `steps flight N` 8 genomes (one lane
+//! group) on the flight model (SPEC section 5b, N ticks). bench/kernel.py takes the
+//! difference of two N to remove the fixed cost.
 
 use neuroblimp_kernel::episode::flight::{self, Flight, FlightModel};
-use neuroblimp_kernel::episode::{evaluate_population, Episodes, Plant};
+use neuroblimp_kernel::episode::{baseline, evaluate_population, Episodes, Plant};
 use neuroblimp_kernel::genome::{contiguous, GenomeLayout};
 use neuroblimp_kernel::{Kernel, SnnParams};
 
@@ -52,7 +53,8 @@ fn main() {
         k.run(&errors, &mut out).unwrap();
         println!("{}", out.iter().sum::<f64>());
     } else {
-        let g: Vec<f64> = (0..8).flat_map(genome).collect();
+        let count = if what == "flight" { 8 } else { 32 };
+        let g: Vec<f64> = (0..count).flat_map(genome).collect();
         let refs: Vec<f64> = (0..n).map(|k| ((k / 75) % 3) as f64).collect();
         let ep = Episodes {
             refs: &refs,
@@ -88,6 +90,9 @@ fn main() {
             };
             let r = flight::evaluate(&pop, &g, &fl, false).unwrap();
             println!("{}", r.rmsae.iter().sum::<f64>());
+        } else if what == "baseline" {
+            let r = baseline::evaluate_population(&pop, &g, plant, &ep, false).unwrap();
+            println!("{}", r.iter().sum::<f64>());
         } else {
             let r = evaluate_population(&pop, &g, plant, &ep, false).unwrap();
             println!("{}", r.iter().sum::<f64>());

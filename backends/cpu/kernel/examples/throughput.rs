@@ -1,16 +1,23 @@
-//! Closed-loop throughput of the population evaluator (paper SNN, 100 genomes x 750 steps).
-//! `cargo run --release --example throughput [threads]`; bench/kernel.py is the full benchmark.
+//! Closed-loop throughput of the population evaluator (paper SNN, N genomes x 750 steps):
+//! `cargo run --release --example throughput [threads] [genomes]` prints today's lane path
+//! (`episode::evaluate_population`) beside the kept baseline (`episode::baseline`), in one
+//! process; bench/kernel.py is the full benchmark.
 
-use neuroblimp_kernel::episode::{evaluate_population, Episodes, Plant};
+use neuroblimp_kernel::episode::{baseline, evaluate_population, Episodes, Plant};
 use neuroblimp_kernel::genome::{contiguous, GenomeLayout};
 use neuroblimp_kernel::noise::mix64;
 use std::time::Instant;
 
 fn main() {
+    let parallel = std::env::args().nth(1).map(|a| a != "1").unwrap_or(true);
+    let n: usize = std::env::args()
+        .nth(2)
+        .and_then(|a| a.parse().ok())
+        .unwrap_or(500);
     let edges = [-0.4, -0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3, 0.4];
     let mut s = 1u64;
     let mut g = Vec::new();
-    for _ in 0..100 {
+    for _ in 0..n {
         for k in 0..80 {
             s = mix64(s);
             let u = (s >> 11) as f64 / 9_007_199_254_740_992.0;
@@ -31,10 +38,10 @@ fn main() {
         seed: 1,
     };
     let plant = Plant {
-        d1: -2.0,
-        d2: 1.0,
-        n1: 0.01,
-        n2: 0.01,
+        d1: -1.942617,
+        d2: 0.943260,
+        n1: -0.014989,
+        n2: 0.020243,
     };
     let fields = contiguous(&[
         ("w_in", 50),
@@ -46,15 +53,29 @@ fn main() {
         ("w_out", 5),
     ]);
     let pop = GenomeLayout::new("snn", 80, &fields, &edges, &[5], 3.3, 0.2).unwrap();
-    let parallel = std::env::args().nth(1).map(|a| a != "1").unwrap_or(true);
-    let reps = 200;
-    let t = Instant::now();
-    for _ in 0..reps {
-        std::hint::black_box(evaluate_population(&pop, &g, plant, &ep, parallel).unwrap());
+    let a = evaluate_population(&pop, &g, plant, &ep, parallel).unwrap();
+    let b = baseline::evaluate_population(&pop, &g, plant, &ep, parallel).unwrap();
+    assert_eq!(a, b, "the lane path differs from the baseline");
+    let reps = (40_000 / n).max(3);
+    let mut best = [f64::INFINITY; 2];
+    for _ in 0..5 {
+        for (k, b) in best.iter_mut().enumerate() {
+            let t = Instant::now();
+            for _ in 0..reps {
+                std::hint::black_box(if k == 0 {
+                    evaluate_population(&pop, &g, plant, &ep, parallel).unwrap()
+                } else {
+                    baseline::evaluate_population(&pop, &g, plant, &ep, parallel).unwrap()
+                });
+            }
+            *b = b.min(t.elapsed().as_secs_f64());
+        }
     }
-    let dt = t.elapsed().as_secs_f64();
+    let rate = |dt: f64| (reps * n * 750) as f64 / dt / 1e6;
     println!(
-        "{:.1} M network steps/s (parallel={parallel})",
-        (reps * 100 * 750) as f64 / dt / 1e6
+        "lanes {:.1} M network steps/s, baseline {:.1} M (x{:.2}; parallel={parallel}, {n} genomes)",
+        rate(best[0]),
+        rate(best[1]),
+        best[1] / best[0]
     );
 }

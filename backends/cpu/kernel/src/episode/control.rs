@@ -44,16 +44,27 @@ fn lane(chunk: &[f64], p: usize, l: usize) -> &[f64] {
 
 // ------------------------------------------------------------------------------------ SNN
 
-/// Parameters of `L` SNNs (SPEC section 2). Neuron i's block holds its N folded weight
-/// columns `alpha_v * W[i, j]` (one product, as SPEC allows), then tau_v, theta, tau_t,
-/// alpha_t and w_out: what its update reads, in order.
+/// Parameters of `L` SNNs (SPEC section 2): neuron i's N folded weight columns `alpha_v *
+/// W[i, j]` (one product, as SPEC allows) at `cols[i * N..]`, its other parameters in
+/// `neurons[i]` (fixed-size fields: no bounds checks in the step, which keep LLVM from
+/// vectorizing it).
 pub struct SnnLanes<F: Lane, const L: usize> {
     edges: Vec<f64>,
     h: usize,
     n: usize,
-    p: Vec<[F; L]>,
+    cols: Vec<[F; L]>,
+    neurons: Vec<NeuronLanes<F, L>>,
     u_max: F,
     used: usize,
+}
+
+#[derive(Clone, Copy)]
+struct NeuronLanes<F: Lane, const L: usize> {
+    tau_v: [F; L],
+    theta: [F; L],
+    tau_t: [F; L],
+    alpha_t: [F; L],
+    w_out: [F; L],
 }
 
 pub struct SnnState<F: Lane, const L: usize> {
@@ -79,8 +90,6 @@ impl<F: Lane, const L: usize> Clone for SnnState<F, L> {
     }
 }
 
-const PER_NEURON: usize = 5;
-
 impl<F: Lane, const L: usize> SnnLanes<F, L> {
     /// `chunk`: up to `L` genomes of `p` genes; `first`: the index of its first genome.
     pub fn new(
@@ -93,13 +102,21 @@ impl<F: Lane, const L: usize> SnnLanes<F, L> {
         first: usize,
     ) -> Result<Self> {
         let n = edges.len() + 1;
-        let stride = n + PER_NEURON;
         let used = chunk.len() / p;
+        let z = [F::ZERO; L];
+        let zero = NeuronLanes {
+            tau_v: z,
+            theta: z,
+            tau_t: z,
+            alpha_t: z,
+            w_out: z,
+        };
         let mut s = SnnLanes {
             edges: edges.to_vec(),
             h,
             n,
-            p: vec![[F::ZERO; L]; h * stride],
+            cols: vec![z; h * n],
+            neurons: vec![zero; h],
             u_max: F::of(u_max),
             used,
         };
@@ -118,20 +135,15 @@ impl<F: Lane, const L: usize> SnnLanes<F, L> {
             };
             Snn::<f64>::new(&params).map_err(|e| at_genome(first + l.min(used - 1), e))?;
             for i in 0..h {
-                let blk = &mut s.p[i * stride..(i + 1) * stride];
                 for j in 0..n {
-                    blk[j][l] = F::of(params.alpha_v[i] * params.w_in[i * n + j]);
+                    s.cols[i * n + j][l] = F::of(params.alpha_v[i] * params.w_in[i * n + j]);
                 }
-                let per = [
-                    params.tau_v[i],
-                    params.theta[i],
-                    params.tau_t[i],
-                    params.alpha_t[i],
-                    params.w_out[i],
-                ];
-                for (k, v) in per.into_iter().enumerate() {
-                    blk[n + k][l] = F::of(v);
-                }
+                let nr = &mut s.neurons[i];
+                nr.tau_v[l] = F::of(params.tau_v[i]);
+                nr.theta[l] = F::of(params.theta[i]);
+                nr.tau_t[l] = F::of(params.tau_t[i]);
+                nr.alpha_t[l] = F::of(params.alpha_t[i]);
+                nr.w_out[l] = F::of(params.w_out[i]);
             }
         }
         Ok(s)
@@ -178,33 +190,28 @@ impl<F: Lane, const L: usize> Controller<L> for SnnLanes<F, L> {
 
     #[inline(always)]
     fn step(&self, s: &mut Self::State, e: &[f64; L]) -> [f64; L] {
-        // Encoder (SPEC section 1): the column j = #{m : b_m <= e}, compared in float64.
-        let mut j = [0u32; L];
-        for &b in &self.edges {
-            for l in 0..L {
-                j[l] += (b <= e[l]) as u32;
-            }
-        }
-        let (n, stride) = (self.n, self.n + PER_NEURON);
-        let mut acc = [F::ZERO; L];
+        // -0.0 + p = p for every p (+0.0 + -0.0 would not be): the readout's sum starts
+        // from its first term, as in the reference.
+        let mut acc = [F::of(-0.0); L];
         let mut count = [0u32; L];
-        for (i, ((v, x), blk)) in
-            s.v.iter_mut()
-                .zip(s.x.iter_mut())
-                .zip(self.p.chunks_exact(stride))
-                .enumerate()
-        {
-            let (cols, par) = blk.split_at(n);
-            let [tv, th, tt, at, wo] = [par[0], par[1], par[2], par[3], par[4]];
+        let neurons = self.neurons.iter().zip(self.cols.chunks_exact(self.n));
+        for ((nr, cols), (v, x)) in neurons.zip(s.v.iter_mut().zip(s.x.iter_mut())) {
+            // Encoder and column in one pass (SPEC section 1): edges ascend, so the last edge
+            // b_m <= e (compared in float64) selects column m + 1, which is column
+            // #{m : b_m <= e}; a masked pick per edge, not a gather.
+            let mut inp = cols[0];
+            for (&b, c) in self.edges.iter().zip(&cols[1..]) {
+                for l in 0..L {
+                    inp[l] = F::pick(b <= e[l], c[l], inp[l]);
+                }
+            }
             for l in 0..L {
-                let inp = cols[(j[l] as usize).min(n - 1)][l];
-                let vv = tv[l] * v[l] + inp;
-                let z = vv >= th[l];
-                v[l] = sel(z, F::ZERO, vv);
+                let vv = nr.tau_v[l] * v[l] + inp[l];
+                let z = vv >= nr.theta[l];
+                v[l] = F::pick(z, F::ZERO, vv);
                 // tau_t * X + alpha_t * z, with alpha_t * 0 = +0.0 as in the reference.
-                x[l] = tt[l] * x[l] + sel(z, at[l], F::ZERO);
-                let p = wo[l] * x[l];
-                acc[l] = if i == 0 { p } else { acc[l] + p };
+                x[l] = nr.tau_t[l] * x[l] + F::pick(z, nr.alpha_t[l], F::ZERO);
+                acc[l] = acc[l] + nr.w_out[l] * x[l];
                 count[l] += z as u32;
             }
         }

@@ -338,7 +338,7 @@ struct Ctx<'a> {
     table: Table<'a>,
 }
 
-impl LaneEpisodes for Ctx<'_> {
+impl LaneEpisodes<LANES> for Ctx<'_> {
     fn n_episodes(&self) -> usize {
         self.fl.n_episodes
     }

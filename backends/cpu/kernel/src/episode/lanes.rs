@@ -11,6 +11,10 @@ use core::ops::{Add, Div, Mul, Neg, Sub};
 
 /// Lanes of a float64 group: one AVX-512 register, two AVX2 registers.
 pub const LANES: usize = 8;
+/// Lanes of a float64 group of SPEC's episode: several registers per quantity, so that the
+/// step's long dependency chain (encoder, neurons, readout, tanh, plant: one step needs the
+/// last) of one register's lanes overlaps the others' (issue 19).
+pub const WIDE: usize = 32;
 /// Lanes of a float32 group.
 pub const LANES_F32: usize = 16;
 
@@ -32,7 +36,11 @@ pub trait Lane:
     const HALF: Self;
     fn of(x: f64) -> Self;
     fn wide(self) -> f64;
-    /// The vectorizable tanh of `crate::vmath`.
+    /// `if c { a } else { b }` as bit operations on a lane mask: unlike [`sel`], it cannot
+    /// become a branch or a select of addresses (which LLVM makes of a select between two
+    /// loads, and which does not vectorize).
+    fn pick(c: bool, a: Self, b: Self) -> Self;
+    /// A vectorizable tanh (`crate::tanh` for f64, `crate::vmath::tanh_f32` for f32).
     fn tanh(self) -> Self;
 }
 
@@ -48,8 +56,13 @@ impl Lane for f64 {
         self
     }
     #[inline(always)]
+    fn pick(c: bool, a: Self, b: Self) -> Self {
+        let m = (c as u64).wrapping_neg();
+        f64::from_bits((a.to_bits() & m) | (b.to_bits() & !m))
+    }
+    #[inline(always)]
     fn tanh(self) -> Self {
-        crate::vmath::tanh(self)
+        crate::tanh::tanh(self)
     }
 }
 
@@ -63,6 +76,11 @@ impl Lane for f32 {
     #[inline(always)]
     fn wide(self) -> f64 {
         self as f64
+    }
+    #[inline(always)]
+    fn pick(c: bool, a: Self, b: Self) -> Self {
+        let m = (c as u32).wrapping_neg();
+        f32::from_bits((a.to_bits() & m) | (b.to_bits() & !m))
     }
     #[inline(always)]
     fn tanh(self) -> Self {

@@ -27,6 +27,7 @@ pub mod lanes;
 pub mod spec;
 
 use crate::error::{invalid, Result};
+use crate::genome::GenomeLayout;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU32, Ordering};
 
@@ -133,49 +134,51 @@ pub(crate) fn rmsae(sq: f64, t: usize) -> f64 {
 
 pub(crate) use control::at_genome;
 
-/// Episodes a lane group runs: (RMSAE, total variation of u) per lane of episode `e`.
-pub(crate) trait LaneEpisodes: Sync {
+/// Episodes a lane group of `L` runs: (RMSAE, total variation of u) per lane of episode `e`.
+pub(crate) trait LaneEpisodes<const L: usize>: Sync {
     fn n_episodes(&self) -> usize;
-    fn episode<C: control::Controller<LANES>>(
-        &self,
-        c: &C,
-        e: usize,
-    ) -> ([f64; LANES], [f64; LANES]);
+    fn episode<C: control::Controller<L>>(&self, c: &C, e: usize) -> ([f64; L], [f64; L]);
 }
 
 /// Every group's episodes, on the rayon pool (or here), each group in the widest build
 /// (`lanes::dispatch`); (N, R) scores.
-pub(crate) fn run_groups<E: LaneEpisodes>(
-    groups: &control::Groups<f64, LANES>,
+pub(crate) fn run_groups<const L: usize, E: LaneEpisodes<L>>(
+    groups: &control::Groups<f64, L>,
     n: usize,
     eps: &E,
     parallel: bool,
 ) -> flight::Scores {
-    struct Run<'a, C, E> {
+    struct Run<'a, C, E, const L: usize> {
         c: &'a C,
         eps: &'a E,
         out: &'a mut [f64],
     }
-    impl<C: control::Controller<LANES>, E: LaneEpisodes> lanes::Work for Run<'_, C, E> {
+    impl<const L: usize, C: control::Controller<L>, E: LaneEpisodes<L>> lanes::Work
+        for Run<'_, C, E, L>
+    {
         type Out = ();
         #[inline(always)]
         fn run(self) {
             let r = self.eps.n_episodes();
-            let (rms, tv) = self.out.split_at_mut(LANES * r);
+            let (rms, tv) = self.out.split_at_mut(L * r);
             for e in 0..r {
                 let (a, b) = self.eps.episode(self.c, e);
-                for l in 0..LANES {
+                for l in 0..L {
                     rms[l * r + e] = a[l];
                     tv[l * r + e] = b[l];
                 }
             }
         }
     }
-    fn one<C: control::Controller<LANES>, E: LaneEpisodes>(c: &C, eps: &E, out: &mut [f64]) {
-        lanes::dispatch(Run { c, eps, out });
+    fn one<const L: usize, C: control::Controller<L>, E: LaneEpisodes<L>>(
+        c: &C,
+        eps: &E,
+        out: &mut [f64],
+    ) {
+        lanes::dispatch(Run::<C, E, L> { c, eps, out });
     }
     let r = eps.n_episodes();
-    let chunk = LANES * r * 2;
+    let chunk = L * r * 2;
     let mut out = vec![0.0; groups.len() * chunk];
     let parallel = parallel && parallel_allowed();
     use control::Groups as G;
@@ -184,7 +187,22 @@ pub(crate) fn run_groups<E: LaneEpisodes>(
         G::Ann(g) => for_each_chunk(g, &mut out, chunk, parallel, |c, o| one(c, eps, o)),
         G::Pid(g) => for_each_chunk(g, &mut out, chunk, parallel, |c, o| one(c, eps, o)),
     }
-    spec::unpack(&out, n, r)
+    unpack::<L>(&out, n, r)
+}
+
+/// Per-group blocks (L x R RMSAE, then L x R TV) to (N, R) scores.
+fn unpack<const L: usize>(out: &[f64], n: usize, r: usize) -> flight::Scores {
+    let chunk = L * r * 2;
+    let mut rms = vec![0.0; n * r];
+    let mut tv = vec![0.0; n * r];
+    for (gi, o) in out.chunks(chunk).enumerate() {
+        for l in 0..L.min(n.saturating_sub(gi * L)) {
+            let i = gi * L + l;
+            rms[i * r..(i + 1) * r].copy_from_slice(&o[l * r..(l + 1) * r]);
+            tv[i * r..(i + 1) * r].copy_from_slice(&o[(L + l) * r..(L + l + 1) * r]);
+        }
+    }
+    flight::Scores { rmsae: rms, tv }
 }
 
 /// `genomes` must be (N, p) row-major with N >= 1.
@@ -198,7 +216,21 @@ pub(crate) fn check_genomes(genomes: &[f64], p: usize) -> Result<usize> {
     Ok(genomes.len() / p)
 }
 
-pub use baseline::evaluate_population;
+/// RMSAE of each genome on each episode: (N, R) row-major, +inf where an episode diverged
+/// (SPEC's plain episode on the lane groups of [`spec`]; bit for bit `baseline`'s result).
+pub fn evaluate_population(
+    layout: &GenomeLayout,
+    genomes: &[f64],
+    plant: Plant,
+    ep: &Episodes,
+    parallel: bool,
+) -> Result<Vec<f64>> {
+    let none = spec::Extras {
+        delay: 0,
+        dropout: &[],
+    };
+    Ok(spec::evaluate(layout, genomes, plant, ep, none, parallel)?.rmsae)
+}
 
 #[cfg(test)]
 pub(crate) mod testkit {

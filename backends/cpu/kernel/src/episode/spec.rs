@@ -7,7 +7,7 @@
 
 use super::control::{Controller, Groups};
 use super::flight::Scores;
-use super::lanes::LANES;
+use super::lanes::{sel, WIDE};
 use super::{check_episodes, check_genomes, rmsae, run_groups, Episodes, LaneEpisodes, Plant};
 use crate::error::{invalid, Result};
 use crate::genome::GenomeLayout;
@@ -50,23 +50,8 @@ pub fn evaluate(
         plant,
         extras,
     };
-    let groups = Groups::<f64, LANES>::new(&layout.genes, layout.size, genomes, layout.u_max)?;
+    let groups = Groups::<f64, WIDE>::new(&layout.genes, layout.size, genomes, layout.u_max)?;
     Ok(run_groups(&groups, n, &ctx, parallel))
-}
-
-/// Per-group blocks (LANES x R RMSAE, then LANES x R TV) to (N, R) scores.
-pub(crate) fn unpack(out: &[f64], n: usize, r: usize) -> Scores {
-    let chunk = LANES * r * 2;
-    let mut rms = vec![0.0; n * r];
-    let mut tv = vec![0.0; n * r];
-    for (gi, o) in out.chunks(chunk).enumerate() {
-        for l in 0..LANES.min(n.saturating_sub(gi * LANES)) {
-            let i = gi * LANES + l;
-            rms[i * r..(i + 1) * r].copy_from_slice(&o[l * r..(l + 1) * r]);
-            tv[i * r..(i + 1) * r].copy_from_slice(&o[(LANES + l) * r..(LANES + l + 1) * r]);
-        }
-    }
-    Scores { rmsae: rms, tv }
 }
 
 struct Ctx<'a> {
@@ -78,26 +63,72 @@ struct Ctx<'a> {
     extras: Extras<'a>,
 }
 
-impl LaneEpisodes for Ctx<'_> {
+impl<const L: usize> LaneEpisodes<L> for Ctx<'_> {
     fn n_episodes(&self) -> usize {
         self.r
     }
 
     #[inline(always)]
-    fn episode<C: Controller<LANES>>(&self, c: &C, e: usize) -> ([f64; LANES], [f64; LANES]) {
-        let mut hist = vec![[0.0; LANES]; self.t + 1];
+    fn episode<C: Controller<L>>(&self, c: &C, e: usize) -> ([f64; L], [f64; L]) {
+        if self.extras.delay == 0 && self.extras.dropout.is_empty() {
+            let t = self.t;
+            let (refs, noise) = (&self.refs[e * t..(e + 1) * t], &self.noise[e * t..(e + 1) * t]);
+            return plain(c, refs, noise, self.plant);
+        }
+        let mut hist = vec![[0.0; L]; self.t + 1];
         episode(c, self, e, &mut hist)
     }
 }
 
+/// A SPEC episode without delay or dropout (`extras` empty): the measured altitude is this
+/// step's, so the loop keeps only the last two altitudes and commands (the hot path of
+/// evolution). Per lane the same operations as [`episode`] and as `super::baseline`.
+#[inline(always)]
+fn plain<C: Controller<L>, const L: usize>(
+    c: &C,
+    refs: &[f64],
+    noise: &[f64],
+    pl: Plant,
+) -> ([f64; L], [f64; L]) {
+    let mut st = c.state();
+    let mut h = [0.0f64; L];
+    let mut h_prev = [0.0; L];
+    let mut u_prev = [0.0; L];
+    let mut sq = [0.0; L];
+    let mut tv = [0.0; L];
+    let mut diverged = [false; L];
+    for (&r, &nk) in refs.iter().zip(noise) {
+        let mut err = [0.0; L];
+        for l in 0..L {
+            diverged[l] |= !h[l].is_finite();
+            err[l] = sel(diverged[l], 0.0, r - (h[l] + nk));
+        }
+        let u = c.step(&mut st, &err);
+        for l in 0..L {
+            let d = r - h[l];
+            sq[l] += d * d;
+            tv[l] += (u[l] - u_prev[l]).abs();
+            let next = pl.step(h[l], h_prev[l], u[l], u_prev[l]);
+            h_prev[l] = h[l];
+            h[l] = next;
+            u_prev[l] = u[l];
+        }
+    }
+    let mut rms = [0.0; L];
+    for l in 0..L {
+        rms[l] = rmsae(sq[l], refs.len());
+    }
+    (rms, tv)
+}
+
 /// Episode `e` of a lane group (`snnir.episode._episode`): (RMSAE, TV) per lane.
 #[inline(always)]
-fn episode<C: Controller<LANES>>(
+fn episode<C: Controller<L>, const L: usize>(
     c: &C,
     ctx: &Ctx,
     e: usize,
-    hist: &mut [[f64; LANES]],
-) -> ([f64; LANES], [f64; LANES]) {
+    hist: &mut [[f64; L]],
+) -> ([f64; L], [f64; L]) {
     let t = ctx.t;
     let refs = &ctx.refs[e * t..(e + 1) * t];
     let noise = &ctx.noise[e * t..(e + 1) * t];
@@ -109,19 +140,19 @@ fn episode<C: Controller<LANES>>(
     let delay = ctx.extras.delay;
     let pl = ctx.plant;
     let mut st = c.state();
-    hist[0] = [0.0; LANES];
-    let mut h_prev = [0.0; LANES];
-    let mut u_prev = [0.0; LANES];
-    let mut sq = [0.0; LANES];
-    let mut tv = [0.0; LANES];
-    let mut measured = [0.0; LANES];
-    let mut diverged = [false; LANES];
+    hist[0] = [0.0; L];
+    let mut h_prev = [0.0; L];
+    let mut u_prev = [0.0; L];
+    let mut sq = [0.0; L];
+    let mut tv = [0.0; L];
+    let mut measured = [0.0; L];
+    let mut diverged = [false; L];
     for k in 0..t {
         let h = hist[k];
         let (r, nk) = (refs[k], noise[k]);
         let held = k > 0 && !drop.is_empty() && drop[k];
-        let mut err = [0.0; LANES];
-        for l in 0..LANES {
+        let mut err = [0.0; L];
+        for l in 0..L {
             diverged[l] |= !h[l].is_finite();
             if !held {
                 measured[l] = (if k >= delay { hist[k - delay][l] } else { 0.0 }) + nk;
@@ -130,8 +161,8 @@ fn episode<C: Controller<LANES>>(
             err[l] = if diverged[l] { 0.0 } else { x };
         }
         let u = c.step(&mut st, &err);
-        let mut next = [0.0; LANES];
-        for l in 0..LANES {
+        let mut next = [0.0; L];
+        for l in 0..L {
             let d = r - h[l];
             sq[l] += d * d;
             tv[l] += (u[l] - u_prev[l]).abs();
@@ -141,8 +172,8 @@ fn episode<C: Controller<LANES>>(
         }
         hist[k + 1] = next;
     }
-    let mut rms = [0.0; LANES];
-    for l in 0..LANES {
+    let mut rms = [0.0; L];
+    for l in 0..L {
         rms[l] = rmsae(sq[l], t);
     }
     (rms, tv)
