@@ -6,7 +6,7 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = ["IR_VERSION", "NODE_TYPES", "COUNTERS", "LANES", "__version__", "Kernel",
-           "evaluate_population", "evaluate_flight", "evaluate_episodes", "flight_draws",
+           "evaluate_population", "evaluate_population_baseline", "evaluate_flight", "evaluate_episodes", "flight_draws",
            "gaussian", "uniform", "fast_tanh", "_panic_for_tests"]
 
 IR_VERSION: int
@@ -53,6 +53,10 @@ def evaluate_population(layout: dict[str, Any], genomes: npt.NDArray[np.float64]
                         plant: tuple[float, float, float, float],
                         references: npt.NDArray[np.float64], noise_std: float, seed: int,
                         parallel: bool = True) -> npt.NDArray[np.float64]: ...
+def evaluate_population_baseline(layout: dict[str, Any], genomes: npt.NDArray[np.float64],
+                                 plant: tuple[float, float, float, float],
+                                 references: npt.NDArray[np.float64], noise_std: float,
+                                 seed: int, parallel: bool = True) -> npt.NDArray[np.float64]: ...
 def evaluate_flight(layout: dict[str, Any], genomes: npt.NDArray[np.float64],
                     model: dict[str, Any], references: npt.NDArray[np.float64], seed: int,
                     parallel: bool = True

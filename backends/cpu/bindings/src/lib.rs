@@ -396,6 +396,53 @@ fn evaluate_population<'py>(
     seed: u64,
     parallel: bool,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    plain_episodes(
+        py,
+        (layout, genomes, plant, references, noise_std, seed, parallel),
+        episode::evaluate_population,
+    )
+}
+
+/// `evaluate_population` on the evaluator before issue 19 (`episode::baseline`), for
+/// `bench/kernel.py`'s side-by-side figures; the same values, bit for bit.
+#[pyfunction]
+#[pyo3(signature = (layout, genomes, plant, references, noise_std, seed, parallel=true))]
+#[allow(clippy::too_many_arguments)]
+fn evaluate_population_baseline<'py>(
+    py: Python<'py>,
+    layout: NativeLayout,
+    genomes: &Bound<'py, PyAny>,
+    plant: (f64, f64, f64, f64),
+    references: &Bound<'py, PyAny>,
+    noise_std: f64,
+    seed: u64,
+    parallel: bool,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    plain_episodes(
+        py,
+        (layout, genomes, plant, references, noise_std, seed, parallel),
+        episode::baseline::evaluate_population,
+    )
+}
+
+type PlainArgs<'a, 'py> = (
+    NativeLayout,
+    &'a Bound<'py, PyAny>,
+    (f64, f64, f64, f64),
+    &'a Bound<'py, PyAny>,
+    f64,
+    u64,
+    bool,
+);
+
+type PlainEval =
+    fn(&GenomeLayout, &[f64], Plant, &Episodes, bool) -> neuroblimp_kernel::Result<Vec<f64>>;
+
+fn plain_episodes<'py>(
+    py: Python<'py>,
+    (layout, genomes, plant, references, noise_std, seed, parallel): PlainArgs<'_, 'py>,
+    eval: PlainEval,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let (g, n, p) = matrix(genomes, "genomes")?;
     let (refs, r, t) = matrix(references, "references")?;
     let lay = native_layout(&layout, p)?;
@@ -414,7 +461,7 @@ fn evaluate_population<'py>(
                 noise_std,
                 seed,
             };
-            episode::evaluate_population(&lay, &g, plant, &ep, parallel)
+            eval(&lay, &g, plant, &ep, parallel)
         })
         .map_err(to_py)?;
     let a = Array2::from_shape_vec((n, r), out).map_err(|e| value_error(e.to_string()))?;
@@ -704,6 +751,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<PyKernel>()?;
     m.add_function(wrap_pyfunction!(evaluate_population, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluate_population_baseline, m)?)?;
     m.add_function(wrap_pyfunction!(gaussian, m)?)?;
     m.add_function(wrap_pyfunction!(uniform, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate_flight, m)?)?;

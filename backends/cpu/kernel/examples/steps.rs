@@ -1,7 +1,8 @@
 //! A fixed amount of work for `valgrind --tool=callgrind` (instruction counts per step):
 //! `steps kernel N` runs N single-kernel steps of a paper-sized SNN; `steps eval N` evaluates
 //! 32 genomes (one lane group of SPEC's episode) for N closed-loop steps, `steps baseline N`
-//! the same on the kept baseline (`episode::baseline`); `steps flight N` 8 genomes (one lane
+//! the same on the kept baseline (`episode::baseline`), `steps ann N` and `steps ann-baseline
+//! N` 32 ANN genomes (the 1-3-2-1 layout); `steps flight N` 8 genomes (one lane
 //! group) on the flight model (SPEC section 5b, N ticks). bench/kernel.py takes the
 //! difference of two N to remove the fixed cost.
 
@@ -90,6 +91,25 @@ fn main() {
             };
             let r = flight::evaluate(&pop, &g, &fl, false).unwrap();
             println!("{}", r.rmsae.iter().sum::<f64>());
+        } else if what == "ann" || what == "ann-baseline" {
+            // the ANN layout of `snnir.genome.layout("ann")`: 1-3-2-1
+            let f = contiguous(&[
+                ("W1", 3),
+                ("b1", 3),
+                ("W2", 6),
+                ("b2", 2),
+                ("W3", 2),
+                ("b3", 1),
+            ]);
+            let ann = GenomeLayout::new("ann", 17, &f, &[], &[3, 2], 3.3, 0.2).unwrap();
+            let g: Vec<f64> = g.chunks(80).flat_map(|c| c[..17].to_vec()).collect();
+            let g: Vec<f64> = g.iter().map(|v| v * 0.3).collect();
+            let r = if what == "ann" {
+                evaluate_population(&ann, &g, plant, &ep, false).unwrap()
+            } else {
+                baseline::evaluate_population(&ann, &g, plant, &ep, false).unwrap()
+            };
+            println!("{}", r.iter().sum::<f64>());
         } else if what == "baseline" {
             let r = baseline::evaluate_population(&pop, &g, plant, &ep, false).unwrap();
             println!("{}", r.iter().sum::<f64>());

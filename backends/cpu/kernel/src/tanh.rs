@@ -1,19 +1,33 @@
-//! A branch-free float64 tanh that the compiler vectorizes across lanes (the evaluator's).
+//! The branch-free float64 tanh of the SNN lanes' readout (SPEC's episode and the flight
+//! model): plain loops over lanes of it vectorize; the numpy reference and the single-network
+//! kernels use libm's, the ANN lanes `crate::vmath::tanh` (with FMA).
 //!
 //! `tanh(|x|) = m / (m + 2)` with `m = expm1(2|x|)`; `expm1(y) = 2^n q(r) + (2^n - 1)` where
 //! `n = round(y / ln 2)`, `r = y - n ln 2` (two-part ln 2) and `q(r) = exp(r) - 1` by its Taylor
-//! series to degree 13 (|r| <= ln2/2: truncation below 2^-56). Arguments are clamped to
-//! |x| <= 20, where tanh is 1.0 in float64. Accuracy: a few ulp against libm (tested against
-//! `f64::tanh` to 4e-16 absolute); the reference tolerance of the evaluator is 1e-9.
+//! series to degree 13 (|r| <= ln2/2: truncation below 2^-56), evaluated with separate
+//! multiplies and adds (no FMA: the same bits in every build, and those of the evaluator
+//! before issue 19, so the paper preset's digests hold). Arguments are clamped to |x| <= 20,
+//! where tanh is 1.0 in float64.
+//!
+//! Error bound (`BOUND`, tested against libm over every binade of the finite range, both
+//! signs, and densely on [-25, 25]): |tanh(x) - libm tanh(x)| <= 2^-50 |tanh(x)| + 2^-1074 for
+//! every finite x (measured worst 2.3 * 2^-52); the sign and +-0 kept; +-1 for +-inf; NaN for
+//! NaN. In the closed loop the 1e-9 agreement with numpy is tested on the RMSAE
+//! (tests/backends/cpu).
 
 const LOG2E: f64 = std::f64::consts::LOG2_E;
 const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000); // fdlibm's ln2_hi
 const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76); // fdlibm's ln2_lo
 const MAGIC: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52: adding it rounds to an integer
 
+/// The bound of [`tanh`] against libm's tanh, relative (see the module comment).
+pub const BOUND: f64 = 4.0 * f64::EPSILON;
+
 #[inline(always)]
 pub fn tanh(x: f64) -> f64 {
-    let a = x.abs().min(20.0);
+    let ax = x.abs();
+    // NaN stays NaN (the comparison is false; `f64::min` would give 20 and so +-1).
+    let a = if ax > 20.0 { 20.0 } else { ax };
     let y = a + a;
     let t = y * LOG2E + MAGIC;
     let n = t - MAGIC;
@@ -40,22 +54,50 @@ pub fn tanh(x: f64) -> f64 {
 
 #[cfg(test)]
 mod tests {
+    use super::{tanh, BOUND};
+
+    /// x at every binade of the finite range, 64 mantissa patterns each, both signs.
+    fn whole_range() -> impl Iterator<Item = f64> {
+        (0u64..2047).flat_map(|e| {
+            (0u64..64).flat_map(move |m| {
+                let bits = (e << 52) | (m.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 12);
+                let x = f64::from_bits(bits);
+                [x, -x]
+            })
+        })
+    }
+
     #[test]
-    fn close_to_libm_everywhere() {
+    fn within_its_bound_of_libm_over_the_whole_range() {
         let mut worst: f64 = 0.0;
+        let mut check = |x: f64| {
+            let (a, b) = (tanh(x), x.tanh());
+            assert_eq!(a.is_sign_negative(), b.is_sign_negative(), "{x:e}");
+            let err = (a - b).abs();
+            assert!(err <= BOUND * b.abs() + 5e-324, "{x:e}: {a:e} vs {b:e}");
+            if b != 0.0 {
+                worst = worst.max(err / b.abs());
+            }
+        };
+        for x in whole_range() {
+            check(x);
+        }
         let mut x = -25.0;
         while x < 25.0 {
-            worst = worst.max((super::tanh(x) - x.tanh()).abs());
+            check(x);
             x += 0.000_123_7;
         }
-        for k in -300..10 {
-            let x = 2f64.powi(k);
-            worst = worst.max((super::tanh(x) - x.tanh()).abs() / x.tanh().abs());
-            worst = worst.max((super::tanh(-x) - (-x).tanh()).abs() / x.tanh().abs());
+        for k in -1074..10 {
+            check(2f64.powi(k));
+            check(-(2f64.powi(k)));
         }
-        assert!(worst < 4e-16, "worst error {worst:e}");
-        assert_eq!(super::tanh(0.0), 0.0);
-        assert_eq!(super::tanh(30.0), 1.0);
-        assert_eq!(super::tanh(-30.0), -1.0);
+        eprintln!("worst relative difference to libm: {worst:e} = {} eps", worst / f64::EPSILON);
+        assert_eq!(tanh(0.0).to_bits(), 0);
+        assert_eq!(tanh(-0.0).to_bits(), (-0.0f64).to_bits());
+        assert_eq!(tanh(30.0), 1.0);
+        assert_eq!(tanh(-30.0), -1.0);
+        assert_eq!(tanh(f64::INFINITY), 1.0);
+        assert_eq!(tanh(f64::NEG_INFINITY), -1.0);
+        assert!(tanh(f64::NAN).is_nan());
     }
 }

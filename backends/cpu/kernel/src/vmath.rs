@@ -1,12 +1,14 @@
 //! Branch-free `tanh` and `cos` that the compiler vectorizes across lanes (the evaluator's; the
-//! numpy reference and the single-network kernels use libm).
+//! numpy reference and the single-network kernels use libm). The SNN readout's float64 tanh is
+//! `crate::tanh` instead (no FMA: the bits of the evaluator before issue 19); this one, with
+//! half the instructions of its polynomial fused, is the ANN lanes' (five per step).
 //!
 //! Every polynomial is evaluated with `mul_add` (one rounding per step, the same bits on every
 //! instruction set: a fused multiply-add where the CPU has one, libm's exact `fma` otherwise),
 //! so a lane's result does not depend on the build the dispatch picked.
 //!
 //! Error bounds (tested over the whole input range against libm in `tests`; the flight model
-//! uses `cos` for the servo and the lane controllers `tanh`, and
+//! uses `cos` for the servo and the ANN lanes `tanh`, and
 //! `tests/backends/cpu/test_flight.py` holds their RMSAE to 1e-9 of numpy):
 //! - `tanh` (f64): |tanh(x) - exact| <= 2^-52 |tanh(x)| + 2^-1074 for every finite x, the
 //!   sign and +-0 kept, +-1 beyond |x| = 20 (where tanh rounds to 1), NaN for NaN;

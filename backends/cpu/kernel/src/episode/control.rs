@@ -217,7 +217,7 @@ impl<F: Lane, const L: usize> Controller<L> for SnnLanes<F, L> {
         }
         let mut u = [0.0; L];
         for l in 0..L {
-            u[l] = (self.u_max * acc[l].tanh()).wide();
+            u[l] = (self.u_max * acc[l].snn_tanh()).wide();
             s.spikes[l] += count[l] as u64;
         }
         u
@@ -335,6 +335,24 @@ impl<F: Lane, const L: usize> Controller<L> for PidLanes<F, L> {
 
 // ------------------------------------------------------------------------------------ ANN
 
+/// `(sum_j W[i, j] x[j]) + b[i]` per lane, summed left to right (SPEC section 3).
+#[inline(always)]
+fn affine<F: Lane, const L: usize>(row: &[[F; L]], b: &[F; L], x: &[[F; L]]) -> [F; L] {
+    let mut acc = [F::ZERO; L];
+    for l in 0..L {
+        acc[l] = row[0][l] * x[0][l];
+    }
+    for (w, x) in row[1..].iter().zip(&x[1..]) {
+        for l in 0..L {
+            acc[l] = acc[l] + w[l] * x[l];
+        }
+    }
+    for l in 0..L {
+        acc[l] = acc[l] + b[l];
+    }
+    acc
+}
+
 /// Parameters of `L` ANNs (SPEC section 3): per layer its W (row-major) then b.
 pub struct AnnLanes<F: Lane, const L: usize> {
     /// (m, n, offset of W in `p`) per layer; b follows W.
@@ -431,32 +449,24 @@ impl<F: Lane, const L: usize> Controller<L> for AnnLanes<F, L> {
         for l in 0..L {
             x[0][l] = F::of(e[l]);
         }
-        let last = self.layers.len() - 1;
-        let mut u = [0.0; L];
-        for (k, &(m, n, off)) in self.layers.iter().enumerate() {
+        // The hidden layers (DenseTanh), then the output (LinearClamp, one row): apart, so
+        // that no branch sits in a lane loop (it kept the tanh from vectorizing).
+        let (&(m_out, n_out, off_out), hidden) = self.layers.split_last().expect("a layer");
+        for &(m, n, off) in hidden {
             let (w, b) = self.p[off..off + m * n + m].split_at(m * n);
-            for i in 0..m {
-                let row = &w[i * n..(i + 1) * n];
-                // (sum_j W[i, j] x[j]) + b[i], left to right
-                let mut acc = [F::ZERO; L];
+            for ((row, b), y) in w.chunks_exact(n).zip(b).zip(y.iter_mut()) {
+                let a = affine(row, b, x);
                 for l in 0..L {
-                    acc[l] = row[0][l] * x[0][l];
-                }
-                for jj in 1..n {
-                    for l in 0..L {
-                        acc[l] = acc[l] + row[jj][l] * x[jj][l];
-                    }
-                }
-                for l in 0..L {
-                    let a = acc[l] + b[i][l];
-                    if k == last {
-                        u[l] = clip(a, self.u_max).wide();
-                    } else {
-                        y[i][l] = a.tanh();
-                    }
+                    y[l] = a[l].tanh();
                 }
             }
             std::mem::swap(x, y);
+        }
+        let (w, b) = self.p[off_out..off_out + m_out * n_out + m_out].split_at(n_out);
+        let a = affine(w, &b[0], x);
+        let mut u = [0.0; L];
+        for l in 0..L {
+            u[l] = clip(a[l], self.u_max).wide();
         }
         u
     }

@@ -40,8 +40,12 @@ pub trait Lane:
     /// become a branch or a select of addresses (which LLVM makes of a select between two
     /// loads, and which does not vectorize).
     fn pick(c: bool, a: Self, b: Self) -> Self;
-    /// A vectorizable tanh (`crate::tanh` for f64, `crate::vmath::tanh_f32` for f32).
+    /// A vectorizable tanh (`crate::vmath`'s: with FMA for f64; the ANN lanes').
     fn tanh(self) -> Self;
+    /// The SNN readout's tanh: for f64 `crate::tanh` (no FMA: the bits of the evaluator
+    /// before issue 19, which the paper preset's stored digests hold), for f32
+    /// `crate::vmath::tanh_f32`.
+    fn snn_tanh(self) -> Self;
 }
 
 impl Lane for f64 {
@@ -62,6 +66,10 @@ impl Lane for f64 {
     }
     #[inline(always)]
     fn tanh(self) -> Self {
+        crate::vmath::tanh(self)
+    }
+    #[inline(always)]
+    fn snn_tanh(self) -> Self {
         crate::tanh::tanh(self)
     }
 }
@@ -84,6 +92,10 @@ impl Lane for f32 {
     }
     #[inline(always)]
     fn tanh(self) -> Self {
+        crate::vmath::tanh_f32(self)
+    }
+    #[inline(always)]
+    fn snn_tanh(self) -> Self {
         crate::vmath::tanh_f32(self)
     }
 }
