@@ -90,7 +90,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seeds", metavar="S,S,...", help="a seed sweep: one run folder "
                    "RUN_DIR/seed-S per seed, summary in RUN_DIR/sweep.json")
     p.add_argument("--engine", help="evaluator: auto (rust if built, else numpy), rust, "
-                   "numpy, torch")
+                   "rust-f32, numpy, torch")
+    p.add_argument("--precision", choices=("f64", "f32"), help="the Rust evaluator's "
+                   "controllers in float64 (the default: equal to numpy to 1e-9) or float32 "
+                   "(--engine rust-f32: twice the lanes, for search; SPEC's episodes only; the "
+                   "waypoint RMSAE of the result is scored in f64)")
     p.add_argument("--checkpoint-every", type=int, metavar="K", help="checkpoint every K "
                    "generations, 0 for none (25)")
     p.add_argument("--resume", nargs="?", const="", metavar="RUN_DIR",
@@ -192,6 +196,14 @@ def _cmd_evolve(args: argparse.Namespace) -> int:
     given = {field: opts[dest] for dest, field in _FIELDS.items() if dest in opts}
     if "hidden" in given:
         given["hidden"] = _hidden(given["hidden"], given.get("controller"))
+    if opts.get("precision") == "f32":
+        engine = given.get("engine", "auto")
+        if engine not in ("auto", "rust", "rust-f32"):
+            raise UserError(f"--precision f32 is the Rust evaluator's (rust-f32), not "
+                            f"--engine {engine}")
+        given["engine"] = "rust-f32"
+    elif opts.get("precision") == "f64" and given.get("engine") == "rust-f32":
+        raise UserError("--precision f64 contradicts --engine rust-f32")
     seeds = _seeds(opts["seeds"]) if "seeds" in opts else None
     if seeds is not None and "seed" in given:
         raise UserError("give --seed or --seeds, not both")
@@ -222,6 +234,9 @@ def _cmd_evolve(args: argparse.Namespace) -> int:
         controller = given.pop("controller", "snn")
         config = preset_config(opts.get("preset", "recipe"), controller, **given)
     _check_optimizer(config, given, opts)
+    if config.engine == "rust-f32" and config.world != "spec":
+        raise UserError("--precision f32 is for SPEC's episodes (--world spec); the flight "
+                        "world runs in f64")
     progress = opts.get("progress", "auto")
     every = opts.get("progress_every", 10)
     if every < 1:

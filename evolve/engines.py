@@ -52,6 +52,10 @@ ENGINES: dict[str, EngineSpec] = {
     "rust": EngineSpec("backends.cpu:evaluate_population",
                        frozenset({"delay", "dropout", "flight", "effort"}),
                        available="backends.cpu:AVAILABLE"),
+    # float32 controllers for search (`--precision f32`; SPEC's episodes only)
+    "rust-f32": EngineSpec("backends.cpu:evaluate_population_f32",
+                           frozenset({"delay", "dropout", "effort"}),
+                           available="backends.cpu:AVAILABLE"),
     "numpy": EngineSpec("snnir.episode:evaluate_population",
                         frozenset({"delay", "dropout", "flight", "effort"})),
     "torch": EngineSpec("backends.torch:evaluate_population", frozenset({"delay", "dropout"})),

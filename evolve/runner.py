@@ -271,6 +271,11 @@ def _finalize(jobs: list[_Job], executor: Any) -> list[list[FinalResult]]:
     return out
 
 
+def _scoring(engine: str) -> str:
+    """The engine that scores a result: the search's, in float64 (rust for rust-f32)."""
+    return "rust" if engine == "rust-f32" else engine
+
+
 def _result(job: _Job, finals: list[FinalResult], executor: Any) -> Result:
 
     cfg = job.config
@@ -280,7 +285,9 @@ def _result(job: _Job, finals: list[FinalResult], executor: Any) -> Result:
     fitness = float(best_pop.final_fitness[i])
     source = best_pop.source(i)
     ev = evolver_for(cfg, job.engine)
-    wp_rmsae = float(ev.engine(ev.layout, genome[None, :], _waypoints(cfg, ev))[0])
+    # the result is scored in f64 also when the search ran in f32
+    wp_ev = evolver_for(cfg, _scoring(job.engine))
+    wp_rmsae = float(wp_ev.engine(wp_ev.layout, genome[None, :], _waypoints(cfg, wp_ev))[0])
     meta = {"name": f"evolved-{cfg.controller}", "fitness": fitness,
             "fitness_kind": f"mean RMSAE [m] over {cfg.final_episodes} final episodes",
             "train_fitness": _finite(best_pop.train_fitness[i]), "population": best_pop.index,
@@ -300,7 +307,7 @@ def _result(job: _Job, finals: list[FinalResult], executor: Any) -> Result:
                  job.settings, job.engine, wp_rmsae, out_dir=job.out_dir,
                  resumed_from=job.resumed_from, hall_of_fame=hof)
     if cfg.robustness:
-        res.robustness = robustness(cfg, genome, job.engine, cfg.robustness)
+        res.robustness = robustness(cfg, genome, _scoring(job.engine), cfg.robustness)
     return res
 
 
@@ -363,7 +370,7 @@ def _versions(engine: str) -> dict[str, Any]:
             out[pkg] = md.version(pkg)
         except md.PackageNotFoundError:
             out[pkg] = None
-    if engine == "rust":
+    if engine in ("rust", "rust-f32"):
         from backends.cpu import KERNEL_VERSION
 
         out["backends.cpu"] = KERNEL_VERSION

@@ -2,6 +2,7 @@
 
     compile(net, mode="f64" | "f32" | "fixed") -> Kernel   (executors cpu, cpu-f32, cpu-fixed)
     evaluate_population(layout, genomes, scenario) -> rmsae    (the `rust` evolution engine)
+    evaluate_population_f32(layout, genomes, scenario)         (`rust-f32`: float32 lanes)
 
 A `Kernel` has the controller protocol of `snnir.reference` (`reset`, `step`, `run`,
 `run_record`, `counters`, `step_counters`, `latency = 0`, `backend`) plus `get_state` /
@@ -43,8 +44,11 @@ SUPPORTED: frozenset[str] = frozenset(
 #: The extension's version (None when it is not built).
 KERNEL_VERSION: str | None = getattr(_native, "__version__", None)
 
-__all__ = ["AVAILABLE", "KERNEL_VERSION", "MODES", "NOT_BUILT", "SUPPORTED", "Kernel", "compile",
-           "evaluate_population", "flight_args"]
+__all__ = ["AVAILABLE", "KERNEL_VERSION", "MODES", "NOT_BUILT", "PRECISIONS", "SUPPORTED",
+           "Kernel", "compile", "evaluate_population", "evaluate_population_f32", "flight_args"]
+
+#: Precisions of the population evaluator's controllers.
+PRECISIONS = ("f64", "f32")
 
 
 def _require() -> Any:
@@ -91,16 +95,20 @@ def _compile_fixed(native: Any, net: Any) -> Any:
 
 
 def evaluate_population(layout: Any, genomes: Any, scenario: Any, *, per_episode: bool = False,
-                        parallel: bool = True) -> np.ndarray:
+                        parallel: bool = True, precision: str = "f64") -> np.ndarray:
     """Fitness of each genome, as `snnir.episode.evaluate_population` computes it (to 1e-9):
     mean RMSAE over the scenario's episodes (N,), or (N, R) with `per_episode`; +inf where an
     episode diverged.
 
     `layout` is a `snnir.genome.Layout` (its offsets and sizes go to the kernel), `scenario` a
-    `snnir.episode.Scenario`: SPEC's episode (plain: today's lane evaluator, bit for bit; with
-    delay, dropout or effort: the lane controllers of `episode::spec`), or the flight model's
+    `snnir.episode.Scenario`: SPEC's episode (`episode::spec`: lane groups of 32 controllers;
+    the plain episode bit for bit the evaluator before issue 19, kept as
+    `_native.evaluate_population_baseline` for the benchmark), or the flight model's
     (`Scenario.of_flight`, SPEC section 5b: `episode::flight`), with the effort term
-    `effort * TV(u) / T` added as numpy adds it. The noise and the flight model's draws are
+    `effort * TV(u) / T` added as numpy adds it. `precision="f32"` (SPEC's episodes only)
+    runs the controllers in float32 on 64-lane groups, for search: not equal to numpy to
+    1e-9 (BENCHMARKS.md measures how it ranks evolved populations); the plant, the errors and
+    the scores stay float64. The noise and the flight model's draws are
     SPEC section 6's generator for the scenario's seed, computed once per episode. Runs on
     all cores (rayon, `RAYON_NUM_THREADS`) without the GIL, single threaded with
     `parallel=False` or in a forked child; the result does not depend on it.
@@ -112,7 +120,11 @@ def evaluate_population(layout: Any, genomes: Any, scenario: Any, *, per_episode
     g = np.atleast_2d(np.asarray(genomes, dtype=np.float64))
     if g.ndim != 2:
         raise ValueError(f"genomes must be (N, P), got shape {g.shape}")
+    if precision not in PRECISIONS:
+        raise UserError(f"unknown precision {precision!r} (expected f64 or f32)")
     extras = scenario.extras - {"effort"}
+    if scenario.flight is not None and precision != "f64":
+        raise UserError("precision f32 is for SPEC's episodes; the flight model runs in f64")
     if scenario.flight is not None:
         rmsae, tv = native.evaluate_flight(
             layout.native(), np.ascontiguousarray(g),
@@ -126,19 +138,28 @@ def evaluate_population(layout: Any, genomes: Any, scenario: Any, *, per_episode
             int(scenario.seed) % 2**64, int(scenario.delay),
             None if scenario.dropout is None else np.ascontiguousarray(scenario.dropout,
                                                                        dtype=np.bool_),
-            bool(parallel))
+            bool(parallel), precision)
     else:
-        # SPEC's plain episode: today's evaluator, bit for bit (the paper preset's digests)
+        # SPEC's plain episode: bit for bit the evaluator before issue 19 (the paper preset's
+        # digests), without the total variation
         rmsae = native.evaluate_population(layout.native(), np.ascontiguousarray(g),
                                            scenario.plant.coefficients,
                                            np.ascontiguousarray(scenario.references),
                                            float(scenario.noise_std),
-                                           int(scenario.seed) % 2**64, bool(parallel))
+                                           int(scenario.seed) % 2**64, bool(parallel), precision)
         tv = None
     f = rmsae
     if scenario.effort:
         f = f + scenario.effort * tv / scenario.n_steps
     return f if per_episode else f.mean(axis=1)
+
+
+def evaluate_population_f32(layout: Any, genomes: Any, scenario: Any, *,
+                            per_episode: bool = False, parallel: bool = True) -> np.ndarray:
+    """`evaluate_population(..., precision="f32")`: the `rust-f32` evolution engine
+    (`evolve --precision f32`)."""
+    return evaluate_population(layout, genomes, scenario, per_episode=per_episode,
+                               parallel=parallel, precision="f32")
 
 
 def flight_args(model: Any, n_episodes: int, n_ticks: int, seed: int) -> dict[str, Any]:

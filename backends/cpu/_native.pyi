@@ -52,7 +52,8 @@ class Kernel:
 def evaluate_population(layout: dict[str, Any], genomes: npt.NDArray[np.float64],
                         plant: tuple[float, float, float, float],
                         references: npt.NDArray[np.float64], noise_std: float, seed: int,
-                        parallel: bool = True) -> npt.NDArray[np.float64]: ...
+                        parallel: bool = True, precision: str = "f64"
+                        ) -> npt.NDArray[np.float64]: ...
 def evaluate_population_baseline(layout: dict[str, Any], genomes: npt.NDArray[np.float64],
                                  plant: tuple[float, float, float, float],
                                  references: npt.NDArray[np.float64], noise_std: float,
@@ -65,7 +66,7 @@ def evaluate_episodes(layout: dict[str, Any], genomes: npt.NDArray[np.float64],
                       plant: tuple[float, float, float, float],
                       references: npt.NDArray[np.float64], noise_std: float, seed: int,
                       delay: int, dropout: npt.NDArray[np.bool_] | None,
-                      parallel: bool = True
+                      parallel: bool = True, precision: str = "f64"
                       ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]: ...
 def flight_draws(seed: int, n_episodes: int, n_frames: int
                  ) -> list[npt.NDArray[np.float64]]: ...

@@ -7,7 +7,7 @@
 mod error;
 
 use error::{to_py, value_error};
-use neuroblimp_kernel::episode::{self, flight, Episodes, Plant};
+use neuroblimp_kernel::episode::{self, flight, Episodes, Plant, Precision};
 use neuroblimp_kernel::genome::{GenomeLayout, Span};
 use neuroblimp_kernel::kernel::fixedpt::LifGroup;
 use neuroblimp_kernel::{FixedSnnParams, Kernel, SnnParams, StateValue, COUNTER_NAMES};
@@ -382,9 +382,10 @@ struct NativeLayout {
     dt: f64,
 }
 
-/// RMSAE (N, R) of each genome on each episode (SPEC section 5; +inf where it diverged).
+/// RMSAE (N, R) of each genome on each episode (SPEC section 5; +inf where it diverged), the
+/// controllers in `precision` ("f64", or "f32" for search).
 #[pyfunction]
-#[pyo3(signature = (layout, genomes, plant, references, noise_std, seed, parallel=true))]
+#[pyo3(signature = (layout, genomes, plant, references, noise_std, seed, parallel=true, precision="f64"))]
 #[allow(clippy::too_many_arguments)]
 fn evaluate_population<'py>(
     py: Python<'py>,
@@ -395,11 +396,21 @@ fn evaluate_population<'py>(
     noise_std: f64,
     seed: u64,
     parallel: bool,
+    precision: &str,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let precision = Precision::parse(precision).map_err(to_py)?;
+    let none = episode::spec::Extras {
+        delay: 0,
+        dropout: &[],
+    };
     plain_episodes(
         py,
-        (layout, genomes, plant, references, noise_std, seed, parallel),
-        episode::evaluate_population,
+        (
+            layout, genomes, plant, references, noise_std, seed, parallel,
+        ),
+        |lay, g, plant, ep, parallel| {
+            episode::spec::evaluate(lay, g, plant, ep, none, precision, parallel).map(|s| s.rmsae)
+        },
     )
 }
 
@@ -420,7 +431,9 @@ fn evaluate_population_baseline<'py>(
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     plain_episodes(
         py,
-        (layout, genomes, plant, references, noise_std, seed, parallel),
+        (
+            layout, genomes, plant, references, noise_std, seed, parallel,
+        ),
         episode::baseline::evaluate_population,
     )
 }
@@ -435,13 +448,11 @@ type PlainArgs<'a, 'py> = (
     bool,
 );
 
-type PlainEval =
-    fn(&GenomeLayout, &[f64], Plant, &Episodes, bool) -> neuroblimp_kernel::Result<Vec<f64>>;
-
 fn plain_episodes<'py>(
     py: Python<'py>,
     (layout, genomes, plant, references, noise_std, seed, parallel): PlainArgs<'_, 'py>,
-    eval: PlainEval,
+    eval: impl Fn(&GenomeLayout, &[f64], Plant, &Episodes, bool) -> neuroblimp_kernel::Result<Vec<f64>>
+        + Sync,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let (g, n, p) = matrix(genomes, "genomes")?;
     let (refs, r, t) = matrix(references, "references")?;
@@ -614,7 +625,7 @@ fn evaluate_flight<'py>(
 
 /// SPEC's episode with delay, dropout and the total variation of u: (RMSAE, TV), (N, R) each.
 #[pyfunction]
-#[pyo3(signature = (layout, genomes, plant, references, noise_std, seed, delay, dropout, parallel=true))]
+#[pyo3(signature = (layout, genomes, plant, references, noise_std, seed, delay, dropout, parallel=true, precision="f64"))]
 #[allow(clippy::too_many_arguments, clippy::type_complexity)]
 fn evaluate_episodes<'py>(
     py: Python<'py>,
@@ -627,7 +638,9 @@ fn evaluate_episodes<'py>(
     delay: usize,
     dropout: Option<PyReadonlyArray2<'py, bool>>,
     parallel: bool,
+    precision: &str,
 ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>)> {
+    let precision = Precision::parse(precision).map_err(to_py)?;
     let (g, n, p) = matrix(genomes, "genomes")?;
     let (refs, r, t) = matrix(references, "references")?;
     let lay = native_layout(&layout, p)?;
@@ -653,7 +666,7 @@ fn evaluate_episodes<'py>(
                 delay,
                 dropout: &mask,
             };
-            episode::spec::evaluate(&lay, &g, plant, &ep, ex, parallel)
+            episode::spec::evaluate(&lay, &g, plant, &ep, ex, precision, parallel)
         })
         .map_err(to_py)?;
     let a = Array2::from_shape_vec((n, r), out.rmsae).map_err(|e| value_error(e.to_string()))?;

@@ -2,12 +2,12 @@
 //! `steps kernel N` runs N single-kernel steps of a paper-sized SNN; `steps eval N` evaluates
 //! 32 genomes (one lane group of SPEC's episode) for N closed-loop steps, `steps baseline N`
 //! the same on the kept baseline (`episode::baseline`), `steps ann N` and `steps ann-baseline
-//! N` 32 ANN genomes (the 1-3-2-1 layout); `steps flight N` 8 genomes (one lane
+//! N` 32 ANN genomes (the 1-3-2-1 layout); `steps eval-f32 N` 64 genomes (one float32 group); `steps flight N` 8 genomes (one lane
 //! group) on the flight model (SPEC section 5b, N ticks). bench/kernel.py takes the
 //! difference of two N to remove the fixed cost.
 
 use neuroblimp_kernel::episode::flight::{self, Flight, FlightModel};
-use neuroblimp_kernel::episode::{baseline, evaluate_population, Episodes, Plant};
+use neuroblimp_kernel::episode::{baseline, evaluate_population, spec, Episodes, Plant, Precision};
 use neuroblimp_kernel::genome::{contiguous, GenomeLayout};
 use neuroblimp_kernel::{Kernel, SnnParams};
 
@@ -110,6 +110,14 @@ fn main() {
                 baseline::evaluate_population(&ann, &g, plant, &ep, false).unwrap()
             };
             println!("{}", r.iter().sum::<f64>());
+        } else if what == "eval-f32" {
+            let none = spec::Extras {
+                delay: 0,
+                dropout: &[],
+            };
+            let g: Vec<f64> = g.iter().chain(g.iter()).copied().collect();
+            let r = spec::evaluate(&pop, &g, plant, &ep, none, Precision::F32, false).unwrap();
+            println!("{}", r.rmsae.iter().sum::<f64>());
         } else if what == "baseline" {
             let r = baseline::evaluate_population(&pop, &g, plant, &ep, false).unwrap();
             println!("{}", r.iter().sum::<f64>());

@@ -91,7 +91,10 @@ mod tests {
             check(2f64.powi(k));
             check(-(2f64.powi(k)));
         }
-        eprintln!("worst relative difference to libm: {worst:e} = {} eps", worst / f64::EPSILON);
+        eprintln!(
+            "worst relative difference to libm: {worst:e} = {} eps",
+            worst / f64::EPSILON
+        );
         assert_eq!(tanh(0.0).to_bits(), 0);
         assert_eq!(tanh(-0.0).to_bits(), (-0.0f64).to_bits());
         assert_eq!(tanh(30.0), 1.0);

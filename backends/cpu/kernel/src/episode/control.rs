@@ -194,23 +194,44 @@ impl<F: Lane, const L: usize> Controller<L> for SnnLanes<F, L> {
         // from its first term, as in the reference.
         let mut acc = [F::of(-0.0); L];
         let mut count = [0u32; L];
+        // f32 lanes: the column index j = #{m : b_m <= e} once per step (compared in float64,
+        // counted in F: small integers, exact), then compares of j in F, as wide as the
+        // picks (a float64 mask per pick would be packed to float32 every time).
+        let mut j = [F::ZERO; L];
+        if F::INDEX_FIRST {
+            for &b in &self.edges {
+                for l in 0..L {
+                    j[l] = j[l] + F::pick(b <= e[l], F::ONE, F::ZERO);
+                }
+            }
+        }
         let neurons = self.neurons.iter().zip(self.cols.chunks_exact(self.n));
         for ((nr, cols), (v, x)) in neurons.zip(s.v.iter_mut().zip(s.x.iter_mut())) {
             // Encoder and column in one pass (SPEC section 1): edges ascend, so the last edge
             // b_m <= e (compared in float64) selects column m + 1, which is column
             // #{m : b_m <= e}; a masked pick per edge, not a gather.
             let mut inp = cols[0];
-            for (&b, c) in self.edges.iter().zip(&cols[1..]) {
-                for l in 0..L {
-                    inp[l] = F::pick(b <= e[l], c[l], inp[l]);
+            if F::INDEX_FIRST {
+                let mut m = F::ZERO;
+                for c in &cols[1..] {
+                    m = m + F::ONE;
+                    for l in 0..L {
+                        inp[l] = F::pick(j[l] >= m, c[l], inp[l]);
+                    }
+                }
+            } else {
+                for (&b, c) in self.edges.iter().zip(&cols[1..]) {
+                    for l in 0..L {
+                        inp[l] = F::pick(b <= e[l], c[l], inp[l]);
+                    }
                 }
             }
             for l in 0..L {
                 let vv = nr.tau_v[l] * v[l] + inp[l];
                 let z = vv >= nr.theta[l];
-                v[l] = F::pick(z, F::ZERO, vv);
+                v[l] = F::pick(z, F::ZERO, vv.flush());
                 // tau_t * X + alpha_t * z, with alpha_t * 0 = +0.0 as in the reference.
-                x[l] = nr.tau_t[l] * x[l] + F::pick(z, nr.alpha_t[l], F::ZERO);
+                x[l] = (nr.tau_t[l] * x[l] + F::pick(z, nr.alpha_t[l], F::ZERO)).flush();
                 acc[l] = acc[l] + nr.w_out[l] * x[l];
                 count[l] += z as u32;
             }

@@ -15,8 +15,9 @@ pub const LANES: usize = 8;
 /// step's long dependency chain (encoder, neurons, readout, tanh, plant: one step needs the
 /// last) of one register's lanes overlaps the others' (issue 19).
 pub const WIDE: usize = 32;
-/// Lanes of a float32 group.
-pub const LANES_F32: usize = 16;
+/// Lanes of a float32 group of SPEC's episode: 16 per AVX-512 register (8 per AVX2 one), and
+/// as many registers per quantity as [`WIDE`] has.
+pub const WIDE_F32: usize = 64;
 
 /// The float a controller's lanes compute in (f64: the reference's arithmetic; f32: the
 /// search mode). Conversions from f64 round to nearest.
@@ -33,13 +34,21 @@ pub trait Lane:
     + 'static
 {
     const ZERO: Self;
+    const ONE: Self;
     const HALF: Self;
+    /// Whether the SNN step counts the encoder's column index once per step before picking
+    /// (f32: cheaper than narrowing a float64 compare's mask for every pick).
+    const INDEX_FIRST: bool;
     fn of(x: f64) -> Self;
     fn wide(self) -> f64;
     /// `if c { a } else { b }` as bit operations on a lane mask: unlike [`sel`], it cannot
     /// become a branch or a select of addresses (which LLVM makes of a select between two
     /// loads, and which does not vectorize).
     fn pick(c: bool, a: Self, b: Self) -> Self;
+    /// f64: `self`. f32: zero below 2^-100 in magnitude, so that a decaying trace never
+    /// reaches the subnormals (each of their operations costs about a hundred cycles on x86;
+    /// float32 decays get there in a few hundred steps).
+    fn flush(self) -> Self;
     /// A vectorizable tanh (`crate::vmath`'s: with FMA for f64; the ANN lanes').
     fn tanh(self) -> Self;
     /// The SNN readout's tanh: for f64 `crate::tanh` (no FMA: the bits of the evaluator
@@ -50,7 +59,9 @@ pub trait Lane:
 
 impl Lane for f64 {
     const ZERO: Self = 0.0;
+    const ONE: Self = 1.0;
     const HALF: Self = 0.5;
+    const INDEX_FIRST: bool = false;
     #[inline(always)]
     fn of(x: f64) -> Self {
         x
@@ -65,6 +76,10 @@ impl Lane for f64 {
         f64::from_bits((a.to_bits() & m) | (b.to_bits() & !m))
     }
     #[inline(always)]
+    fn flush(self) -> Self {
+        self
+    }
+    #[inline(always)]
     fn tanh(self) -> Self {
         crate::vmath::tanh(self)
     }
@@ -76,7 +91,9 @@ impl Lane for f64 {
 
 impl Lane for f32 {
     const ZERO: Self = 0.0;
+    const ONE: Self = 1.0;
     const HALF: Self = 0.5;
+    const INDEX_FIRST: bool = true;
     #[inline(always)]
     fn of(x: f64) -> Self {
         x as f32
@@ -89,6 +106,11 @@ impl Lane for f32 {
     fn pick(c: bool, a: Self, b: Self) -> Self {
         let m = (c as u32).wrapping_neg();
         f32::from_bits((a.to_bits() & m) | (b.to_bits() & !m))
+    }
+    #[inline(always)]
+    fn flush(self) -> Self {
+        const TINY: f32 = 7.888_609e-31; // 2^-100
+        Self::pick(self.abs() < TINY, 0.0, self)
     }
     #[inline(always)]
     fn tanh(self) -> Self {

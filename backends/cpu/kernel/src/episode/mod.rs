@@ -59,6 +59,26 @@ pub struct Episodes<'a> {
     pub seed: u64,
 }
 
+/// The float a lane controller computes in: `F64` (the reference's arithmetic; equal to
+/// numpy to 1e-9) or `F32` (SPEC's episodes for search: neurons, traces, readout and tanh in
+/// float32 on twice the lanes per register; the encoder compares and the plant stay float64).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Precision {
+    F64,
+    F32,
+}
+
+impl Precision {
+    /// "f64" or "f32".
+    pub fn parse(s: &str) -> Result<Self> {
+        match s {
+            "f64" => Ok(Precision::F64),
+            "f32" => Ok(Precision::F32),
+            _ => invalid(format!("precision must be 'f64' or 'f32', got {s:?}")),
+        }
+    }
+}
+
 static POOL_OWNER: AtomicU32 = AtomicU32::new(0);
 
 /// Whether this process may use the rayon pool: false in a fork of the process that started
@@ -142,8 +162,8 @@ pub(crate) trait LaneEpisodes<const L: usize>: Sync {
 
 /// Every group's episodes, on the rayon pool (or here), each group in the widest build
 /// (`lanes::dispatch`); (N, R) scores.
-pub(crate) fn run_groups<const L: usize, E: LaneEpisodes<L>>(
-    groups: &control::Groups<f64, L>,
+pub(crate) fn run_groups<F: lanes::Lane, const L: usize, E: LaneEpisodes<L>>(
+    groups: &control::Groups<F, L>,
     n: usize,
     eps: &E,
     parallel: bool,
@@ -229,7 +249,7 @@ pub fn evaluate_population(
         delay: 0,
         dropout: &[],
     };
-    Ok(spec::evaluate(layout, genomes, plant, ep, none, parallel)?.rmsae)
+    Ok(spec::evaluate(layout, genomes, plant, ep, none, Precision::F64, parallel)?.rmsae)
 }
 
 #[cfg(test)]

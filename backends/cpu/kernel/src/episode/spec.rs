@@ -7,8 +7,9 @@
 
 use super::control::{Controller, Groups};
 use super::flight::Scores;
-use super::lanes::{sel, WIDE};
-use super::{check_episodes, check_genomes, rmsae, run_groups, Episodes, LaneEpisodes, Plant};
+use super::lanes::{sel, WIDE, WIDE_F32};
+use super::{check_episodes, check_genomes, rmsae, run_groups};
+use super::{Episodes, LaneEpisodes, Plant, Precision};
 use crate::error::{invalid, Result};
 use crate::genome::GenomeLayout;
 use crate::noise::episode_noise;
@@ -20,13 +21,15 @@ pub struct Extras<'a> {
     pub dropout: &'a [bool],
 }
 
-/// RMSAE and total variation of u of each genome on each episode, (N, R) row-major.
+/// RMSAE and total variation of u of each genome on each episode, (N, R) row-major; the
+/// controllers in `precision` (the plant, the errors and the scores in float64 either way).
 pub fn evaluate(
     layout: &GenomeLayout,
     genomes: &[f64],
     plant: Plant,
     ep: &Episodes,
     extras: Extras,
+    precision: Precision,
     parallel: bool,
 ) -> Result<Scores> {
     let n = check_genomes(genomes, layout.size)?;
@@ -50,8 +53,21 @@ pub fn evaluate(
         plant,
         extras,
     };
-    let groups = Groups::<f64, WIDE>::new(&layout.genes, layout.size, genomes, layout.u_max)?;
-    Ok(run_groups(&groups, n, &ctx, parallel))
+    let (genes, p, u_max) = (&layout.genes, layout.size, layout.u_max);
+    Ok(match precision {
+        Precision::F64 => run_groups(
+            &Groups::<f64, WIDE>::new(genes, p, genomes, u_max)?,
+            n,
+            &ctx,
+            parallel,
+        ),
+        Precision::F32 => run_groups(
+            &Groups::<f32, WIDE_F32>::new(genes, p, genomes, u_max)?,
+            n,
+            &ctx,
+            parallel,
+        ),
+    })
 }
 
 struct Ctx<'a> {
@@ -72,7 +88,10 @@ impl<const L: usize> LaneEpisodes<L> for Ctx<'_> {
     fn episode<C: Controller<L>>(&self, c: &C, e: usize) -> ([f64; L], [f64; L]) {
         if self.extras.delay == 0 && self.extras.dropout.is_empty() {
             let t = self.t;
-            let (refs, noise) = (&self.refs[e * t..(e + 1) * t], &self.noise[e * t..(e + 1) * t]);
+            let (refs, noise) = (
+                &self.refs[e * t..(e + 1) * t],
+                &self.noise[e * t..(e + 1) * t],
+            );
             return plain(c, refs, noise, self.plant);
         }
         let mut hist = vec![[0.0; L]; self.t + 1];
