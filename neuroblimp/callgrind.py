@@ -18,29 +18,78 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def _count(exe: Path, what: str, n: int) -> int:
+    return _run(exe, what, n)[0]
+
+
+def _run(exe: Path, what: str, n: int) -> tuple[int, dict[str, int]]:
+    """(instructions, {"file:function": self instructions}) of one run of the example."""
     with tempfile.TemporaryDirectory() as d:
         r = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={d}/cg.out",
                             str(exe), what, str(n)], capture_output=True, text=True, check=True)
+        ann = subprocess.run(["callgrind_annotate", "--inclusive=no", "--threshold=100",
+                              f"{d}/cg.out"], capture_output=True, text=True)
     m = re.search(r"Collected : (\d+)", r.stderr)
     if m is None:
         raise RuntimeError("callgrind printed no instruction count")
-    return int(m.group(1))
+    funcs: dict[str, int] = {}
+    for line in ann.stdout.splitlines():
+        f = re.match(r"\s*([\d,]+)\s+(?:\([^)]*\)\s+)?(\S+?):(.+?)(?: \[.*\])?$", line)
+        if f and "PROGRAM TOTALS" not in line:
+            key = f"{Path(f.group(2)).name}:{f.group(3)}"
+            funcs[key] = funcs.get(key, 0) + int(f.group(1).replace(",", ""))
+    return int(m.group(1)), funcs
 
 
-def kernel_instructions_per_step() -> dict[str, Any] | None:
-    """{'instructions_per_step': single f64 kernel step, 'evaluator_network_step': one network
-    step inside the batched closed-loop evaluator, 'evaluator_flight_step': one network tick
-    on the flight model}; None without valgrind or cargo."""
+#: `steps` modes of the per-function profile: (what, run lengths, networks per step)
+PROFILED = {"baseline": ("baseline", (1_000, 2_000), 32),
+            "evaluator": ("eval", (1_000, 2_000), 32),
+            "evaluator_f32": ("eval-f32", (1_000, 2_000), 64),
+            "ann": ("ann", (1_000, 2_000), 32),
+            "ann_baseline": ("ann-baseline", (1_000, 2_000), 32),
+            "flight": ("flight", (500, 1_000), 8)}
+
+
+def function_profile(names: tuple[str, ...] = ("baseline", "evaluator")
+                     ) -> dict[str, dict[str, float]] | None:
+    """Instructions per network step by source function (callgrind's self cost per
+    "file:function", inlined code under the file it comes from), the difference of two run
+    lengths of the `steps` example, for the modes of `PROFILED`; None without valgrind."""
+    exe = _build()
+    if exe is None:
+        return None
+    out: dict[str, dict[str, float]] = {}
+    for name in names:
+        what, (n1, n2), per = PROFILED[name]
+        (c1, f1), (c2, f2) = _run(exe, what, n1), _run(exe, what, n2)
+        rows = {k: (f2.get(k, 0) - f1.get(k, 0)) / (n2 - n1) / per for k in set(f1) | set(f2)}
+        rows = {k: v for k, v in sorted(rows.items(), key=lambda kv: -kv[1]) if v >= 0.5}
+        out[name] = {"total": (c2 - c1) / (n2 - n1) / per, **rows}
+    return out
+
+
+def _build() -> Path | None:
     if shutil.which("valgrind") is None or shutil.which("cargo") is None or \
             not (ROOT / "backends" / "cpu" / "kernel" / "examples" / "steps.rs").exists():
         return None
     subprocess.run(["cargo", "build", "--release", "--example", "steps", "-p",
                     "neuroblimp-kernel"], cwd=ROOT, check=True, capture_output=True)
-    exe = ROOT / "target" / "release" / "examples" / "steps"
+    return ROOT / "target" / "release" / "examples" / "steps"
+
+
+def kernel_instructions_per_step() -> dict[str, Any] | None:
+    """{'instructions_per_step': single f64 kernel step, 'evaluator_network_step': one network
+    step inside the batched closed-loop evaluator ('..._baseline': the evaluator before issue
+    19), 'evaluator_flight_step': one network tick on the flight model}; None without valgrind
+    or cargo."""
+    exe = _build()
+    if exe is None:
+        return None
     out: dict[str, Any] = {}
     # (what, two run lengths, networks per step of the example)
     for what, (n1, n2), per, key in (("kernel", (10_000, 20_000), 1, "instructions_per_step"),
-                                     ("eval", (2_000, 4_000), 8, "evaluator_network_step"),
+                                     ("eval", (2_000, 4_000), 32, "evaluator_network_step"),
+                                     ("baseline", (2_000, 4_000), 32,
+                                      "evaluator_network_step_baseline"),
                                      ("flight", (1_000, 2_000), 8,
                                       "evaluator_flight_step")):
         c1, c2 = _count(exe, what, n1), _count(exe, what, n2)

@@ -113,3 +113,37 @@ def test_plain_progress_at_a_fixed_cadence_with_labelled_fitnesses(tmp_path, h):
     assert [ln.split(":")[0] for ln in lines[0]] == ["gen 0/5", "gen 2/5", "gen 4/5", "gen 5/5"]
     assert all("hall of fame (training)" in ln for ln in lines[0])
     _one_line_error(_run(h, *args[:-1], "0", "-o", str(tmp_path / "z")), "--progress-every")
+
+
+def test_precision_f32_runs_the_rust_f32_engine_and_scores_the_result_in_f64(tmp_path, capsys):
+    from evolve.engines import is_available
+    from neuroblimp.cli import main
+
+    if not is_available("rust-f32"):
+        pytest.skip("the Rust extension is not built")
+    small = ["evolve", "--preset", "paper", "--populations", "1", "--population", "8",
+             "--generations", "2", "--progress", "none"]
+    out = tmp_path / "run"
+    assert main([*small, "--precision", "f32", "-o", str(out)]) == 0
+    info = json.loads((out / "run.json").read_text())
+    assert info["settings"]["engine"] == "rust-f32"
+    import numpy as np
+
+    import snnir
+    from evolve.config import EvolveConfig
+    from evolve.ga import evolver_for
+    from evolve.runner import _waypoints
+    from snnir.genome import to_genome
+
+    best = snnir.load(out / "best.json")
+    cfg = EvolveConfig(populations=1, population=8, generations=2, engine="rust")
+    ev = evolver_for(cfg, "rust")
+    want = ev.engine(ev.layout, to_genome(best)[None, :], _waypoints(cfg, ev))[0]
+    assert best.meta["waypoint_rmsae"] == float(want)      # f64, not the search's f32
+    capsys.readouterr()
+    assert main([*small, "--precision", "f32", "--engine", "numpy", "-o",
+                 str(tmp_path / "a")]) == 2
+    assert "rust-f32" in capsys.readouterr().err
+    assert main([*small, "--precision", "f32", "--world", "flight", "-o",
+                 str(tmp_path / "b")]) == 2
+    assert "SPEC's episodes" in capsys.readouterr().err

@@ -45,6 +45,46 @@ def test_equals_reference_evaluator(kind: str, n: int) -> None:
                                   Scenario(PLANT, refs, 0.05, 11)), want.mean(axis=1))
 
 
+@pytest.mark.parametrize("kind,n", [("snn", 70), ("ann", 33), ("pid", 33)])
+def test_lane_evaluator_equals_the_kept_baseline(kind: str, n: int) -> None:
+    """The 32-lane evaluator against the one before issue 19 (`bench/kernel.py`'s baseline):
+    bit for bit for SNN (the readout's tanh kept) and PID; the ANN's tanh differs (the
+    baseline's is libm's, the lanes' the vectorized one of `vmath`) within 1e-12."""
+    g = random_genomes(layout(kind), n, np.random.default_rng(n))
+    args = (layout(kind).native(), g, PLANT.coefficients,
+            episode.training_references(4, n_episodes=2), 0.1, 9)
+    got, base = _native.evaluate_population(*args), _native.evaluate_population_baseline(*args)
+    if kind == "ann":
+        assert np.all(np.abs(got - base) <= 1e-12 * np.maximum(1.0, np.abs(base)))
+    else:
+        np.testing.assert_array_equal(got, base)
+
+
+def test_f32_lanes_close_to_f64_and_only_for_spec_episodes() -> None:
+    g = random_genomes(layout("snn"), 40, np.random.default_rng(2))
+    sc = Scenario(PLANT, episode.training_references(1, n_episodes=2), 0.05, 3)
+    a = cpu.evaluate_population(layout("snn"), g, sc, per_episode=True)
+    b = cpu.evaluate_population(layout("snn"), g, sc, per_episode=True, precision="f32")
+    assert b.shape == a.shape and not np.array_equal(a, b)
+    # float32 controllers, float64 plant: a few 1e-7 typically; bang-bang genomes amplify it
+    assert np.median(np.abs(b - a) / a) < 1e-5
+    assert np.all(np.abs(b - a) <= 2e-2 * a)
+    delayed = Scenario(PLANT, sc.references, 0.05, 3, delay=2)
+    d32 = cpu.evaluate_population(layout("snn"), g, delayed, precision="f32")
+    d64 = cpu.evaluate_population(layout("snn"), g, delayed)
+    assert np.all(np.abs(d32 - d64) <= 2e-2 * d64)
+    np.testing.assert_array_equal(cpu.evaluate_population_f32(layout("snn"), g, sc),
+                                  b.mean(axis=1))
+    from nbcore.errors import UserError
+    from snnir.flight import FlightModel
+
+    with pytest.raises(UserError, match="precision"):
+        cpu.evaluate_population(layout("snn"), g, sc, precision="f16")
+    with pytest.raises(UserError, match="f32 is for SPEC"):
+        cpu.evaluate_population(layout("snn"), g[:2], Scenario.of_flight(
+            FlightModel(), sc.references, 0), precision="f32")
+
+
 def test_no_noise_and_one_episode() -> None:
     g = random_genomes(layout("snn"), 9, np.random.default_rng(5))
     refs = episode.waypoint_references(hold_s=20.0)

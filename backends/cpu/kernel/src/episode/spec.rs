@@ -197,3 +197,80 @@ fn episode<C: Controller<L>, const L: usize>(
     }
     (rms, tv)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::testkit::{genomes, paper_snn};
+    use super::super::{baseline, evaluate_population};
+    use super::*;
+
+    fn case() -> (Vec<f64>, Plant) {
+        let refs: Vec<f64> = (0..400)
+            .map(|k| 0.5 + ((k / 40) % 4) as f64 * 0.6)
+            .collect();
+        let plant = Plant {
+            d1: -1.942617,
+            d2: 0.943260,
+            n1: -0.014989,
+            n2: 0.020243,
+        };
+        (refs, plant)
+    }
+
+    #[test]
+    fn lanes_equal_the_baseline_bit_for_bit_whatever_the_group_fill() {
+        let (refs, plant) = case();
+        let ep = Episodes {
+            refs: &refs,
+            n_episodes: 2,
+            n_steps: 200,
+            noise_std: 0.1,
+            seed: 5,
+        };
+        // 1 genome, a group but one, a full group, a group and one
+        for n in [1, WIDE - 1, WIDE, WIDE + 1] {
+            let g = genomes(n, 77);
+            let got = evaluate_population(&paper_snn(), &g, plant, &ep, true).unwrap();
+            let one = evaluate_population(&paper_snn(), &g, plant, &ep, false).unwrap();
+            let base = baseline::evaluate_population(&paper_snn(), &g, plant, &ep, false).unwrap();
+            assert_eq!(got, base, "{n} genomes");
+            assert_eq!(got, one, "{n} genomes");
+            // a genome's score does not depend on its neighbours
+            let alone =
+                evaluate_population(&paper_snn(), &g[(n - 1) * 80..], plant, &ep, false).unwrap();
+            assert_eq!(alone[..], got[(n - 1) * 2..]);
+        }
+    }
+
+    #[test]
+    fn f32_lanes_are_close_to_f64() {
+        let (refs, plant) = case();
+        let ep = Episodes {
+            refs: &refs,
+            n_episodes: 1,
+            n_steps: 400,
+            noise_std: 0.05,
+            seed: 1,
+        };
+        let g = genomes(WIDE_F32 + 3, 3);
+        let none = Extras {
+            delay: 0,
+            dropout: &[],
+        };
+        let a = evaluate(&paper_snn(), &g, plant, &ep, none, Precision::F64, true).unwrap();
+        let b = evaluate(&paper_snn(), &g, plant, &ep, none, Precision::F32, true).unwrap();
+        let c = evaluate(&paper_snn(), &g, plant, &ep, none, Precision::F32, false).unwrap();
+        assert_eq!(b.rmsae, c.rmsae);
+        let mut rel: Vec<f64> = a
+            .rmsae
+            .iter()
+            .zip(&b.rmsae)
+            .map(|(x, y)| (x - y).abs() / x)
+            .collect();
+        rel.sort_by(f64::total_cmp);
+        assert!(rel[rel.len() / 2] < 1e-5, "median {:e}", rel[rel.len() / 2]);
+        assert!(rel[rel.len() - 1] < 2e-2, "max {:e}", rel[rel.len() - 1]);
+        assert_eq!(Precision::parse("f32").unwrap(), Precision::F32);
+        assert!(Precision::parse("f16").is_err());
+    }
+}
