@@ -22,22 +22,56 @@ def _count(exe: Path, what: str, n: int) -> int:
 
 
 def _run(exe: Path, what: str, n: int) -> tuple[int, dict[str, int]]:
-    """(instructions, {"file:function": self instructions}) of one run of the example."""
+    """(instructions, {source function: self instructions}) of one run of the example."""
     with tempfile.TemporaryDirectory() as d:
         r = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={d}/cg.out",
-                            str(exe), what, str(n)], capture_output=True, text=True, check=True)
-        ann = subprocess.run(["callgrind_annotate", "--inclusive=no", "--threshold=100",
-                              f"{d}/cg.out"], capture_output=True, text=True)
+                            "--compress-strings=no", "--compress-pos=no", str(exe), what,
+                            str(n)], capture_output=True, text=True, check=True)
+        lines = Path(f"{d}/cg.out").read_text().splitlines()
     m = re.search(r"Collected : (\d+)", r.stderr)
     if m is None:
         raise RuntimeError("callgrind printed no instruction count")
-    funcs: dict[str, int] = {}
-    for line in ann.stdout.splitlines():
-        f = re.match(r"\s*([\d,]+)\s+(?:\([^)]*\)\s+)?(\S+?):(.+?)(?: \[.*\])?$", line)
-        if f and "PROGRAM TOTALS" not in line:
-            key = f"{Path(f.group(2)).name}:{f.group(3)}"
-            funcs[key] = funcs.get(key, 0) + int(f.group(1).replace(",", ""))
-    return int(m.group(1)), funcs
+    return int(m.group(1)), _by_source_function(lines)
+
+
+def _by_source_function(lines: list[str]) -> dict[str, int]:
+    """Self cost per source function: each (file, line) of callgrind's output, inlined code
+    included, charged to the project function whose body holds that line (`file.rs:fn`);
+    other files by name (the standard library's inlined iterators and float ops)."""
+    per_line: dict[tuple[str, int], int] = {}
+    fl = fi = ""
+    skip = False
+    for line in lines:
+        if line.startswith("fl="):
+            fl = fi = line[3:]
+        elif line.startswith(("fi=", "fe=")):
+            fi = line[3:]
+        elif line.startswith("fn="):
+            fi = fl
+        elif line.startswith("calls="):
+            skip = True           # the next cost line is the call's inclusive cost
+        elif line[:1].isdigit():
+            if skip:
+                skip = False
+                continue
+            pos, _, cost = line.partition(" ")
+            key = (fi, int(pos))
+            per_line[key] = per_line.get(key, 0) + int(cost.split()[0])
+    spans: dict[str, list[tuple[int, str]]] = {}
+    out: dict[str, int] = {}
+    for (file, ln), cost in per_line.items():
+        path = Path(file)
+        if ROOT in path.parents and path.suffix == ".rs":
+            if file not in spans:
+                spans[file] = [(i + 1, mm.group(1)) for i, t in
+                               enumerate(path.read_text().splitlines())
+                               if (mm := re.match(r"\s*(?:pub(?:\(crate\))? )?fn (\w+)", t))]
+            name = next((f for start, f in reversed(spans[file]) if start <= ln), "?")
+            key = f"{path.name}:{name}"
+        else:
+            key = path.name or "?"
+        out[key] = out.get(key, 0) + cost
+    return out
 
 
 #: `steps` modes of the per-function profile: (what, run lengths, networks per step)
@@ -51,9 +85,9 @@ PROFILED = {"baseline": ("baseline", (1_000, 2_000), 32),
 
 def function_profile(names: tuple[str, ...] = ("baseline", "evaluator")
                      ) -> dict[str, dict[str, float]] | None:
-    """Instructions per network step by source function (callgrind's self cost per
-    "file:function", inlined code under the file it comes from), the difference of two run
-    lengths of the `steps` example, for the modes of `PROFILED`; None without valgrind."""
+    """Instructions per network step by source function (`_by_source_function`: inlined
+    code charged to the function it was written in), the difference of two run lengths of the
+    `steps` example, for the modes of `PROFILED`; None without valgrind."""
     exe = _build()
     if exe is None:
         return None
