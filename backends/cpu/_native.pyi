@@ -6,8 +6,9 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = ["IR_VERSION", "NODE_TYPES", "COUNTERS", "LANES", "__version__", "Kernel",
-           "evaluate_population", "evaluate_population_baseline", "evaluate_flight", "evaluate_episodes", "flight_draws",
-           "gaussian", "uniform", "fast_tanh", "_panic_for_tests"]
+           "evaluate_population", "evaluate_population_baseline", "evaluate_flight",
+           "evaluate_episodes", "flight_draws", "gaussian", "uniform", "fast_tanh",
+           "_panic_for_tests"]
 
 IR_VERSION: int
 NODE_TYPES: list[str]

@@ -127,8 +127,6 @@ def test_precision_f32_runs_the_rust_f32_engine_and_scores_the_result_in_f64(tmp
     assert main([*small, "--precision", "f32", "-o", str(out)]) == 0
     info = json.loads((out / "run.json").read_text())
     assert info["settings"]["engine"] == "rust-f32"
-    import numpy as np
-
     import snnir
     from evolve.config import EvolveConfig
     from evolve.ga import evolver_for

@@ -53,11 +53,11 @@ pub fn tanh(x: f64) -> f64 {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::{tanh, BOUND};
 
     /// x at every binade of the finite range, 64 mantissa patterns each, both signs.
-    fn whole_range() -> impl Iterator<Item = f64> {
+    pub(crate) fn whole_range() -> impl Iterator<Item = f64> {
         (0u64..2047).flat_map(|e| {
             (0u64..64).flat_map(move |m| {
                 let bits = (e << 52) | (m.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 12);

@@ -134,17 +134,7 @@ const S6: f64 = f64::from_bits(0x3de5_d93a_5acf_d57c);
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// x at every binade of the finite range, 64 mantissa patterns each, both signs.
-    fn whole_range() -> impl Iterator<Item = f64> {
-        (0u64..2047).flat_map(|e| {
-            (0u64..64).flat_map(move |m| {
-                let bits = (e << 52) | (m.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 12);
-                let x = f64::from_bits(bits);
-                [x, -x]
-            })
-        })
-    }
+    use crate::tanh::tests::whole_range;
 
     #[test]
     fn tanh_within_one_ulp_of_libm_everywhere() {
