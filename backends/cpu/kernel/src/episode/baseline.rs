@@ -1,6 +1,6 @@
-//! Today's evaluator of SPEC's episode, kept unchanged as the benchmark's baseline
-//! (`bench/kernel.py` runs it side by side with `super::evaluate`; issue 19). Not used by
-//! evolution. SNN individuals in lane groups of 8 with per-lane bit masks, ANN and PID one
+//! The evaluator of SPEC's episode before issue 19, kept unchanged as the benchmark's baseline
+//! (`bench/kernel.py` runs it side by side with `super::evaluate_population`, which gives the
+//! same bits). Not used by evolution. SNN individuals in lane groups of 8 with per-lane bit masks, ANN and PID one
 //! individual at a time through the single-network kernels, the tanh of `crate::tanh`.
 
 use super::{at_genome, check_episodes, for_each_chunk, parallel_allowed, rmsae, Episodes, Plant};

@@ -13,11 +13,11 @@
 //! diverging individual does not stop its neighbours.
 //!
 //! The noise of an episode is computed once and shared by every individual (common random
-//! numbers). SNN individuals run in lane groups of `LANES`: structure-of-arrays state
-//! `[f64; LANES]` per neuron, so the compiler vectorizes the neuron, trace, readout, tanh and
-//! plant updates across individuals; every lane does exactly the reference's float64
-//! operations in the reference's order, so a lane's result does not depend on its neighbours,
-//! on the grouping or on the thread count. Groups are spread over cores with rayon (unless the
+//! numbers). Individuals run in lane groups (`lanes::WIDE` = 32 for SPEC's episode, `LANES` =
+//! 8 for the flight model): structure-of-arrays state `[f64; L]` per neuron, so the compiler
+//! vectorizes the encoder, neuron, trace, readout, tanh and plant updates across individuals;
+//! every lane does exactly the reference's float64 operations in the reference's order, so a
+//! lane's result does not depend on its neighbours, on the grouping or on the thread count. Groups are spread over cores with rayon (unless the
 //! process is a fork of the one that started the pool: then it runs on the calling thread).
 
 pub mod baseline;

@@ -1,9 +1,11 @@
-//! SPEC's episode (section 5) with the training extras of `snnir.episode.Scenario`: the radar
-//! delay in steps, the dropout mask (the last reading held), and the total variation of u
-//! (the effort term), on the lane controllers of [`super::control`].
+//! SPEC's episode (section 5), plain or with the training extras of `snnir.episode.Scenario`
+//! (the radar delay in steps, the dropout mask: the last reading held), and the total
+//! variation of u (the effort term), on the lane controllers of [`super::control`] in groups
+//! of [`WIDE`] float64 lanes (or [`WIDE_F32`] float32 ones, `Precision::F32`).
 //!
-//! The plain episode (no delay, no dropout, no effort) stays on [`super::baseline`], bit for
-//! bit today's evaluator (the paper preset's stored digests).
+//! The plain episode (no delay, no dropout) keeps only the last two altitudes ([`plain`]); its
+//! RMSAE is bit for bit that of the evaluator before issue 19 ([`super::baseline`], kept for
+//! the benchmark; the paper preset's stored digests).
 
 use super::control::{Controller, Groups};
 use super::flight::Scores;
