@@ -6,8 +6,9 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = ["IR_VERSION", "NODE_TYPES", "COUNTERS", "LANES", "__version__", "Kernel",
-           "evaluate_population", "evaluate_flight", "evaluate_episodes", "flight_draws",
-           "gaussian", "uniform", "fast_tanh", "_panic_for_tests"]
+           "evaluate_population", "evaluate_population_baseline", "evaluate_flight",
+           "evaluate_episodes", "flight_draws", "gaussian", "uniform", "fast_tanh",
+           "_panic_for_tests"]
 
 IR_VERSION: int
 NODE_TYPES: list[str]
@@ -52,7 +53,12 @@ class Kernel:
 def evaluate_population(layout: dict[str, Any], genomes: npt.NDArray[np.float64],
                         plant: tuple[float, float, float, float],
                         references: npt.NDArray[np.float64], noise_std: float, seed: int,
-                        parallel: bool = True) -> npt.NDArray[np.float64]: ...
+                        parallel: bool = True, precision: str = "f64"
+                        ) -> npt.NDArray[np.float64]: ...
+def evaluate_population_baseline(layout: dict[str, Any], genomes: npt.NDArray[np.float64],
+                                 plant: tuple[float, float, float, float],
+                                 references: npt.NDArray[np.float64], noise_std: float,
+                                 seed: int, parallel: bool = True) -> npt.NDArray[np.float64]: ...
 def evaluate_flight(layout: dict[str, Any], genomes: npt.NDArray[np.float64],
                     model: dict[str, Any], references: npt.NDArray[np.float64], seed: int,
                     parallel: bool = True
@@ -61,7 +67,7 @@ def evaluate_episodes(layout: dict[str, Any], genomes: npt.NDArray[np.float64],
                       plant: tuple[float, float, float, float],
                       references: npt.NDArray[np.float64], noise_std: float, seed: int,
                       delay: int, dropout: npt.NDArray[np.bool_] | None,
-                      parallel: bool = True
+                      parallel: bool = True, precision: str = "f64"
                       ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]: ...
 def flight_draws(seed: int, n_episodes: int, n_frames: int
                  ) -> list[npt.NDArray[np.float64]]: ...

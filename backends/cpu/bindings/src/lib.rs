@@ -7,7 +7,7 @@
 mod error;
 
 use error::{to_py, value_error};
-use neuroblimp_kernel::episode::{self, flight, Episodes, Plant};
+use neuroblimp_kernel::episode::{self, flight, Episodes, Plant, Precision};
 use neuroblimp_kernel::genome::{GenomeLayout, Span};
 use neuroblimp_kernel::kernel::fixedpt::LifGroup;
 use neuroblimp_kernel::{FixedSnnParams, Kernel, SnnParams, StateValue, COUNTER_NAMES};
@@ -382,9 +382,10 @@ struct NativeLayout {
     dt: f64,
 }
 
-/// RMSAE (N, R) of each genome on each episode (SPEC section 5; +inf where it diverged).
+/// RMSAE (N, R) of each genome on each episode (SPEC section 5; +inf where it diverged), the
+/// controllers in `precision` ("f64", or "f32" for search).
 #[pyfunction]
-#[pyo3(signature = (layout, genomes, plant, references, noise_std, seed, parallel=true))]
+#[pyo3(signature = (layout, genomes, plant, references, noise_std, seed, parallel=true, precision="f64"))]
 #[allow(clippy::too_many_arguments)]
 fn evaluate_population<'py>(
     py: Python<'py>,
@@ -395,6 +396,63 @@ fn evaluate_population<'py>(
     noise_std: f64,
     seed: u64,
     parallel: bool,
+    precision: &str,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let precision = Precision::parse(precision).map_err(to_py)?;
+    let none = episode::spec::Extras {
+        delay: 0,
+        dropout: &[],
+    };
+    plain_episodes(
+        py,
+        (
+            layout, genomes, plant, references, noise_std, seed, parallel,
+        ),
+        |lay, g, plant, ep, parallel| {
+            episode::spec::evaluate(lay, g, plant, ep, none, precision, parallel).map(|s| s.rmsae)
+        },
+    )
+}
+
+/// `evaluate_population` on the evaluator before issue 19 (`episode::baseline`), for
+/// `bench/kernel.py`'s side-by-side figures; the same values, bit for bit.
+#[pyfunction]
+#[pyo3(signature = (layout, genomes, plant, references, noise_std, seed, parallel=true))]
+#[allow(clippy::too_many_arguments)]
+fn evaluate_population_baseline<'py>(
+    py: Python<'py>,
+    layout: NativeLayout,
+    genomes: &Bound<'py, PyAny>,
+    plant: (f64, f64, f64, f64),
+    references: &Bound<'py, PyAny>,
+    noise_std: f64,
+    seed: u64,
+    parallel: bool,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    plain_episodes(
+        py,
+        (
+            layout, genomes, plant, references, noise_std, seed, parallel,
+        ),
+        episode::baseline::evaluate_population,
+    )
+}
+
+type PlainArgs<'a, 'py> = (
+    NativeLayout,
+    &'a Bound<'py, PyAny>,
+    (f64, f64, f64, f64),
+    &'a Bound<'py, PyAny>,
+    f64,
+    u64,
+    bool,
+);
+
+fn plain_episodes<'py>(
+    py: Python<'py>,
+    (layout, genomes, plant, references, noise_std, seed, parallel): PlainArgs<'_, 'py>,
+    eval: impl Fn(&GenomeLayout, &[f64], Plant, &Episodes, bool) -> neuroblimp_kernel::Result<Vec<f64>>
+        + Sync,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let (g, n, p) = matrix(genomes, "genomes")?;
     let (refs, r, t) = matrix(references, "references")?;
@@ -414,7 +472,7 @@ fn evaluate_population<'py>(
                 noise_std,
                 seed,
             };
-            episode::evaluate_population(&lay, &g, plant, &ep, parallel)
+            eval(&lay, &g, plant, &ep, parallel)
         })
         .map_err(to_py)?;
     let a = Array2::from_shape_vec((n, r), out).map_err(|e| value_error(e.to_string()))?;
@@ -567,7 +625,7 @@ fn evaluate_flight<'py>(
 
 /// SPEC's episode with delay, dropout and the total variation of u: (RMSAE, TV), (N, R) each.
 #[pyfunction]
-#[pyo3(signature = (layout, genomes, plant, references, noise_std, seed, delay, dropout, parallel=true))]
+#[pyo3(signature = (layout, genomes, plant, references, noise_std, seed, delay, dropout, parallel=true, precision="f64"))]
 #[allow(clippy::too_many_arguments, clippy::type_complexity)]
 fn evaluate_episodes<'py>(
     py: Python<'py>,
@@ -580,7 +638,9 @@ fn evaluate_episodes<'py>(
     delay: usize,
     dropout: Option<PyReadonlyArray2<'py, bool>>,
     parallel: bool,
+    precision: &str,
 ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>)> {
+    let precision = Precision::parse(precision).map_err(to_py)?;
     let (g, n, p) = matrix(genomes, "genomes")?;
     let (refs, r, t) = matrix(references, "references")?;
     let lay = native_layout(&layout, p)?;
@@ -606,7 +666,7 @@ fn evaluate_episodes<'py>(
                 delay,
                 dropout: &mask,
             };
-            episode::spec::evaluate(&lay, &g, plant, &ep, ex, parallel)
+            episode::spec::evaluate(&lay, &g, plant, &ep, ex, precision, parallel)
         })
         .map_err(to_py)?;
     let a = Array2::from_shape_vec((n, r), out.rmsae).map_err(|e| value_error(e.to_string()))?;
@@ -704,6 +764,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<PyKernel>()?;
     m.add_function(wrap_pyfunction!(evaluate_population, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluate_population_baseline, m)?)?;
     m.add_function(wrap_pyfunction!(gaussian, m)?)?;
     m.add_function(wrap_pyfunction!(uniform, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate_flight, m)?)?;

@@ -1,11 +1,13 @@
 //! A fixed amount of work for `valgrind --tool=callgrind` (instruction counts per step):
 //! `steps kernel N` runs N single-kernel steps of a paper-sized SNN; `steps eval N` evaluates
-//! 8 genomes (one lane group) for N closed-loop steps; `steps flight N` the same on the
-//! flight model (SPEC section 5b, N ticks). bench/kernel.py takes the difference of two N to
-//! remove the fixed cost.
+//! 32 genomes (one lane group of SPEC's episode) for N closed-loop steps, `steps baseline N`
+//! the same on the kept baseline (`episode::baseline`), `steps ann N` and `steps ann-baseline
+//! N` 32 ANN genomes (the 1-3-2-1 layout); `steps eval-f32 N` 64 genomes (one float32 group); `steps flight N` 8 genomes (one lane
+//! group) on the flight model (SPEC section 5b, N ticks). bench/kernel.py takes the
+//! difference of two N to remove the fixed cost.
 
 use neuroblimp_kernel::episode::flight::{self, Flight, FlightModel};
-use neuroblimp_kernel::episode::{evaluate_population, Episodes, Plant};
+use neuroblimp_kernel::episode::{baseline, evaluate_population, spec, Episodes, Plant, Precision};
 use neuroblimp_kernel::genome::{contiguous, GenomeLayout};
 use neuroblimp_kernel::{Kernel, SnnParams};
 
@@ -52,7 +54,8 @@ fn main() {
         k.run(&errors, &mut out).unwrap();
         println!("{}", out.iter().sum::<f64>());
     } else {
-        let g: Vec<f64> = (0..8).flat_map(genome).collect();
+        let count = if what == "flight" { 8 } else { 32 };
+        let g: Vec<f64> = (0..count).flat_map(genome).collect();
         let refs: Vec<f64> = (0..n).map(|k| ((k / 75) % 3) as f64).collect();
         let ep = Episodes {
             refs: &refs,
@@ -88,6 +91,36 @@ fn main() {
             };
             let r = flight::evaluate(&pop, &g, &fl, false).unwrap();
             println!("{}", r.rmsae.iter().sum::<f64>());
+        } else if what == "ann" || what == "ann-baseline" {
+            // the ANN layout of `snnir.genome.layout("ann")`: 1-3-2-1
+            let f = contiguous(&[
+                ("W1", 3),
+                ("b1", 3),
+                ("W2", 6),
+                ("b2", 2),
+                ("W3", 2),
+                ("b3", 1),
+            ]);
+            let ann = GenomeLayout::new("ann", 17, &f, &[], &[3, 2], 3.3, 0.2).unwrap();
+            let g: Vec<f64> = g.chunks(80).flat_map(|c| c[..17].to_vec()).collect();
+            let g: Vec<f64> = g.iter().map(|v| v * 0.3).collect();
+            let r = if what == "ann" {
+                evaluate_population(&ann, &g, plant, &ep, false).unwrap()
+            } else {
+                baseline::evaluate_population(&ann, &g, plant, &ep, false).unwrap()
+            };
+            println!("{}", r.iter().sum::<f64>());
+        } else if what == "eval-f32" {
+            let none = spec::Extras {
+                delay: 0,
+                dropout: &[],
+            };
+            let g: Vec<f64> = g.iter().chain(g.iter()).copied().collect();
+            let r = spec::evaluate(&pop, &g, plant, &ep, none, Precision::F32, false).unwrap();
+            println!("{}", r.rmsae.iter().sum::<f64>());
+        } else if what == "baseline" {
+            let r = baseline::evaluate_population(&pop, &g, plant, &ep, false).unwrap();
+            println!("{}", r.iter().sum::<f64>());
         } else {
             let r = evaluate_population(&pop, &g, plant, &ep, false).unwrap();
             println!("{}", r.iter().sum::<f64>());

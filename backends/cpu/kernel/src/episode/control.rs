@@ -44,16 +44,27 @@ fn lane(chunk: &[f64], p: usize, l: usize) -> &[f64] {
 
 // ------------------------------------------------------------------------------------ SNN
 
-/// Parameters of `L` SNNs (SPEC section 2). Neuron i's block holds its N folded weight
-/// columns `alpha_v * W[i, j]` (one product, as SPEC allows), then tau_v, theta, tau_t,
-/// alpha_t and w_out: what its update reads, in order.
+/// Parameters of `L` SNNs (SPEC section 2): neuron i's N folded weight columns `alpha_v *
+/// W[i, j]` (one product, as SPEC allows) at `cols[i * N..]`, its other parameters in
+/// `neurons[i]` (fixed-size fields: no bounds checks in the step, which keep LLVM from
+/// vectorizing it).
 pub struct SnnLanes<F: Lane, const L: usize> {
     edges: Vec<f64>,
     h: usize,
     n: usize,
-    p: Vec<[F; L]>,
+    cols: Vec<[F; L]>,
+    neurons: Vec<NeuronLanes<F, L>>,
     u_max: F,
     used: usize,
+}
+
+#[derive(Clone, Copy)]
+struct NeuronLanes<F: Lane, const L: usize> {
+    tau_v: [F; L],
+    theta: [F; L],
+    tau_t: [F; L],
+    alpha_t: [F; L],
+    w_out: [F; L],
 }
 
 pub struct SnnState<F: Lane, const L: usize> {
@@ -79,8 +90,6 @@ impl<F: Lane, const L: usize> Clone for SnnState<F, L> {
     }
 }
 
-const PER_NEURON: usize = 5;
-
 impl<F: Lane, const L: usize> SnnLanes<F, L> {
     /// `chunk`: up to `L` genomes of `p` genes; `first`: the index of its first genome.
     pub fn new(
@@ -93,13 +102,21 @@ impl<F: Lane, const L: usize> SnnLanes<F, L> {
         first: usize,
     ) -> Result<Self> {
         let n = edges.len() + 1;
-        let stride = n + PER_NEURON;
         let used = chunk.len() / p;
+        let z = [F::ZERO; L];
+        let zero = NeuronLanes {
+            tau_v: z,
+            theta: z,
+            tau_t: z,
+            alpha_t: z,
+            w_out: z,
+        };
         let mut s = SnnLanes {
             edges: edges.to_vec(),
             h,
             n,
-            p: vec![[F::ZERO; L]; h * stride],
+            cols: vec![z; h * n],
+            neurons: vec![zero; h],
             u_max: F::of(u_max),
             used,
         };
@@ -118,20 +135,15 @@ impl<F: Lane, const L: usize> SnnLanes<F, L> {
             };
             Snn::<f64>::new(&params).map_err(|e| at_genome(first + l.min(used - 1), e))?;
             for i in 0..h {
-                let blk = &mut s.p[i * stride..(i + 1) * stride];
                 for j in 0..n {
-                    blk[j][l] = F::of(params.alpha_v[i] * params.w_in[i * n + j]);
+                    s.cols[i * n + j][l] = F::of(params.alpha_v[i] * params.w_in[i * n + j]);
                 }
-                let per = [
-                    params.tau_v[i],
-                    params.theta[i],
-                    params.tau_t[i],
-                    params.alpha_t[i],
-                    params.w_out[i],
-                ];
-                for (k, v) in per.into_iter().enumerate() {
-                    blk[n + k][l] = F::of(v);
-                }
+                let nr = &mut s.neurons[i];
+                nr.tau_v[l] = F::of(params.tau_v[i]);
+                nr.theta[l] = F::of(params.theta[i]);
+                nr.tau_t[l] = F::of(params.tau_t[i]);
+                nr.alpha_t[l] = F::of(params.alpha_t[i]);
+                nr.w_out[l] = F::of(params.w_out[i]);
             }
         }
         Ok(s)
@@ -178,39 +190,55 @@ impl<F: Lane, const L: usize> Controller<L> for SnnLanes<F, L> {
 
     #[inline(always)]
     fn step(&self, s: &mut Self::State, e: &[f64; L]) -> [f64; L] {
-        // Encoder (SPEC section 1): the column j = #{m : b_m <= e}, compared in float64.
-        let mut j = [0u32; L];
-        for &b in &self.edges {
-            for l in 0..L {
-                j[l] += (b <= e[l]) as u32;
+        // -0.0 + p = p for every p (+0.0 + -0.0 would not be): the readout's sum starts
+        // from its first term, as in the reference.
+        let mut acc = [F::of(-0.0); L];
+        let mut count = [0u32; L];
+        // f32 lanes: the column index j = #{m : b_m <= e} once per step (compared in float64,
+        // counted in F: small integers, exact), then compares of j in F, as wide as the
+        // picks (a float64 mask per pick would be packed to float32 every time).
+        let mut j = [F::ZERO; L];
+        if F::INDEX_FIRST {
+            for &b in &self.edges {
+                for l in 0..L {
+                    j[l] = j[l] + F::pick(b <= e[l], F::ONE, F::ZERO);
+                }
             }
         }
-        let (n, stride) = (self.n, self.n + PER_NEURON);
-        let mut acc = [F::ZERO; L];
-        let mut count = [0u32; L];
-        for (i, ((v, x), blk)) in
-            s.v.iter_mut()
-                .zip(s.x.iter_mut())
-                .zip(self.p.chunks_exact(stride))
-                .enumerate()
-        {
-            let (cols, par) = blk.split_at(n);
-            let [tv, th, tt, at, wo] = [par[0], par[1], par[2], par[3], par[4]];
+        let neurons = self.neurons.iter().zip(self.cols.chunks_exact(self.n));
+        for ((nr, cols), (v, x)) in neurons.zip(s.v.iter_mut().zip(s.x.iter_mut())) {
+            // Encoder and column in one pass (SPEC section 1): edges ascend, so the last edge
+            // b_m <= e (compared in float64) selects column m + 1, which is column
+            // #{m : b_m <= e}; a masked pick per edge, not a gather.
+            let mut inp = cols[0];
+            if F::INDEX_FIRST {
+                let mut m = F::ZERO;
+                for c in &cols[1..] {
+                    m = m + F::ONE;
+                    for l in 0..L {
+                        inp[l] = F::pick(j[l] >= m, c[l], inp[l]);
+                    }
+                }
+            } else {
+                for (&b, c) in self.edges.iter().zip(&cols[1..]) {
+                    for l in 0..L {
+                        inp[l] = F::pick(b <= e[l], c[l], inp[l]);
+                    }
+                }
+            }
             for l in 0..L {
-                let inp = cols[(j[l] as usize).min(n - 1)][l];
-                let vv = tv[l] * v[l] + inp;
-                let z = vv >= th[l];
-                v[l] = sel(z, F::ZERO, vv);
+                let vv = nr.tau_v[l] * v[l] + inp[l];
+                let z = vv >= nr.theta[l];
+                v[l] = F::pick(z, F::ZERO, vv.flush());
                 // tau_t * X + alpha_t * z, with alpha_t * 0 = +0.0 as in the reference.
-                x[l] = tt[l] * x[l] + sel(z, at[l], F::ZERO);
-                let p = wo[l] * x[l];
-                acc[l] = if i == 0 { p } else { acc[l] + p };
+                x[l] = (nr.tau_t[l] * x[l] + F::pick(z, nr.alpha_t[l], F::ZERO)).flush();
+                acc[l] = acc[l] + nr.w_out[l] * x[l];
                 count[l] += z as u32;
             }
         }
         let mut u = [0.0; L];
         for l in 0..L {
-            u[l] = (self.u_max * acc[l].tanh()).wide();
+            u[l] = (self.u_max * acc[l].snn_tanh()).wide();
             s.spikes[l] += count[l] as u64;
         }
         u
@@ -328,6 +356,24 @@ impl<F: Lane, const L: usize> Controller<L> for PidLanes<F, L> {
 
 // ------------------------------------------------------------------------------------ ANN
 
+/// `(sum_j W[i, j] x[j]) + b[i]` per lane, summed left to right (SPEC section 3).
+#[inline(always)]
+fn affine<F: Lane, const L: usize>(row: &[[F; L]], b: &[F; L], x: &[[F; L]]) -> [F; L] {
+    let mut acc = [F::ZERO; L];
+    for l in 0..L {
+        acc[l] = row[0][l] * x[0][l];
+    }
+    for (w, x) in row[1..].iter().zip(&x[1..]) {
+        for l in 0..L {
+            acc[l] = acc[l] + w[l] * x[l];
+        }
+    }
+    for l in 0..L {
+        acc[l] = acc[l] + b[l];
+    }
+    acc
+}
+
 /// Parameters of `L` ANNs (SPEC section 3): per layer its W (row-major) then b.
 pub struct AnnLanes<F: Lane, const L: usize> {
     /// (m, n, offset of W in `p`) per layer; b follows W.
@@ -424,32 +470,24 @@ impl<F: Lane, const L: usize> Controller<L> for AnnLanes<F, L> {
         for l in 0..L {
             x[0][l] = F::of(e[l]);
         }
-        let last = self.layers.len() - 1;
-        let mut u = [0.0; L];
-        for (k, &(m, n, off)) in self.layers.iter().enumerate() {
+        // The hidden layers (DenseTanh), then the output (LinearClamp, one row): apart, so
+        // that no branch sits in a lane loop (it kept the tanh from vectorizing).
+        let (&(m_out, n_out, off_out), hidden) = self.layers.split_last().expect("a layer");
+        for &(m, n, off) in hidden {
             let (w, b) = self.p[off..off + m * n + m].split_at(m * n);
-            for i in 0..m {
-                let row = &w[i * n..(i + 1) * n];
-                // (sum_j W[i, j] x[j]) + b[i], left to right
-                let mut acc = [F::ZERO; L];
+            for ((row, b), y) in w.chunks_exact(n).zip(b).zip(y.iter_mut()) {
+                let a = affine(row, b, x);
                 for l in 0..L {
-                    acc[l] = row[0][l] * x[0][l];
-                }
-                for jj in 1..n {
-                    for l in 0..L {
-                        acc[l] = acc[l] + row[jj][l] * x[jj][l];
-                    }
-                }
-                for l in 0..L {
-                    let a = acc[l] + b[i][l];
-                    if k == last {
-                        u[l] = clip(a, self.u_max).wide();
-                    } else {
-                        y[i][l] = a.tanh();
-                    }
+                    y[l] = a[l].tanh();
                 }
             }
             std::mem::swap(x, y);
+        }
+        let (w, b) = self.p[off_out..off_out + m_out * n_out + m_out].split_at(n_out);
+        let a = affine(w, &b[0], x);
+        let mut u = [0.0; L];
+        for l in 0..L {
+            u[l] = clip(a[l], self.u_max).wide();
         }
         u
     }

@@ -11,8 +11,13 @@ use core::ops::{Add, Div, Mul, Neg, Sub};
 
 /// Lanes of a float64 group: one AVX-512 register, two AVX2 registers.
 pub const LANES: usize = 8;
-/// Lanes of a float32 group.
-pub const LANES_F32: usize = 16;
+/// Lanes of a float64 group of SPEC's episode: several registers per quantity, so that the
+/// step's long dependency chain (encoder, neurons, readout, tanh, plant: one step needs the
+/// last) of one register's lanes overlaps the others' (issue 19).
+pub const WIDE: usize = 32;
+/// Lanes of a float32 group of SPEC's episode: 16 per AVX-512 register (8 per AVX2 one), and
+/// as many registers per quantity as [`WIDE`] has.
+pub const WIDE_F32: usize = 64;
 
 /// The float a controller's lanes compute in (f64: the reference's arithmetic; f32: the
 /// search mode). Conversions from f64 round to nearest.
@@ -29,16 +34,34 @@ pub trait Lane:
     + 'static
 {
     const ZERO: Self;
+    const ONE: Self;
     const HALF: Self;
+    /// Whether the SNN step counts the encoder's column index once per step before picking
+    /// (f32: cheaper than narrowing a float64 compare's mask for every pick).
+    const INDEX_FIRST: bool;
     fn of(x: f64) -> Self;
     fn wide(self) -> f64;
-    /// The vectorizable tanh of `crate::vmath`.
+    /// `if c { a } else { b }` as bit operations on a lane mask: unlike [`sel`], it cannot
+    /// become a branch or a select of addresses (which LLVM makes of a select between two
+    /// loads, and which does not vectorize).
+    fn pick(c: bool, a: Self, b: Self) -> Self;
+    /// f64: `self`. f32: zero below 2^-100 in magnitude, so that a decaying trace never
+    /// reaches the subnormals (each of their operations costs about a hundred cycles on x86;
+    /// float32 decays get there in a few hundred steps).
+    fn flush(self) -> Self;
+    /// A vectorizable tanh (`crate::vmath`'s: with FMA for f64; the ANN lanes').
     fn tanh(self) -> Self;
+    /// The SNN readout's tanh: for f64 `crate::tanh` (no FMA: the bits of the evaluator
+    /// before issue 19, which the paper preset's stored digests hold), for f32
+    /// `crate::vmath::tanh_f32`.
+    fn snn_tanh(self) -> Self;
 }
 
 impl Lane for f64 {
     const ZERO: Self = 0.0;
+    const ONE: Self = 1.0;
     const HALF: Self = 0.5;
+    const INDEX_FIRST: bool = false;
     #[inline(always)]
     fn of(x: f64) -> Self {
         x
@@ -48,14 +71,29 @@ impl Lane for f64 {
         self
     }
     #[inline(always)]
+    fn pick(c: bool, a: Self, b: Self) -> Self {
+        let m = (c as u64).wrapping_neg();
+        f64::from_bits((a.to_bits() & m) | (b.to_bits() & !m))
+    }
+    #[inline(always)]
+    fn flush(self) -> Self {
+        self
+    }
+    #[inline(always)]
     fn tanh(self) -> Self {
         crate::vmath::tanh(self)
+    }
+    #[inline(always)]
+    fn snn_tanh(self) -> Self {
+        crate::tanh::tanh(self)
     }
 }
 
 impl Lane for f32 {
     const ZERO: Self = 0.0;
+    const ONE: Self = 1.0;
     const HALF: Self = 0.5;
+    const INDEX_FIRST: bool = true;
     #[inline(always)]
     fn of(x: f64) -> Self {
         x as f32
@@ -65,7 +103,21 @@ impl Lane for f32 {
         self as f64
     }
     #[inline(always)]
+    fn pick(c: bool, a: Self, b: Self) -> Self {
+        let m = (c as u32).wrapping_neg();
+        f32::from_bits((a.to_bits() & m) | (b.to_bits() & !m))
+    }
+    #[inline(always)]
+    fn flush(self) -> Self {
+        const TINY: f32 = 7.888_609e-31; // 2^-100
+        Self::pick(self.abs() < TINY, 0.0, self)
+    }
+    #[inline(always)]
     fn tanh(self) -> Self {
+        crate::vmath::tanh_f32(self)
+    }
+    #[inline(always)]
+    fn snn_tanh(self) -> Self {
         crate::vmath::tanh_f32(self)
     }
 }
