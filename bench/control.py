@@ -230,6 +230,14 @@ def write_examples(rows: list[dict[str, Any]], folder: Path, seed: int = 0) -> l
     return out
 
 
+def _save(path: Path | None, rows: list[dict[str, Any]]) -> None:
+    if path:
+        from nbcore.fileio import write_json
+        from nbcore.provenance import provenance
+
+        write_json(path, {"provenance": provenance(), "load": os.getloadavg(), "rows": rows})
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
@@ -268,12 +276,8 @@ def main(argv: list[str] | None = None) -> int:
                 print(json.dumps({k: v for k, v in row.items()
                                   if k not in ("genome", "settings")}), flush=True)
                 rows.append(row)
-            if args.out:
-                from nbcore.fileio import write_json
-                from nbcore.provenance import provenance
-
-                write_json(args.out, {"provenance": provenance(), "load": os.getloadavg(),
-                                      "rows": rows})
+            _save(args.out, rows)
+    _save(args.out, rows)
     print(table(rows))
     return 0
 
