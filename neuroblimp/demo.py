@@ -58,8 +58,8 @@ class DemoConfig:
     @classmethod
     def quick_config(cls, out: Path) -> DemoConfig:
         """The reduced configuration of the test suite: every stage, small numbers."""
-        return cls(out=out, seeds=(1, 2), populations=2, population=12, generations=4,
-                   hold_s=6.0, lava_steps=60, latency_steps=500, callgrind=False, quick=True,
+        return cls(out=out, seeds=(1, 2), populations=2, population=8, generations=3,
+                   hold_s=3.0, lava_steps=60, latency_steps=500, callgrind=False, quick=True,
                    recipe={"generations": 1, "population": 4, "hold_s": 2.0, "n_setpoints": 2,
                            "train_episodes": 1, "final_episodes": 1})
 

@@ -30,7 +30,9 @@ def spawn_fly(*args: str, fsync_delay: float | None = None, **kw) -> subprocess.
                             stderr=subprocess.PIPE, text=True, **kw)
 
 
-def wait_for(pred, timeout: float = 20.0, step: float = 0.02):
+def wait_for(pred, timeout: float = 60.0, step: float = 0.02):
+    """pred()'s first true value; the generous timeout only bounds a failure (a child `fly`
+    can take many seconds to import and start on a loaded machine), a pass returns at once."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         v = pred()

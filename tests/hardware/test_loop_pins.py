@@ -175,6 +175,20 @@ def test_land_times_out_with_motors_off_when_the_blimp_cannot_get_down(tmp):
     _expect_pins(None, probe.states[-1][1])
 
 
+class DescentProbe(PinProbe):
+    """A PinProbe that ends its loop's flight 3 ticks after the supervisor entered descent."""
+
+    loop: FlightLoop | None = None
+    descent_ticks = 0
+
+    def apply(self, cmd):
+        super().apply(cmd)
+        if self.loop is not None and self.loop.supervisor.mode == "descent":
+            self.descent_ticks += 1
+            if self.descent_ticks >= 3:
+                self.loop.duration = 0.0         # the next tick ends it: "duration reached"
+
+
 def test_fake_position2go_pins_and_radar_silence(tmp):
     """The real adapter (radar.device) over a pty to the fake device; a hang = stale radar."""
     from radar.device import Position2Go
@@ -198,11 +212,14 @@ def test_fake_position2go_pins_and_radar_silence(tmp):
         clock = MonotonicClock()
         pipe, flt = build_pipeline(cfg, dev.params)
         pins = GpioOutputs(cfg, make_pin_factory("mock"))
-        probe = PinProbe(pins)
+        probe = DescentProbe(pins)
+        # the flight ends (as `--duration` does) 3 ticks into the descent, however late a
+        # loaded machine let the fake device send its frames; 15 s is only the bound
         loop = FlightLoop(cfg=cfg, controller=ref_compile(net), dt=0.2, clock=clock,
                           radar=RadarInput(dev, pipe, flt, clock), outputs=probe,
-                          log=FlightLog(tmp / "f.csv"), schedule=Schedule((2.0,), 5.0),
-                          duration=4.6, install_signals=False)
+                          log=FlightLog(tmp / "f.csv"), schedule=Schedule((2.0,), 15.0),
+                          duration=15.0, install_signals=False)
+        probe.loop = loop
         res = loop.run()
     assert res.exit_code == EXIT_OK
     d = read_flight_log(tmp / "f.csv")

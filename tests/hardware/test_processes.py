@@ -164,7 +164,7 @@ def test_command_port_setpoint_status_stop(hw, tmp):
         assert send("setpoint 9", n).startswith("error")          # outside the envelope
         assert send("bogus", n).startswith("error unknown command")
         assert send("setpoint 1.25", n) == "ok setpoint 1.25"
-        hw.wait_for(lambda: '"h_ref": 1.25' in send("status", n), timeout=5)
+        hw.wait_for(lambda: '"h_ref": 1.25' in send("status", n), timeout=30)
         assert '"h_ref": 1.25' in send("status", n)
         assert send("stop", n) == "ok stop"
         assert p.wait(timeout=15) == 4

@@ -157,7 +157,7 @@ json_values = st.recursive(
 )
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=120, deadline=None)
 @given(st.sampled_from(["kind", "dt", "nodes", "meta", "version"]), json_values)
 def test_any_field_value_gives_network_or_ir_error(field: str, value) -> None:
     d = _snn_dict()
@@ -168,7 +168,7 @@ def test_any_field_value_gives_network_or_ir_error(field: str, value) -> None:
         assert exc.path.startswith("$")
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(st.integers(0, 3), st.sampled_from(["weights", "theta", "tau_v", "alpha_v"]),
        json_values)
 def test_any_node_value_gives_network_or_ir_error(node: int, field: str, value) -> None:

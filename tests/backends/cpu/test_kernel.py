@@ -55,7 +55,9 @@ SETTINGS = settings(max_examples=12, deadline=None,
 @given(genomes("snn"), st.integers(0, 2**32))
 def test_snn_f64_equals_reference(g: np.ndarray, seed: int) -> None:
     net = snnir.from_genome("snn", g)
-    e = errors(seed)
+    # 2000 steps: the reference is stepped in Python here (0.15 ms a step); both halves of
+    # errors() (noise, then a walk across every encoder bin) are still in the run
+    e = errors(seed, 2000)
     ref = reference.Batch([net])
     want, spikes, counts = [], [], dict.fromkeys(reference.COUNTERS, 0)
     for x in e:

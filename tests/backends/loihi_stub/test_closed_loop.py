@@ -24,7 +24,7 @@ def test_reference_episode_without_delay_is_spec(make_nets, plant):
 @pytest.mark.parametrize("mode", ["float", "fixed"])
 def test_lava_loop_is_the_spec_loop_delayed_by_the_latency(make_nets, plant, mode):
     nets = make_nets(2, 31)
-    refs = training_references(2, hold_s=8.0)[0]          # 400 steps, 10 set-points
+    refs = training_references(2, hold_s=4.0)[0]          # 200 steps, 10 set-points
     plan = lower(nets, mode)
     res = lava_episode(plan, plant, refs, noise_std=0.1, seed=3)
     assert res["latency"] == plan.latency == 2

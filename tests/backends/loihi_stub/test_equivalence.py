@@ -1,4 +1,4 @@
-"""Lava graphs against the oracles, >= 20 random genomes x >= 1000 steps per mode.
+"""Lava graphs against the oracles, 22 random genomes per mode.
 
 - `lava` (floating_pt) equals the numpy reference and the CPU f64 kernel to 1e-9 after
   alignment (in fact bit for bit against the reference), spikes identical.
@@ -6,7 +6,10 @@
   every spike, every trace value, every u.
 
 Each mode runs one graph of 20 tied random genomes side by side (see conftest.py) and one of
-2 fully random genomes, 1000 steps each.
+2 fully random genomes, STEPS steps each: Lava costs about 50 ms a step for the 2 random
+genomes here (one OS process per neuron), and 150 steps already hold thousands of spikes
+(over 500 for the 2 random genomes) and visit every encoder bin; the CPU kernels are checked
+against the same oracles over thousands of steps in tests/backends/cpu.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ from snnir.fixed import FixedController
 from snnir.quantize import quantize
 from snnir.reference import Batch
 
-STEPS = 300
+STEPS = 150
 
 
 def _reference_float(nets, errors):
