@@ -176,14 +176,25 @@ def test_land_times_out_with_motors_off_when_the_blimp_cannot_get_down(tmp):
 
 
 class DescentProbe(PinProbe):
-    """A PinProbe that ends its loop's flight 3 ticks after the supervisor entered descent."""
+    """A PinProbe that hangs the fake device after the loop's 8th tick with a fresh altitude
+    (not at a fixed frame: a loaded machine can start the loop seconds after the device),
+    and ends the flight 3 ticks after the supervisor entered descent."""
 
     loop: FlightLoop | None = None
+    fake = None
+    fresh_ticks = 0
     descent_ticks = 0
 
     def apply(self, cmd):
         super().apply(cmd)
-        if self.loop is not None and self.loop.supervisor.mode == "descent":
+        if self.loop is None:
+            return
+        if self.loop.altitude is not None:
+            self.fresh_ticks += 1
+            if self.fresh_ticks == 8:
+                n = self.fake._n
+                self.fake.faults.update({k: "silence" for k in range(n, n + 3)})
+        if self.loop.supervisor.mode == "descent":
             self.descent_ticks += 1
             if self.descent_ticks >= 3:
                 self.loop.duration = 0.0         # the next tick ends it: "duration reached"
@@ -206,7 +217,7 @@ def test_fake_position2go_pins_and_radar_silence(tmp):
         return sim.frame(1.2, 0.0, rng)
 
     net = snnir.pid(0.8, 0.0, 0.5)              # gentle: pushes up towards 2 m
-    with FakePosition2Go(frames, faults={20: "silence"}) as fake:
+    with FakePosition2Go(frames) as fake:
         dev = Position2Go(fake.port)
         dev.start(cfg.radar.frame_period)
         clock = MonotonicClock()
@@ -219,7 +230,7 @@ def test_fake_position2go_pins_and_radar_silence(tmp):
                           radar=RadarInput(dev, pipe, flt, clock), outputs=probe,
                           log=FlightLog(tmp / "f.csv"), schedule=Schedule((2.0,), 15.0),
                           duration=15.0, install_signals=False)
-        probe.loop = loop
+        probe.loop, probe.fake = loop, fake
         res = loop.run()
     assert res.exit_code == EXIT_OK
     d = read_flight_log(tmp / "f.csv")
@@ -230,7 +241,7 @@ def test_fake_position2go_pins_and_radar_silence(tmp):
     assert flying, "never drove the motors"
     for cmd, st in probe.states:
         _expect_pins(cmd, st)
-    # frames stop after 20 (3 s): stale 0.5 s later -> zero -> descent at -0.35 V (servo 180)
+    # frames stop: stale 0.5 s later -> zero -> descent at -0.35 V (servo 180)
     ev = [text for _, text in d["events"]]
     assert any("fly -> zero" in e for e in ev) and any("zero -> descent" in e for e in ev)
     last_cmd = [c for c, _ in probe.states if c is not None][-1]
