@@ -2,8 +2,9 @@
 
 The loop runs as `neuroblimp fly --sim` in a child process with `--outputs record:FILE`, an
 actuator backend that appends every command (with the system-wide monotonic time) to a file
-that the watchdog process writes to as well. The freeze and slow-disk tests run the production
-watchdog timeout (derived from the loop period); the others a generous one. The watchdog's
+that the watchdog process writes to as well. The freeze tests run the production watchdog
+timeout (derived from the loop period); the others a generous one (the slow-disk test's fsyncs
+are longer than it, so a loop that waited for one would still trip it). The watchdog's
 own wake-up delay (how late the scheduler let it run) is read from its trip message and
 discounted, so a loaded machine cannot fail the 0.5 s check; `bench/soak.py --watchdog`
 measures the latency whole and `bench/watchdog_load.py` the false-trip rate under load.
@@ -111,9 +112,12 @@ def test_watchdog_zeroes_outputs_when_the_loop_dies_or_freezes(hw, tmp, how):
 
 
 def test_slow_fsync_does_not_trip_the_watchdog(hw, tmp):
-    """Every fsync of the flight log takes 300 ms (an SD card under load): the loop keeps its
-    heartbeat under the production timeout, and no line is lost."""
-    p, log, rec = _start(hw, tmp, "--json", config="", fsync_delay=0.3, duration="6")
+    """Every fsync of the flight log takes 1.5 s (an SD card stalled): the loop keeps beating
+    the watchdog, and no line is lost. A loop that waited for one fsync would go 1.5 s without
+    a heartbeat and trip the 1.0 s timeout; the test's margin is a whole fsync, so a loaded
+    machine's scheduling delays (tens to hundreds of ms) cannot fail it. The production
+    timeout's latency is the SIGSTOP test's subject."""
+    p, log, rec = _start(hw, tmp, "--json", fsync_delay=1.5, duration="6")
     try:
         out, err = p.communicate(timeout=120)
     finally:
@@ -123,7 +127,8 @@ def test_slow_fsync_does_not_trip_the_watchdog(hw, tmp):
     assert "watchdog: tripped" not in text and "scheduling: " in text
     d = read_flight_log(log)
     s = d["summary"]
-    assert s["log_fsyncs"] >= 3 and s["log_fsync_max_ms"] >= 300
+    assert s["log_fsyncs"] >= 2 and s["log_fsync_max_ms"] >= 1500
+    assert s["heartbeat_max_gap_ms"] < 1000 <= s["log_fsync_max_ms"]
     assert s["log_dropped_lines"] == 0 and len(d["t"]) == s["ticks"] == 30
 
 
