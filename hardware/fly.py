@@ -191,6 +191,9 @@ def _report(args: argparse.Namespace, result: Any, log_path: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from hardware.realtime import single_threaded_math
+
+    math_note = single_threaded_math()             # before numpy's import (hardware/realtime)
     from hardware.clock import MonotonicClock, VirtualClock
     from hardware.command import CommandPort
     from hardware.config import load_config
@@ -240,8 +243,9 @@ def run(args: argparse.Namespace) -> int:
         log = FlightLog(log_path, meta=meta, fsync_interval=cfg.loop.fsync_interval,
                         overwrite=args.force)
         opened.append(log)
-        if note:
-            log.event(0.0, note)
+        for text in (note, math_note):
+            if text:
+                log.event(0.0, text)
         log.event(0.0, f"scheduling: {sched.describe()}")
         if port is not None:
             log.event(0.0, f"command port {port.host}:{port.port}")

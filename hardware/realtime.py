@@ -1,10 +1,19 @@
 """Keeping the loop on time: its scheduling priority, and the garbage collector out of the step.
 
 The watchdog trips when the loop writes no heartbeat for `watchdog.timeout` (hardware/watchdog.py
-derives it); whatever delays the loop's thread counts against it. Three things did, before:
+derives it); whatever delays the loop's thread counts against it. Four things did, before:
 the flight log's fsync (now on a thread of its own, hardware/flightlog.py), other processes
-taking the CPU, and Python's cyclic garbage collector, which runs whenever allocations cross a
-threshold, in the middle of a step, and traverses every object of the process.
+taking the CPU, Python's cyclic garbage collector, which runs whenever allocations cross a
+threshold, in the middle of a step, and traverses every object of the process, and numpy's
+BLAS thread pool (below).
+
+- `single_threaded_math()`: numpy's BLAS (OpenBLAS) and OpenMP pools to one thread, before
+  numpy is imported. With a pool, a matrix product or least-squares fit of the radar pipeline
+  is handed to worker threads that keep the normal priority the import gave them; under load
+  they do not run, and the real-time loop waits for them: measured with 3 CPU hogs and two
+  `fly --sim --clock real` on 2 cores, heartbeat gaps of 1.7-2.0 s and 32-37 skipped ticks in
+  8 s with the pool of 2, 0.15-0.17 s and none with 1 thread (a false watchdog trip in CI).
+  The arrays of one tick are far too small for threads to pay.
 
 - `raise_priority(nice, rt_priority)`: SCHED_RR at `rt_priority` (`loop.rt_priority`, 10) where
   permitted (root or CAP_SYS_NICE), else the nice value `loop.nice` (-10) where permitted, else
@@ -27,8 +36,29 @@ from __future__ import annotations
 
 import gc
 import os
+import sys
 import time
 from dataclasses import dataclass, field
+
+#: the thread-count settings of the BLAS and OpenMP runtimes numpy may load
+MATH_THREADS_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS",
+                    "BLIS_NUM_THREADS", "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
+
+
+def single_threaded_math() -> str | None:
+    """One math thread in this process (module docstring): set before numpy's import, or
+    through threadpoolctl when numpy is already loaded. A note when neither was possible."""
+    for name in MATH_THREADS_ENV:
+        os.environ[name] = "1"            # a user's setting too: threads would stall the loop
+    if "numpy" not in sys.modules:
+        return None
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        return "numpy was loaded before the flight started and threadpoolctl is missing: " \
+               "its BLAS may use worker threads the loop waits for"
+    threadpool_limits(1)
+    return None
 
 
 @dataclass

@@ -30,6 +30,9 @@ KEYS_HELP = "Up/k +step  Down/j -step  PgUp/PgDn +-0.5 V  space/0 zero  x stop  
 
 
 def run(args: argparse.Namespace) -> int:
+    from hardware.realtime import single_threaded_math
+
+    math_note = single_threaded_math()             # before numpy's import (hardware/realtime)
     from blimp.actuator import ActuatorMapping
     from hardware.clock import MonotonicClock, VirtualClock
     from hardware.config import load_config
@@ -88,6 +91,8 @@ def run(args: argparse.Namespace) -> int:
                         columns=columns, overwrite=args.force,
                         fsync_interval=cfg.loop.fsync_interval)
         opened.append(log)
+        if math_note:
+            log.event(0.0, math_note)
         live = open_live(args, net=None, radar=radar, log=log, port=None, source="teleop",
                          meta={"sim": bool(args.sim), "dt": args.dt, "teleop": True,
                                "envelope": list(cfg.safety.envelope)})

@@ -4,7 +4,7 @@ The loop runs as `neuroblimp fly --sim` in a child process with `--outputs recor
 actuator backend that appends every command (with the system-wide monotonic time) to a file
 that the watchdog process writes to as well. The freeze tests run the production watchdog
 timeout (derived from the loop period); the others a generous one (the slow-disk test's fsyncs
-are longer than it, so a loop that waited for one would still trip it). The watchdog's
+are longer than its timeout, so a loop that waited for one would still trip it). The watchdog's
 own wake-up delay (how late the scheduler let it run) is read from its trip message and
 discounted, so a loaded machine cannot fail the 0.5 s check; `bench/soak.py --watchdog`
 measures the latency whole and `bench/watchdog_load.py` the false-trip rate under load.
@@ -25,11 +25,13 @@ from hardware.outputs import read_records
 from hardware.watchdog import TRIP_MARGIN_S, ZERO_WITHIN_S, derived_timeout
 
 #: a watchdog timeout a loaded CI machine keeps, for the tests that are not about the watchdog
-GENEROUS = "[watchdog]\ntimeout = 1.0\n"
+#: (with 4 CPU hogs and 4 simulated flights on 2 cores a loop went 3 s without a heartbeat)
+GENEROUS = "[watchdog]\ntimeout = 3.0\n"
 
 
 def _start(hw, tmp, *extra, clock="real", config=GENEROUS, fsync_delay=None,
            duration="600"):
+    tmp.mkdir(parents=True, exist_ok=True)
     log, rec = tmp / "f.csv", tmp / "rec.csv"
     cfg = tmp / "blimp.toml"
     cfg.write_text(config)
@@ -72,29 +74,50 @@ def test_signal_motors_off_log_flushed_exit_code(hw, tmp, sig, code):
     assert not any("watchdog: tripped" in text for _, text in d["events"])
 
 
+def _freeze(hw, tmp, how):
+    """Fly, then kill or stop the loop at some phase of its tick: (log, records, kill time,
+    the watchdog's records), or the reason (a string) when the watchdog tripped before the
+    freeze: a loaded machine kept the loop from beating for 0.45 s (the false-trip rate under
+    load is bench/watchdog_load.py's measure, not this test's)."""
+    p, log, rec = _start(hw, tmp, config="")
+    try:
+        assert hw.wait_for(lambda: _flying(rec) or p.poll() is not None)
+        time.sleep(0.05 + 0.2 * (os.getpid() % 7) / 7)        # some phase of the tick
+        t_kill = time.monotonic()
+        if p.poll() is not None:
+            return f"exit {p.returncode} before the freeze: {p.stderr.read()[-500:]}"
+        os.kill(p.pid, getattr(signal, how))
+        zero = hw.wait_for(lambda: [r for r in read_records(rec) if r["source"] == "watchdog"],
+                           timeout=10)
+        assert zero, "the watchdog never zeroed the outputs"
+        if zero[0]["mono"] < t_kill:
+            return f"tripped {t_kill - zero[0]['mono']:.3f} s before the freeze"
+        # the frozen loop is killed too: it cannot wake up and drive again
+        assert p.wait(timeout=10) == -signal.SIGKILL
+    finally:
+        _stop(p)
+    return log, rec, t_kill, zero
+
+
 @pytest.mark.parametrize("how", ["SIGKILL", "SIGSTOP"])
 def test_watchdog_zeroes_outputs_when_the_loop_dies_or_freezes(hw, tmp, how):
     """With the production timeout: a frozen loop's outputs are zero within 0.5 s (less the
-    time the scheduler kept the watchdog itself from running, which it reports)."""
+    time the scheduler kept the watchdog itself from running, which it reports). A false trip
+    before the freeze (a loaded machine) is tried again, up to three times."""
     timeout = derived_timeout(0.2)
     assert timeout + TRIP_MARGIN_S <= ZERO_WITHIN_S
-    p, log, rec = _start(hw, tmp, config="")
-    try:
-        assert hw.wait_for(lambda: _flying(rec))
-        time.sleep(0.05 + 0.2 * (os.getpid() % 7) / 7)        # some phase of the tick
-        t_kill = time.monotonic()
-        os.kill(p.pid, getattr(signal, how))
-        zero = hw.wait_for(lambda: [r for r in read_records(rec) if r["source"] == "watchdog"
-                                    and r["mono"] >= t_kill], timeout=10)
-        assert zero, "the watchdog never zeroed the outputs"
-        assert zero[0]["duty1"] == 0 and zero[0]["duty2"] == 0
-        assert zero[0]["servo_deg"] == 90.0
-        # the frozen loop is killed too: it cannot wake up and drive again
-        assert p.wait(timeout=10) == -signal.SIGKILL
-        after = [r for r in read_records(rec) if r["mono"] >= t_kill]
-        assert all(r["duty1"] == 0 for r in after if r["mono"] >= zero[0]["mono"])
-    finally:
-        _stop(p)
+    why = []
+    for attempt in range(3):
+        got = _freeze(hw, tmp / f"try{attempt}", how)
+        if not isinstance(got, str):
+            break
+        why.append(got)
+    assert not isinstance(got, str), why
+    log, rec, t_kill, zero = got
+    assert zero[0]["duty1"] == 0 and zero[0]["duty2"] == 0
+    assert zero[0]["servo_deg"] == 90.0
+    after = [r for r in read_records(rec) if r["mono"] >= t_kill]
+    assert all(r["duty1"] == 0 for r in after if r["mono"] >= zero[0]["mono"])
     text = log.read_text()
     assert "watchdog: tripped" in text
     assert f"timeout {timeout:g} s (derived from dt 0.2 s" in text
@@ -112,12 +135,13 @@ def test_watchdog_zeroes_outputs_when_the_loop_dies_or_freezes(hw, tmp, how):
 
 
 def test_slow_fsync_does_not_trip_the_watchdog(hw, tmp):
-    """Every fsync of the flight log takes 1.5 s (an SD card stalled): the loop keeps beating
-    the watchdog, and no line is lost. A loop that waited for one fsync would go 1.5 s without
-    a heartbeat and trip the 1.0 s timeout; the test's margin is a whole fsync, so a loaded
-    machine's scheduling delays (tens to hundreds of ms) cannot fail it. The production
-    timeout's latency is the SIGSTOP test's subject."""
-    p, log, rec = _start(hw, tmp, "--json", fsync_delay=1.5, duration="6")
+    """Every fsync of the flight log takes 2.5 s (an SD card stalled), one every 0.2 s: the loop
+    keeps beating the watchdog, and no line is lost. A loop that waited for one fsync would go
+    2.5 s without a heartbeat and trip the 2.0 s timeout; the margin is a whole fsync, so a
+    loaded machine's scheduling delays cannot fail the test. The production timeout's latency
+    is the SIGSTOP test's subject."""
+    p, log, rec = _start(hw, tmp, "--json", fsync_delay=2.5, duration="6",
+                         config="[watchdog]\ntimeout = 2.0\n[loop]\nfsync_interval = 0.2\n")
     try:
         out, err = p.communicate(timeout=120)
     finally:
@@ -127,9 +151,11 @@ def test_slow_fsync_does_not_trip_the_watchdog(hw, tmp):
     assert "watchdog: tripped" not in text and "scheduling: " in text
     d = read_flight_log(log)
     s = d["summary"]
-    assert s["log_fsyncs"] >= 2 and s["log_fsync_max_ms"] >= 1500
-    assert s["heartbeat_max_gap_ms"] < 1000 <= s["log_fsync_max_ms"]
-    assert s["log_dropped_lines"] == 0 and len(d["t"]) == s["ticks"] == 30
+    assert s["log_fsyncs"] >= 2 and s["log_fsync_max_ms"] >= 2500
+    assert s["heartbeat_max_gap_ms"] < 2000 <= s["log_fsync_max_ms"]
+    # a loaded machine may skip ticks (counted), never lose the lines of the ones it ran
+    assert s["log_dropped_lines"] == 0 and len(d["t"]) == s["ticks"]
+    assert s["ticks"] + s["skipped_ticks"] == 30
 
 
 @pytest.mark.parametrize("fsync_delay", [None, 0.3])

@@ -240,6 +240,40 @@ def test_priority_is_restored_and_refusals_are_reported(monkeypatch):
     assert realtime.current().nice == before.nice
 
 
+def test_flight_processes_run_numpy_on_one_math_thread():
+    """The loop must not wait for BLAS worker threads of normal priority (hardware/realtime):
+    set before numpy's import, every pool threadpoolctl sees has one thread; a user's own
+    thread count is overridden too."""
+    code = ("import os; os.environ['OPENBLAS_NUM_THREADS'] = '4'\n"
+            "from hardware.realtime import single_threaded_math\n"
+            "assert single_threaded_math() is None\n"
+            "import numpy, threadpoolctl\n"
+            "numpy.linalg.lstsq(numpy.ones((64, 8)), numpy.ones(64), rcond=None)\n"
+            "info = threadpoolctl.threadpool_info()\n"
+            "assert info and all(p['num_threads'] == 1 for p in info), info\n"
+            "print('ok')\n")
+    root = Path(__file__).resolve().parents[2]
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=root, env={**os.environ, "PYTHONPATH": str(root)}, timeout=120)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-2000:]
+
+
+def test_single_threaded_math_after_numpy_limits_the_pool_or_says_why(monkeypatch):
+    import numpy  # noqa: F401 - loaded before, as in a test or a notebook
+    import threadpoolctl
+
+    from hardware import realtime
+
+    with threadpoolctl.threadpool_limits(None):
+        for name in realtime.MATH_THREADS_ENV:
+            monkeypatch.setenv(name, "2")
+        assert realtime.single_threaded_math() is None
+        assert all(p["num_threads"] == 1 for p in threadpoolctl.threadpool_info())
+    monkeypatch.setitem(sys.modules, "threadpoolctl", None)       # not installed
+    note = realtime.single_threaded_math()
+    assert note and "threadpoolctl is missing" in note
+
+
 def test_watchdog_timeout_is_derived_from_the_loop_period():
     from hardware.watchdog import TRIP_MARGIN_S, ZERO_WITHIN_S, derived_timeout, timeout_for
 
