@@ -256,6 +256,7 @@ class AltitudePipeline:
         self._noise_to_y = float((self.wd_fit ** 2).sum()) * self._noise_to_x
         self._last_noise = 0.0
         self._build_near()
+        self._build_dft()
         self._search: dict[bool, _ToneSearch] = {}
         if cfg.refine == "fit":
             self._build_fit_table()
@@ -286,11 +287,23 @@ class AltitudePipeline:
         projected out)."""
         if self.mode == "file":
             return self._power_map(iq - self.background)
-        return self._power_map(self._project_near(iq))
+        return self._dft_map(iq, near=True)
 
     def _power_map(self, x: np.ndarray) -> np.ndarray:
+        """The first release's map (FFTs), kept for the calibrated pipeline's bits."""
         spec = np.fft.fft(x * self.w_r, n=self.config.range_fft, axis=-1)[..., : self.k_keep]
-        rd = np.fft.fftshift(np.fft.fft(spec * self.w_d[None, :, None], axis=1), axes=1)
+        rd = np.fft.fft(spec * self.w_d[None, :, None], axis=1)
+        # fftshift over Doppler: a permutation of the rows, after the sum over RX
+        return (rd.real ** 2 + rd.imag ** 2).sum(axis=0)[self._shift_d]
+
+    def _dft_map(self, x: np.ndarray, near: bool) -> np.ndarray:
+        """The same map as two matrix products (the same to rounding): the windows, the
+        padded range bins kept, the Doppler shift and (when `near`) the projection of the
+        near range out of every chirp (a weighted projection, `_build_near`) are in the
+        matrices."""
+        rx, nc, n = x.shape
+        spec = (x.reshape(rx * nc, n) @ self._dft_r[near]).reshape(rx, nc, -1)
+        rd = self._dft_d @ spec
         return (rd.real ** 2 + rd.imag ** 2).sum(axis=0)
 
     def process(self, iq: np.ndarray) -> Detection:
@@ -301,7 +314,7 @@ class AltitudePipeline:
         if self.mode == "file":
             return self._process_file(iq)
         bg = self.self_background
-        det, fit = self._detect(iq, self._project_near(iq), near=True)
+        det, fit = self._detect(iq, near=True)
         if bg is None:
             det.background = "none"
             return det
@@ -313,7 +326,7 @@ class AltitudePipeline:
         excess = math.nan
         if bg.usable:
             x = iq - bg.value[:, None, :]
-            det2, fit2 = self._detect(x, x, near=False)
+            det2, fit2 = self._detect(x, near=False)
             if fit2 is None:
                 # no reading to fit the floor out first (the map's peak may be the clutter
                 # the background misses): the near range of the chirp mean against noise
@@ -362,7 +375,7 @@ class AltitudePipeline:
         None otherwise. The map shown stays the frame's."""
         keep = self.last_map, self.last_noise, self._last_noise
         x = iq - self._recent[0]
-        det, _ = self._detect(x, x, near=False)
+        det, _ = self._detect(x, near=False)
         self.last_map, self.last_noise, self._last_noise = keep
         shift = abs(det.velocity) * self._recent.maxlen * self.params.frame_period
         return det if det.valid and shift <= self.config.difference_max_shift else None
@@ -424,12 +437,12 @@ class AltitudePipeline:
                              background="file", estimate=r, **q)
         return Detection(r, v, snr_db, True, "ok", kr, kd, background="file", estimate=r, **q)
 
-    def _detect(self, x: np.ndarray, x_map: np.ndarray, *, near: bool
-                ) -> tuple[Detection, _Fit | None]:
-        """Map of `x_map`, CFAR, velocity, then the fit to `x` (joint with the near-range
-        subspace when `near`) and the validity of the reading."""
+    def _detect(self, x: np.ndarray, *, near: bool) -> tuple[Detection, _Fit | None]:
+        """Map of `x` (with the near range projected out when `near`), CFAR, velocity,
+        then the fit to `x` (joint with the near-range subspace when `near`) and the
+        validity of the reading."""
         p, cfg = self.params, self.config
-        pm = self._power_map(x_map)
+        pm = self._dft_map(x, near)
         noise = float(pm[self.train_d, self.k_train_lo: self.k_noise + 1].mean())
         self._last_noise = noise
         self.last_map, self.last_noise = pm, noise      # for display (the ground station)
@@ -498,11 +511,19 @@ class AltitudePipeline:
         self._near_noise = float(np.trace(
             (u.conj().T @ ((w * w)[:, None] * u)) @ self._near_ginv).real) if k else 1.0
 
-    def _project_near(self, x: np.ndarray) -> np.ndarray:
-        """`x` without its weighted projection on the near-range subspace (per chirp)."""
-        if not self.config.near_rank:
-            return x
-        return x - (x @ self._near_l) @ self._near_r
+    def _build_dft(self) -> None:
+        """The matrices of `_dft_map`: range (n, k_keep) with the Hann window, without and
+        with the near-range projection; Doppler (nc, nc) with the Blackman window, its rows
+        in fftshift order."""
+        p, nf = self.params, self.config.range_fft
+        nc = p.n_chirps
+        self._shift_d = np.fft.fftshift(np.arange(nc))
+        r = self.w_r[:, None] * np.exp(-2j * np.pi * np.outer(self._nn, np.arange(self.k_keep))
+                                        / nf)
+        near = r - self._near_l @ (self._near_r @ r) if self.config.near_rank else r
+        self._dft_r = {False: r, True: np.ascontiguousarray(near)}
+        c = np.arange(nc)
+        self._dft_d = self.w_d[None, :] * np.exp(-2j * np.pi * np.outer(self._shift_d, c) / nc)
 
     # -- the fit ----------------------------------------------------------------------------
 
@@ -665,8 +686,9 @@ class AltitudePipeline:
 
 class _ToneSearch:
     """The fit's criterion J(f) = max over the amplitudes of the weighted energy the basis
-    at f explains, on the fine grid `f` (F,), with every basis (F, K, n) orthonormalised
-    once: a frame costs one matrix product per looked-at stretch of the grid.
+    at f explains (less the share of the columns that do not depend on f: the same at every
+    f), on the fine grid `f` (F,), with every basis (F, K, n) orthonormalised once: a frame
+    costs one matrix product per looked-at stretch of the grid.
 
     Rules of the search: grid points whose multipath amplitude would exceed the floor's are
     out (a floor at short range is otherwise as well "explained" as a floor elsewhere plus a
@@ -677,16 +699,22 @@ class _ToneSearch:
     def __init__(self, f: np.ndarray, basis: np.ndarray, w: np.ndarray,
                  multipath: bool, mp_max: float = 1.0) -> None:
         self.mp_max = mp_max
+        # the tones f (and 2f) are the basis' first columns; the others (DC, near range) are
+        # the same at every f. Ordered last, they make J = |L^-1 h|^2 a constant (the fixed
+        # columns' share, which the search needs not) plus the floor tones' rows of L^-1
+        nt = 2 if multipath else 1
+        basis = np.concatenate([basis[:, nt:], basis[:, :nt]], axis=1)
         g = np.einsum("fkn,n,fln->fkl", basis.conj(), w, basis)
         g += _RIDGE * np.trace(g, axis1=1, axis2=2).real[:, None, None] * np.eye(basis.shape[1])
         linv = np.linalg.inv(np.linalg.cholesky(g))            # G = L L^H
-        self.f, self.k = f, basis.shape[1]
+        self.f, self.k = f, nt
         self.step = float(f[1] - f[0])
-        q = linv @ (basis.conj() * w)                          # (F, K, n): J = |q y|^2
+        q = (linv @ (basis.conj() * w))[:, -nt:]                # (F, nt, n): J = c + |q y|^2
         self.q = np.ascontiguousarray(q.reshape(-1, q.shape[-1]))
         self.q_coarse = np.ascontiguousarray(q[::_COARSE_STEP].reshape(-1, q.shape[-1]))
-        # amplitudes theta = G^-1 h = L^-H (L^-1 h): the floor's and multipath's rows
-        self.r = np.ascontiguousarray(np.swapaxes(linv.conj(), 1, 2)[:, :2 if multipath else 1])
+        # amplitudes theta = G^-1 h = L^-H (L^-1 h): L^-H is upper triangular, so the floor
+        # tones' amplitudes take only their own rows of L^-1 h
+        self.r = np.ascontiguousarray(np.swapaxes(linv.conj(), 1, 2)[:, -nt:, -nt:])
         self.multipath = multipath
 
     def _crit(self, q: np.ndarray, lo: int, hi: int, stride: int, y: np.ndarray
@@ -697,7 +725,7 @@ class _ToneSearch:
         j = (hp.real ** 2 + hp.imag ** 2).sum(axis=(1, 2))
         if not self.multipath:
             return j, j
-        th = np.einsum("fkl,flr->fkr", self.r[lo * stride: hi * stride: stride], hp)
+        th = self.r[lo * stride: hi * stride: stride] @ hp
         p = th.real ** 2 + th.imag ** 2
         bad = p[:, 1].sum(axis=1) > self.mp_max * p[:, 0].sum(axis=1)
         return np.where(bad, -np.inf, j), j
