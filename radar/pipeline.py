@@ -161,7 +161,6 @@ class _Fit:
     residual_db: float = math.nan
     floor_model: np.ndarray | None = None  # (n, rx) floor + multipath in y
     near_excess_db: float = math.nan      # near-range residual re noise (the reset statistic)
-    floor_snr_db: float = -math.inf       # |floor amplitude|^2 over its variance
     near_ac_db: float = math.nan          # near-range energy but DC, re the floor (unweighted)
 
 
@@ -255,6 +254,13 @@ class AltitudePipeline:
             params.n_rx * (self.w_r ** 2).sum() * (self.w_d ** 2).sum())
         self._noise_to_y = float((self.wd_fit ** 2).sum()) * self._noise_to_x
         self._last_noise = 0.0
+        # per-call constants of `_quality`
+        w = self.w_fit
+        self._w_col, self._w2_col = w[:, None], (w * w)[:, None]
+        self._w2_share = float((w * w).sum() / w.sum())
+        self._dn_col = (2j * np.pi * self._nn / params.fs)[:, None]
+        self._dn2_col = 2 * self._dn_col
+        self._eye = [np.eye(k) for k in range(cfg.near_rank + 4)]
         self._build_near()
         self._build_dft()
         self._search: dict[bool, _ToneSearch] = {}
@@ -425,8 +431,10 @@ class AltitudePipeline:
         fit = None
         f = self._coarse_frequency(pm, kd, kr, peak)
         if f is None:
-            f = self._fit(iq, kr * self.bin_hz, v)
-            fit = self._quality(self._derotated(iq - self.background, v), f, noise, False)
+            # (wd_fit is w_d with a calibration: the y of the first release's fit)
+            y = self._derotated(iq - self.background, v)
+            f = self._fit_y(y, kr * self.bin_hz, (self._fit_f, self._fit_bh, self._fit_ginv))
+            fit = self._quality(y, f, noise, False)
         r = float(p.range_of(f))
         if cfg.doppler_correction:
             r -= v * p.f0 / p.slope
@@ -507,6 +515,7 @@ class AltitudePipeline:
         w = self.w_fit
         self._near_g = u.conj().T @ (w[:, None] * u)
         self._near_ginv = np.linalg.inv(self._near_g) if k else np.zeros((0, 0), complex)
+        self._near_h, self._near_ac_h = u.conj().T, self._near_ac.conj().T
         # E[c^H G c] / sigma^2 of the projection c of white noise: tr(N^H W^2 N G^-1)
         self._near_noise = float(np.trace(
             (u.conj().T @ ((w * w)[:, None] * u)) @ self._near_ginv).real) if k else 1.0
@@ -555,15 +564,18 @@ class AltitudePipeline:
     def _columns(self, f: np.ndarray, near: bool) -> np.ndarray:
         """The fit's basis at frequencies `f`: (F, K, n)."""
         ph = np.exp(2j * np.pi * np.outer(f / self.params.fs, self._nn))     # (F, n)
-        cols = [ph]
-        if self.config.multipath:
-            cols.append(ph * ph)
-        if self.config.dc_term and not near:
-            cols.append(np.ones_like(ph))
+        mp, dc = self.config.multipath, self.config.dc_term and not near
+        k = 1 + mp + dc
+        out = np.empty((len(f), k + (self._near.shape[1] if near else 0), len(self._nn)),
+                       complex)
+        out[:, 0] = ph
+        if mp:
+            np.multiply(ph, ph, out=out[:, 1])
+        if dc:
+            out[:, k - 1] = 1.0
         if near:
-            cols.extend(np.broadcast_to(self._near[:, i], ph.shape)
-                        for i in range(self._near.shape[1]))
-        return np.stack(cols, axis=1)
+            out[:, k:] = self._near.T
+        return out
 
     def _fit_table(self, near: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         f = np.arange(max(self.k_lo - 2, 0.5 / _FIT_OVERSAMPLE) * _FIT_OVERSAMPLE,
@@ -580,14 +592,6 @@ class AltitudePipeline:
         derot = self.wd_fit * np.exp(-2j * np.pi * (2 * v / self.params.wavelength) *
                                      self._chirp_t)
         return np.einsum("rcn,c->nr", x, derot)
-
-    def _fit(self, iq: np.ndarray, f_coarse: float, v: float) -> float:
-        """Beat frequency maximising the weighted LS fit of {f, 2f, DC} tones to the frame."""
-        p = self.params
-        x = iq if self.background is None else iq - self.background
-        derot = self.w_d * np.exp(-2j * np.pi * (2 * v / p.wavelength) * self._chirp_t)
-        y = np.einsum("rcn,c->nr", x, derot)                  # (n, rx), coherent over chirps
-        return self._fit_y(y, f_coarse, (self._fit_f, self._fit_bh, self._fit_ginv))
 
     def _fit_y(self, y: np.ndarray, f_coarse: float,
                table: tuple[np.ndarray, np.ndarray, np.ndarray]) -> float:
@@ -609,56 +613,62 @@ class AltitudePipeline:
         third of the half-width of the region within 3 sd of the best criterion, among the
         points `search` looked at, with or without the multipath rule, and `f` (a plateau,
         or a second maximum nearly as good, is no sharp maximum)."""
-        p, w = self.params, self.w_fit
+        p = self.params
+        wc, w2c = self._w_col, self._w2_col                             # w, w^2 as (n, 1)
         a = self._columns(np.array([f]), near)[0].T                     # (n, K)
-        g = a.conj().T @ (w[:, None] * a)
-        g += _RIDGE * np.trace(g).real * np.eye(a.shape[1])
+        ah = a.conj().T
+        g = ah @ (wc * a)
+        g += _RIDGE * np.trace(g).real * self._eye[g.shape[0]]
         ginv = np.linalg.inv(g)
-        theta = ginv @ (a.conj().T @ (w[:, None] * y))                 # (K, rx)
+        theta = ginv @ (ah @ (wc * y))                                  # (K, rx)
         n_floor = 2 if self.config.multipath else 1
         floor = a[:, :n_floor] @ theta[:n_floor]                        # (n, rx)
         e = y - a @ theta
         # noise variance per sample of y, per RX, from the CFAR training mean
         sigma2 = noise * self._noise_to_y if noise > 0 else math.inf
-        dof = self._sw - float(np.trace(ginv @ (a.conj().T @ ((w * w)[:, None] * a))).real)
-        res = float((w[:, None] * np.abs(e) ** 2).sum())
+        dof = self._sw - float(np.trace(ginv @ (ah @ (w2c * a))).real)
+        res = float((wc * np.abs(e) ** 2).sum())
         ratio = res / (sigma2 * p.n_rx * max(dof, 1e-9))
         # d(model)/df, then the part of it the other columns cannot take (weighted LS)
-        dn = 2j * np.pi * self._nn / p.fs
-        dm = (dn[:, None] * a[:, 0:1]) * theta[0][None, :]
+        dm = (self._dn_col * a[:, 0:1]) * theta[0][None, :]
         if n_floor == 2:
-            dm = dm + (2 * dn[:, None] * a[:, 1:2]) * theta[1][None, :]
-        rd = dm - a @ (ginv @ (a.conj().T @ (w[:, None] * dm)))
-        curv = float((w[:, None] * np.abs(rd) ** 2).sum())
-        spread = float(((w * w)[:, None] * np.abs(rd) ** 2).sum())
+            dm = dm + (self._dn2_col * a[:, 1:2]) * theta[1][None, :]
+        rd = dm - a @ (ginv @ (ah @ (wc * dm)))
+        rd2 = np.abs(rd) ** 2
+        curv = float((wc * rd2).sum())
+        spread = float((w2c * rd2).sum())
         var_f = sigma2 * max(ratio, 1.0) * spread / (2 * curv * curv) if curv > 0 else math.inf
         sd_f = math.sqrt(var_f)
         if search:
             # 3 sd of one parameter: the criterion drops by 9/2 sigma^2 (rect weights)
-            drop = 4.5 * sigma2 * max(ratio, 1.0) * float((w * w).sum() / w.sum())
+            drop = 4.5 * sigma2 * max(ratio, 1.0) * self._w2_share
             looked, best = search
-            region = np.concatenate([fq[j >= best - drop] for fq, j in looked] + [[f]])
-            half = 0.5 * (float(region.max() - region.min()) + self._fit_step)
+            f_lo = f_hi = f
+            for fq, j in looked:                    # each fq ascending: its ends are enough
+                sel = fq[j >= best - drop]
+                if len(sel):
+                    f_lo, f_hi = min(f_lo, sel[0]), max(f_hi, sel[-1])
+            half = 0.5 * (float(f_hi - f_lo) + self._fit_step)
             sd_f = max(sd_f, half / 3)
         sd = float(p.range_of(sd_f)) if math.isfinite(sd_f) else math.inf
         # near-range energy not explained by the floor (clutter left), re the floor's energy
         rest = y - floor
         if self._near.shape[1]:
-            c = self._near_ginv @ (self._near.conj().T @ (w[:, None] * rest))
+            nh = self._near_h
+            c = self._near_ginv @ (nh @ (wc * rest))
             e_near = float(np.einsum("kr,kl,lr->", c.conj(), self._near_g, c).real)
-            c_ac = self._near_ac.conj().T @ rest
+            c_ac = self._near_ac_h @ rest
             e_near_ac = float((c_ac.real ** 2 + c_ac.imag ** 2).sum())
-            c_e = self._near_ginv @ (self._near.conj().T @ (w[:, None] * e))
+            c_e = self._near_ginv @ (nh @ (wc * e))
             e_near_res = float(np.einsum("kr,kl,lr->", c_e.conj(), self._near_g, c_e).real)
             excess = e_near_res / (sigma2 * p.n_rx * self._near_noise)
         else:
             e_near, e_near_ac, excess = 0.0, 0.0, 0.0
-        e_floor = float((w[:, None] * np.abs(floor) ** 2).sum())
-        amp_var = sigma2 * max(ratio, 1.0) * float(ginv[0, 0].real) * p.n_rx
-        amp_snr = float((np.abs(theta[0]) ** 2).sum()) / amp_var if amp_var > 0 else 0.0
-        e_floor_raw = float((np.abs(floor) ** 2).sum())
+        f2 = np.abs(floor) ** 2
+        e_floor = float((wc * f2).sum())
+        e_floor_raw = float(f2.sum())
         return _Fit(f, y, sd, _db(e_near / e_floor) if e_floor > 0 else math.inf,
-                    _db(ratio), floor, _db(excess), _db(amp_snr),
+                    _db(ratio), floor, _db(excess),
                     _db(e_near_ac / e_floor_raw) if e_floor_raw > 0 else math.inf)
 
     def _near_excess_db(self, x: np.ndarray) -> float:
