@@ -64,6 +64,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -254,14 +255,8 @@ class AltitudePipeline:
             params.n_rx * (self.w_r ** 2).sum() * (self.w_d ** 2).sum())
         self._noise_to_y = float((self.wd_fit ** 2).sum()) * self._noise_to_x
         self._last_noise = 0.0
-        # per-call constants of `_quality`
-        w = self.w_fit
-        self._w_col, self._w2_col = w[:, None], (w * w)[:, None]
-        self._w2_share = float((w * w).sum() / w.sum())
-        self._dn_col = (2j * np.pi * self._nn / params.fs)[:, None]
-        self._dn2_col = 2 * self._dn_col
-        self._eye = [np.eye(k) for k in range(cfg.near_rank + 4)]
         self._build_near()
+        self._build_quality()
         self._build_dft()
         self._search: dict[bool, _ToneSearch] = {}
         if cfg.refine == "fit":
@@ -515,7 +510,6 @@ class AltitudePipeline:
         w = self.w_fit
         self._near_g = u.conj().T @ (w[:, None] * u)
         self._near_ginv = np.linalg.inv(self._near_g) if k else np.zeros((0, 0), complex)
-        self._near_h, self._near_ac_h = u.conj().T, self._near_ac.conj().T
         # E[c^H G c] / sigma^2 of the projection c of white noise: tr(N^H W^2 N G^-1)
         self._near_noise = float(np.trace(
             (u.conj().T @ ((w * w)[:, None] * u)) @ self._near_ginv).real) if k else 1.0
@@ -605,6 +599,46 @@ class AltitudePipeline:
         off = _parabolic(j[i - 1], j[i], j[i + 1], log=False) if 0 < i < len(j) - 1 else 0.0
         return float(fgrid[lo + i] + off * self._fit_step)
 
+    def _build_quality(self) -> None:
+        """The layout of `_quality`'s Gram matrix, per fit (joint with the near range or not).
+
+        Rows of `z` (m, n): the floor tones f, 2f (rows 0..nf-1, filled per call), the DC
+        (without the near range, when `dc_term`), the near-range basis N (k), the floor
+        tones' derivatives d/df (nf, per call), y (rx, per call), the near range but DC
+        (k'). The fit's columns A are rows 0..n_a-1 (tones, then DC or N). `c` (m, 4 rx)
+        holds the coefficients of the four vectors whose energies `_quality` needs, in
+        groups of rx columns: the residual e = y - A theta, the part rd of the floor's
+        derivative the other columns cannot take, the floor A_f theta_f, and y less it."""
+        p, cfg = self.params, self.config
+        n, rx, k = p.n_samples, p.n_rx, self._near.shape[1]
+        nf = 2 if cfg.multipath else 1
+        self._quality_layout: dict[bool, dict[str, Any]] = {}
+        for near in (False, True):
+            x = int(cfg.dc_term and not near)
+            n_a = nf + x + (k if near else 0)
+            d0 = nf + x + k
+            y0 = d0 + nf
+            c0 = y0 + rx
+            k_ac = self._near_ac.shape[1]
+            z = np.zeros((c0 + k_ac, n), complex)
+            if x:
+                z[nf] = 1.0
+            z[nf + x: d0] = self._near.T
+            z[c0:] = self._near_ac.T
+            c = np.zeros((len(z), 4 * rx), complex)
+            eye = np.eye(rx)
+            c[y0: c0, 0: rx] = eye                       # e = y - A theta
+            c[y0: c0, 3 * rx:] = eye                     # rest = y - A_f theta_f
+            # the trace of A^H W A: unit tones, then the fixed columns (the same at every f)
+            g_trace = nf * self._sw + float((self.w_fit * np.abs(z[nf:n_a]) ** 2).sum())
+            self._quality_layout[near] = dict(
+                z=z, c=c, nf=nf, n_a=n_a, n=slice(nf + x, d0), d=slice(d0, y0),
+                y=slice(y0, c0), ac=slice(c0, None), ridge=_RIDGE * g_trace * np.eye(n_a))
+        w = self.w_fit
+        self._w_flat = bool(np.all(w == 1.0))
+        self._w2_share = float((w * w).sum() / w.sum())
+        self._dn = 2j * np.pi * self._nn / p.fs
+
     def _quality(self, y: np.ndarray, f: float, noise: float, near: bool,
                  search: tuple[list[tuple[np.ndarray, np.ndarray]], float] | None = None
                  ) -> _Fit:
@@ -612,31 +646,56 @@ class AltitudePipeline:
         residual (module docstring, step 6). The sd is the larger of the curvature's and a
         third of the half-width of the region within 3 sd of the best criterion, among the
         points `search` looked at, with or without the multipath rule, and `f` (a plateau,
-        or a second maximum nearly as good, is no sharp maximum)."""
-        p = self.params
-        wc, w2c = self._w_col, self._w2_col                             # w, w^2 as (n, 1)
-        a = self._columns(np.array([f]), near)[0].T                     # (n, K)
-        ah = a.conj().T
-        g = ah @ (wc * a)
-        g += _RIDGE * np.trace(g).real * self._eye[g.shape[0]]
+        or a second maximum nearly as good, is no sharp maximum).
+
+        Every energy and projection is a quadratic form in one Gram matrix Z^H W Z of the
+        basis, its derivative, y and the near range (`_build_quality`): a few small matrix
+        products per frame, whatever the length of a chirp."""
+        p, lay = self.params, self._quality_layout[near]
+        z, c, nf, n_a, rx = lay["z"], lay["c"], lay["nf"], lay["n_a"], p.n_rx
+        w = self.w_fit
+        np.exp((2j * np.pi * f / p.fs) * self._nn, out=z[0])
+        if nf == 2:
+            np.multiply(z[0], z[0], out=z[1])
+        sd_ = lay["d"].start
+        np.multiply(self._dn, z[0], out=z[sd_])
+        if nf == 2:
+            np.multiply(2 * self._dn, z[1], out=z[sd_ + 1])
+        z[lay["y"]] = y.T
+        zc = z.conj()
+        zw = z * w
+        h = zc @ zw.T                                    # (m, m): Z^H W Z
+        if self._w_flat:
+            h2 = h0 = h
+        else:
+            h2 = zw.conj() @ zw.T                       # Z^H W^2 Z
+            h0 = zc @ z.T                               # Z^H Z
+        g = h[:n_a, :n_a] + lay["ridge"]
         ginv = np.linalg.inv(g)
-        theta = ginv @ (ah @ (wc * y))                                  # (K, rx)
-        n_floor = 2 if self.config.multipath else 1
-        floor = a[:, :n_floor] @ theta[:n_floor]                        # (n, rx)
-        e = y - a @ theta
+        # [P | theta] = G^-1 A^H W [D | y]: D and y are adjacent rows
+        pt = ginv @ h[:n_a, lay["d"].start: lay["y"].stop]
+        theta = pt[:, nf:]                                            # (K, rx)
+        tf = theta[:nf]
+        c[:n_a, 0: rx] = -theta
+        c[lay["d"], rx: 2 * rx] = tf
+        c[:n_a, rx: 2 * rx] = -(pt[:, :nf] @ tf)
+        c[:nf, 2 * rx: 3 * rx] = tf
+        c[:nf, 3 * rx:] = -tf
+        hc = h @ c
+        # res = |e|_W^2, curv = |rd|_W^2, e_floor = |floor|_W^2
+        res, curv, e_floor, _ = (c.conj() * hc).real.sum(axis=0).reshape(4, rx).sum(axis=1)
+        res, curv, e_floor = float(res), float(curv), float(e_floor)
+        if self._w_flat:
+            spread, e_floor_raw, hc0 = curv, e_floor, hc
+        else:
+            crd = c[:, rx: 2 * rx]
+            spread = float((crd.conj() * (h2 @ crd)).real.sum())
+            hc0 = h0 @ c
+            e_floor_raw = float((c[:, 2 * rx: 3 * rx].conj() * hc0[:, 2 * rx: 3 * rx]).real.sum())
         # noise variance per sample of y, per RX, from the CFAR training mean
         sigma2 = noise * self._noise_to_y if noise > 0 else math.inf
-        dof = self._sw - float(np.trace(ginv @ (ah @ (w2c * a))).real)
-        res = float((wc * np.abs(e) ** 2).sum())
+        dof = self._sw - float((ginv * h2[:n_a, :n_a].T).real.sum())
         ratio = res / (sigma2 * p.n_rx * max(dof, 1e-9))
-        # d(model)/df, then the part of it the other columns cannot take (weighted LS)
-        dm = (self._dn_col * a[:, 0:1]) * theta[0][None, :]
-        if n_floor == 2:
-            dm = dm + (self._dn2_col * a[:, 1:2]) * theta[1][None, :]
-        rd = dm - a @ (ginv @ (ah @ (wc * dm)))
-        rd2 = np.abs(rd) ** 2
-        curv = float((wc * rd2).sum())
-        spread = float((w2c * rd2).sum())
         var_f = sigma2 * max(ratio, 1.0) * spread / (2 * curv * curv) if curv > 0 else math.inf
         sd_f = math.sqrt(var_f)
         if search:
@@ -652,21 +711,17 @@ class AltitudePipeline:
             sd_f = max(sd_f, half / 3)
         sd = float(p.range_of(sd_f)) if math.isfinite(sd_f) else math.inf
         # near-range energy not explained by the floor (clutter left), re the floor's energy
-        rest = y - floor
         if self._near.shape[1]:
-            nh = self._near_h
-            c = self._near_ginv @ (nh @ (wc * rest))
-            e_near = float(np.einsum("kr,kl,lr->", c.conj(), self._near_g, c).real)
-            c_ac = self._near_ac_h @ rest
-            e_near_ac = float((c_ac.real ** 2 + c_ac.imag ** 2).sum())
-            c_e = self._near_ginv @ (nh @ (wc * e))
-            e_near_res = float(np.einsum("kr,kl,lr->", c_e.conj(), self._near_g, c_e).real)
+            # N^H W e and N^H W (y - floor); their energies in the subspace
+            nw = hc[lay["n"]][:, [*range(rx), *range(3 * rx, 4 * rx)]]
+            en = (nw.conj() * (self._near_ginv @ nw)).real.sum(axis=0)
+            e_near_res, e_near = float(en[:rx].sum()), float(en[rx:].sum())
+            c_ac = hc0[lay["ac"], 3 * rx:]
+            e_near_ac = float((c_ac.conj() * c_ac).real.sum())
             excess = e_near_res / (sigma2 * p.n_rx * self._near_noise)
         else:
             e_near, e_near_ac, excess = 0.0, 0.0, 0.0
-        f2 = np.abs(floor) ** 2
-        e_floor = float((wc * f2).sum())
-        e_floor_raw = float(f2.sum())
+        floor = z[:nf].T @ tf                                           # (n, rx)
         return _Fit(f, y, sd, _db(e_near / e_floor) if e_floor > 0 else math.inf,
                     _db(ratio), floor, _db(excess),
                     _db(e_near_ac / e_floor_raw) if e_floor_raw > 0 else math.inf)
