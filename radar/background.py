@@ -120,7 +120,8 @@ class SelfBackground:
         return self._sum / self._weight if self._weight > 0 else self._sum
 
     def observe(self, iq: np.ndarray, *, noise_var: float, floor_model: Any = None,
-                near_excess_db: float = math.nan, near_energy: float = math.inf) -> None:
+                near_excess_db: float = math.nan, near_energy: float = math.inf,
+                xbar: np.ndarray | None = None) -> None:
         """Learn from frame `iq` (rx, chirps, samples) whose complex noise variance per
         sample is `noise_var`.
 
@@ -128,14 +129,15 @@ class SelfBackground:
         frame's fit found it (taken out before learning; its energy is what the motion test
         compares the frame's change with); `near_excess_db`: the reset statistic of the
         frame minus this background (NaN: not computed); `near_energy`: the energy of the
-        chirp mean in the near-range subspace but DC, noise removed."""
+        chirp mean in the near-range subspace but DC, noise removed; `xbar`: the chirp mean
+        `iq.mean(axis=1)` when the caller has it already."""
         cfg, p = self.config, self.params
         if self.usable and math.isfinite(near_excess_db):
             self._over = self._over + 1 if near_excess_db > cfg.reset_db else 0
             if self._over >= cfg.reset_frames:
                 self.reset()
                 return
-        xbar = iq.mean(axis=1)
+        xbar = iq.mean(axis=1) if xbar is None else xbar
         moved = self.moved = False
         floor_moved: bool | None = None
         if len(self._prev) == cfg.motion_lag and noise_var > 0:

@@ -349,11 +349,12 @@ class AltitudePipeline:
             elif not det.valid and det.reason in ("uncertain", "no_detection", "outside_gate"):
                 det = det2                  # neither is valid: say why with the background
         noise_x = self._last_noise * self._noise_to_x
-        c_ac = iq.mean(axis=1) @ self._near_ac.conj()
+        xbar = iq.mean(axis=1)
+        c_ac = xbar @ self._near_ac_conj
         near_e = float((c_ac.real ** 2 + c_ac.imag ** 2).sum()) - \
             noise_x / p.n_chirps * c_ac.size
         bg.observe(iq, noise_var=noise_x, floor_model=floor_model,
-                   near_excess_db=excess, near_energy=near_e)
+                   near_excess_db=excess, near_energy=near_e, xbar=xbar)
         # the difference of a floor that hardly moved is mostly the clutter's jitter and the
         # speckle's drift: only when the chirp mean changed by a good part of its near-range
         # energy (the background's change test, over the same frames)
@@ -636,8 +637,11 @@ class AltitudePipeline:
                 y=slice(y0, c0), ac=slice(c0, None), ridge=_RIDGE * g_trace * np.eye(n_a))
         w = self.w_fit
         self._w_flat = bool(np.all(w == 1.0))
+        self._wd_sum = self.wd_fit.sum()
+        self._near_ac_conj = self._near_ac.conj()
         self._w2_share = float((w * w).sum() / w.sum())
         self._dn = 2j * np.pi * self._nn / p.fs
+        self._dn2 = 2 * self._dn
 
     def _quality(self, y: np.ndarray, f: float, noise: float, near: bool,
                  search: tuple[list[tuple[np.ndarray, np.ndarray]], float] | None = None
@@ -660,14 +664,14 @@ class AltitudePipeline:
         sd_ = lay["d"].start
         np.multiply(self._dn, z[0], out=z[sd_])
         if nf == 2:
-            np.multiply(2 * self._dn, z[1], out=z[sd_ + 1])
+            np.multiply(self._dn2, z[1], out=z[sd_ + 1])
         z[lay["y"]] = y.T
         zc = z.conj()
-        zw = z * w
-        h = zc @ zw.T                                    # (m, m): Z^H W Z
         if self._w_flat:
-            h2 = h0 = h
+            h = h2 = h0 = zc @ z.T                       # (m, m): Z^H W Z
         else:
+            zw = z * w
+            h = zc @ zw.T
             h2 = zw.conj() @ zw.T                       # Z^H W^2 Z
             h0 = zc @ z.T                               # Z^H Z
         g = h[:n_a, :n_a] + lay["ridge"]
@@ -745,7 +749,7 @@ class AltitudePipeline:
         v = det.velocity
         ph = np.exp(2j * np.pi * (2 * v / p.wavelength) * self._chirp_t)
         # y sums w_d * derotated chirps: a steady tone a*b becomes a*b*sum(w_d)
-        gain = ph.mean() / self.wd_fit.sum()
+        gain = ph.mean() / self._wd_sum
         return (fit.floor_model * gain).T
 
 
@@ -763,7 +767,6 @@ class _ToneSearch:
 
     def __init__(self, f: np.ndarray, basis: np.ndarray, w: np.ndarray,
                  multipath: bool, mp_max: float = 1.0) -> None:
-        self.mp_max = mp_max
         # the tones f (and 2f) are the basis' first columns; the others (DC, near range) are
         # the same at every f. Ordered last, they make J = |L^-1 h|^2 a constant (the fixed
         # columns' share, which the search needs not) plus the floor tones' rows of L^-1
@@ -772,27 +775,32 @@ class _ToneSearch:
         g = np.einsum("fkn,n,fln->fkl", basis.conj(), w, basis)
         g += _RIDGE * np.trace(g, axis1=1, axis2=2).real[:, None, None] * np.eye(basis.shape[1])
         linv = np.linalg.inv(np.linalg.cholesky(g))            # G = L L^H
-        self.f, self.k = f, nt
+        self.f = f
         self.step = float(f[1] - f[0])
         q = (linv @ (basis.conj() * w))[:, -nt:]                # (F, nt, n): J = c + |q y|^2
+        self.multipath = multipath
+        if multipath:
+            # the amplitudes theta = G^-1 h = L^-H (L^-1 h): L^-H is upper triangular, so
+            # the floor tones' amplitudes take only their own rows of L^-1 h: the floor's is
+            # one more row of q, the echo's |r11|^2 times the 2f row's energy
+            r = np.swapaxes(linv.conj(), 1, 2)[:, -nt:, -nt:]
+            floor_row = r[:, 0, 0, None] * q[:, 0] + r[:, 0, 1, None] * q[:, 1]
+            q = np.concatenate([q, floor_row[:, None]], axis=1)
+            self.mp_w = np.abs(r[:, 1, 1]) ** 2 / mp_max
+        self.rows = q.shape[1]
         self.q = np.ascontiguousarray(q.reshape(-1, q.shape[-1]))
         self.q_coarse = np.ascontiguousarray(q[::_COARSE_STEP].reshape(-1, q.shape[-1]))
-        # amplitudes theta = G^-1 h = L^-H (L^-1 h): L^-H is upper triangular, so the floor
-        # tones' amplitudes take only their own rows of L^-1 h
-        self.r = np.ascontiguousarray(np.swapaxes(linv.conj(), 1, 2)[:, -nt:, -nt:])
-        self.multipath = multipath
 
     def _crit(self, q: np.ndarray, lo: int, hi: int, stride: int, y: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray]:
         """J on grid points lo..hi of `q` (every `stride`-th of the fine grid): the
         criterion with the multipath rule applied (-inf where it fails), and without."""
-        hp = (q[lo * self.k: hi * self.k] @ y).reshape(hi - lo, self.k, -1)
-        j = (hp.real ** 2 + hp.imag ** 2).sum(axis=(1, 2))
+        v = q[lo * self.rows: hi * self.rows] @ y                      # (F rows, rx)
+        e = np.square(v.view(np.float64)).reshape(hi - lo, self.rows, -1).sum(axis=2)
         if not self.multipath:
-            return j, j
-        th = self.r[lo * stride: hi * stride: stride] @ hp
-        p = th.real ** 2 + th.imag ** 2
-        bad = p[:, 1].sum(axis=1) > self.mp_max * p[:, 0].sum(axis=1)
+            return e[:, 0], e[:, 0]
+        j = e[:, 0] + e[:, 1]
+        bad = e[:, 1] * self.mp_w[lo * stride: hi * stride: stride] > e[:, 2]
         return np.where(bad, -np.inf, j), j
 
     def run(self, y: np.ndarray, f_coarse: float, wide: bool
