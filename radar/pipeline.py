@@ -267,6 +267,7 @@ class AltitudePipeline:
                     self._search[near] = _ToneSearch(
                         f, self._columns(f, near), self.w_fit, cfg.multipath,
                         10 ** (cfg.max_multipath_db / 10))
+        self._n_train = len(self.train_d) * (self.k_noise + 1 - self.k_train_lo)
         self.self_background = SelfBackground(params, cfg.self_background) \
             if self.mode == "self" else None
         # the last frames, for the difference reading (`_difference_reading`)
@@ -447,7 +448,7 @@ class AltitudePipeline:
         validity of the reading."""
         p, cfg = self.params, self.config
         pm = self._dft_map(x, near)
-        noise = float(pm[self.train_d, self.k_train_lo: self.k_noise + 1].mean())
+        noise = float(pm[self.train_d, self.k_train_lo: self.k_noise + 1].sum()) / self._n_train
         self._last_noise = noise
         self.last_map, self.last_noise = pm, noise      # for display (the ground station)
         kd, kr, peak, snr_db, rejected = self._peak(pm, noise)
@@ -608,8 +609,9 @@ class AltitudePipeline:
         tones' derivatives d/df (nf, per call), y (rx, per call), the near range but DC
         (k'). The fit's columns A are rows 0..n_a-1 (tones, then DC or N). `c` (m, 4 rx)
         holds the coefficients of the four vectors whose energies `_quality` needs, in
-        groups of rx columns: the residual e = y - A theta, the part rd of the floor's
-        derivative the other columns cannot take, the floor A_f theta_f, and y less it."""
+        groups of rx columns: the part rd of the floor's derivative the other columns
+        cannot take, the floor A_f theta_f, the residual e = y - A theta, and y less the
+        floor."""
         p, cfg = self.params, self.config
         n, rx, k = p.n_samples, p.n_rx, self._near.shape[1]
         nf = 2 if cfg.multipath else 1
@@ -628,7 +630,7 @@ class AltitudePipeline:
             z[c0:] = self._near_ac.T
             c = np.zeros((len(z), 4 * rx), complex)
             eye = np.eye(rx)
-            c[y0: c0, 0: rx] = eye                       # e = y - A theta
+            c[y0: c0, 2 * rx: 3 * rx] = eye              # e = y - A theta
             c[y0: c0, 3 * rx:] = eye                     # rest = y - A_f theta_f
             # the trace of A^H W A: unit tones, then the fixed columns (the same at every f)
             g_trace = nf * self._sw + float((self.w_fit * np.abs(z[nf:n_a]) ** 2).sum())
@@ -680,22 +682,21 @@ class AltitudePipeline:
         pt = ginv @ h[:n_a, lay["d"].start: lay["y"].stop]
         theta = pt[:, nf:]                                            # (K, rx)
         tf = theta[:nf]
-        c[:n_a, 0: rx] = -theta
-        c[lay["d"], rx: 2 * rx] = tf
-        c[:n_a, rx: 2 * rx] = -(pt[:, :nf] @ tf)
-        c[:nf, 2 * rx: 3 * rx] = tf
+        c[lay["d"], :rx] = tf
+        c[:n_a, :rx] = -(pt[:, :nf] @ tf)
+        c[:nf, rx: 2 * rx] = tf
+        c[:n_a, 2 * rx: 3 * rx] = -theta
         c[:nf, 3 * rx:] = -tf
         hc = h @ c
-        # res = |e|_W^2, curv = |rd|_W^2, e_floor = |floor|_W^2
-        res, curv, e_floor, _ = (c.conj() * hc).real.sum(axis=0).reshape(4, rx).sum(axis=1)
-        res, curv, e_floor = float(res), float(curv), float(e_floor)
+        # curv = |rd|_W^2, e_floor = |floor|_W^2, res = |e|_W^2
+        curv, e_floor, res, _ = (c.conj() * hc).real.reshape(-1, 4, rx).sum(axis=(0, 2)).tolist()
         if self._w_flat:
             spread, e_floor_raw, hc0 = curv, e_floor, hc
         else:
-            crd = c[:, rx: 2 * rx]
+            crd, cf = c[:, :rx], c[:, rx: 2 * rx]
             spread = float((crd.conj() * (h2 @ crd)).real.sum())
             hc0 = h0 @ c
-            e_floor_raw = float((c[:, 2 * rx: 3 * rx].conj() * hc0[:, 2 * rx: 3 * rx]).real.sum())
+            e_floor_raw = float((cf.conj() * hc0[:, rx: 2 * rx]).real.sum())
         # noise variance per sample of y, per RX, from the CFAR training mean
         sigma2 = noise * self._noise_to_y if noise > 0 else math.inf
         dof = self._sw - float((ginv * h2[:n_a, :n_a].T).real.sum())
@@ -717,9 +718,9 @@ class AltitudePipeline:
         # near-range energy not explained by the floor (clutter left), re the floor's energy
         if self._near.shape[1]:
             # N^H W e and N^H W (y - floor); their energies in the subspace
-            nw = hc[lay["n"]][:, [*range(rx), *range(3 * rx, 4 * rx)]]
-            en = (nw.conj() * (self._near_ginv @ nw)).real.sum(axis=0)
-            e_near_res, e_near = float(en[:rx].sum()), float(en[rx:].sum())
+            nw = hc[lay["n"], 2 * rx:]
+            e_near_res, e_near = (nw.conj() * (self._near_ginv @ nw)).real.reshape(
+                -1, 2, rx).sum(axis=(0, 2)).tolist()
             c_ac = hc0[lay["ac"], 3 * rx:]
             e_near_ac = float((c_ac.conj() * c_ac).real.sum())
             excess = e_near_res / (sigma2 * p.n_rx * self._near_noise)
@@ -775,7 +776,7 @@ class _ToneSearch:
         g = np.einsum("fkn,n,fln->fkl", basis.conj(), w, basis)
         g += _RIDGE * np.trace(g, axis1=1, axis2=2).real[:, None, None] * np.eye(basis.shape[1])
         linv = np.linalg.inv(np.linalg.cholesky(g))            # G = L L^H
-        self.f = f
+        self.f, self.f_start = f, float(f[0])
         self.step = float(f[1] - f[0])
         q = (linv @ (basis.conj() * w))[:, -nt:]                # (F, nt, n): J = c + |q y|^2
         self.multipath = multipath
@@ -808,7 +809,7 @@ class _ToneSearch:
         """The best frequency, the (frequencies, J without the multipath rule) looked at,
         and the best J."""
         n = len(self.f)
-        i0 = int(round((f_coarse - self.f[0]) / self.step))
+        i0 = int(round((f_coarse - self.f_start) / self.step))
         looked = []
         if wide:
             top = -(-min(i0 + _FIT_OVERSAMPLE + 1, n) // _COARSE_STEP)
