@@ -789,15 +789,19 @@ class _ToneSearch:
             q = np.concatenate([q, floor_row[:, None]], axis=1)
             self.mp_w = np.abs(r[:, 1, 1]) ** 2 / mp_max
         self.rows = q.shape[1]
+        # q y in real arithmetic, [Re q, Im q] @ [[Re y, Im y], [-Im y, Re y]]: a complex
+        # product with two columns is several times slower in BLAS than this real one
+        q = np.concatenate([q.real, q.imag], axis=2)
         self.q = np.ascontiguousarray(q.reshape(-1, q.shape[-1]))
         self.q_coarse = np.ascontiguousarray(q[::_COARSE_STEP].reshape(-1, q.shape[-1]))
 
     def _crit(self, q: np.ndarray, lo: int, hi: int, stride: int, y: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray]:
         """J on grid points lo..hi of `q` (every `stride`-th of the fine grid): the
-        criterion with the multipath rule applied (-inf where it fails), and without."""
-        v = q[lo * self.rows: hi * self.rows] @ y                      # (F rows, rx)
-        e = np.square(v.view(np.float64)).reshape(hi - lo, self.rows, -1).sum(axis=2)
+        criterion with the multipath rule applied (-inf where it fails), and without. `y`:
+        the real form (2n, 2rx) of the frame's (n, rx) (`run`)."""
+        v = q[lo * self.rows: hi * self.rows] @ y                 # (F rows, 2rx): Re, Im
+        e = np.square(v).reshape(hi - lo, self.rows, -1).sum(axis=2)
         if not self.multipath:
             return e[:, 0], e[:, 0]
         j = e[:, 0] + e[:, 1]
@@ -810,6 +814,12 @@ class _ToneSearch:
         and the best J."""
         n = len(self.f)
         i0 = int(round((f_coarse - self.f_start) / self.step))
+        m, rx = y.shape
+        yr = np.empty((2 * m, 2 * rx))
+        yr[:m, :rx] = yr[m:, rx:] = y.real
+        yr[:m, rx:] = y.imag
+        np.negative(y.imag, out=yr[m:, :rx])
+        y = yr
         looked = []
         if wide:
             top = -(-min(i0 + _FIT_OVERSAMPLE + 1, n) // _COARSE_STEP)
