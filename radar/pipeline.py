@@ -306,7 +306,7 @@ class AltitudePipeline:
         rx, nc, n = x.shape
         spec = (x.reshape(rx * nc, n) @ self._dft_r[near]).reshape(rx, nc, -1)
         rd = self._dft_d @ spec
-        return (rd.real ** 2 + rd.imag ** 2).sum(axis=0)
+        return np.square(rd.view(np.float64)).reshape(rx, nc, -1, 2).sum(axis=(0, 3))
 
     def process(self, iq: np.ndarray) -> Detection:
         p = self.params
@@ -587,7 +587,9 @@ class AltitudePipeline:
         """The chirps summed coherently after removing the Doppler of `v`: (n, rx)."""
         derot = self.wd_fit * np.exp(-2j * np.pi * (2 * v / self.params.wavelength) *
                                      self._chirp_t)
-        return np.einsum("rcn,c->nr", x, derot)
+        if self.mode == "file":                    # the first release's sum, bit for bit
+            return np.einsum("rcn,c->nr", x, derot)
+        return (derot @ x).T                       # the same to rounding, a BLAS product
 
     def _fit_y(self, y: np.ndarray, f_coarse: float,
                table: tuple[np.ndarray, np.ndarray, np.ndarray]) -> float:
