@@ -267,6 +267,10 @@ class AltitudePipeline:
                     self._search[near] = _ToneSearch(
                         f, self._columns(f, near), self.w_fit, cfg.multipath,
                         10 ** (cfg.max_multipath_db / 10))
+        # the searched Doppler rows are one run of bins: a slice reads them without a copy
+        contiguous = bool(np.all(np.diff(self.cut_d) == 1))
+        self._cut_rows = slice(int(self.cut_d[0]), int(self.cut_d[-1]) + 1) if contiguous \
+            else self.cut_d
         self._n_train = len(self.train_d) * (self.k_noise + 1 - self.k_train_lo)
         self.self_background = SelfBackground(params, cfg.self_background) \
             if self.mode == "self" else None
@@ -386,8 +390,8 @@ class AltitudePipeline:
     def _peak(self, pm: np.ndarray, noise: float) -> tuple[int, int, float, float, str | None]:
         """The strongest cell in the gate's range bins and searched Doppler cells: (kd, kr,
         power, SNR in dB, the reason it is rejected or None)."""
-        cut = pm[self.cut_d, self.k_lo: self.k_hi + 1]
-        i_d, i_r = np.unravel_index(int(np.argmax(cut)), cut.shape)
+        cut = pm[self._cut_rows, self.k_lo: self.k_hi + 1]
+        i_d, i_r = divmod(int(cut.argmax()), cut.shape[1])
         kd, kr = int(self.cut_d[i_d]), int(self.k_lo + i_r)
         peak = float(pm[kd, kr])
         snr_db = 10 * math.log10(peak / noise) if noise > 0 and peak > 0 else -math.inf
