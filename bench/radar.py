@@ -26,6 +26,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
+from nbcore.errors import UserError  # noqa: E402
 from radar.background import SelfBackground  # noqa: E402
 from radar.calibration import background_from  # noqa: E402
 from radar.filters import AltitudeFilter, filter_track  # noqa: E402
@@ -225,8 +226,14 @@ def timing(params: RadarParams, n: int = 2000, baseline: str | None = None) -> d
               AltitudePipeline(params, background="none").process, rec16.iq),
              ("authors", lambda f: authors_range(f, params), rec.iq)]
     if baseline:
-        cases.insert(1, (f"today {baseline} (no calibration)", baseline_pipeline(baseline)(
-            params).process, rec16.iq))
+        old = baseline_pipeline(baseline)
+        cases.insert(1, (f"today {baseline} (no calibration)", old(params).process, rec16.iq))
+        try:        # a revision with the self background: its self and calibrated rows too
+            cases[2:2] = [(f"{baseline} self (no calibration)",
+                           old(params, background="self").process, rec16.iq),
+                          (f"{baseline} calibrated", old(params, background=bg).process, rec.iq)]
+        except (TypeError, UserError):
+            pass
     for name, fn, frames in cases:
         for f in frames[:20]:
             fn(f)
@@ -242,6 +249,8 @@ def timing(params: RadarParams, n: int = 2000, baseline: str | None = None) -> d
     for t in out.values():      # the load moves every figure alike: compare the ratios
         t["median_x_calibrated"] = t["median_ms"] / ref["median_ms"]
         t["p99_x_calibrated"] = t["p99_ms"] / ref["p99_ms"]
+        t["median_x_authors"] = t["median_ms"] / out["authors"]["median_ms"]
+        t["p99_x_authors"] = t["p99_ms"] / out["authors"]["p99_ms"]
     return out
 
 
@@ -296,7 +305,8 @@ def main(argv: list[str] | None = None) -> int:
     for name, t in tm.items():
         print(f"time per frame, one core, {name}: median {t['median_ms']:.3f} ms "
               f"({t['median_x_calibrated']:.2f}x calibrated), p99 {t['p99_ms']:.3f} ms "
-              f"({t['p99_x_calibrated']:.2f}x)")
+              f"({t['p99_x_calibrated']:.2f}x); x authors: median {t['median_x_authors']:.2f}, "
+              f"p99 {t['p99_x_authors']:.2f}")
     if args.json:
         from nbcore.fileio import write_json
         from nbcore.provenance import provenance
