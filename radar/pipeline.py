@@ -24,7 +24,9 @@ Steps for one frame `iq` (rx, chirps, samples):
 2. Hann window, zero-padded range FFT (`range_fft` points), Blackman window and Doppler FFT
    over chirps, non-coherent sum of |.|^2 over RX: the range-Doppler power map. Without a
    background the near-range subspace (below) is first projected out of every chirp, so that
-   DC and clutter do not hide the floor.
+   DC and clutter do not hide the floor; there the map is two matrix products with windows,
+   padding, Doppler shift and projection precomputed (the same to rounding; the calibrated
+   path keeps the first release's FFTs for its bits).
 3. CA-CFAR: the noise level is the mean over Doppler bins of at least `train_doppler_min`
    (fast, nothing indoors moves there) and over ranges up to `noise_range_max`; cells under test
    are the range bins of the gate and the Doppler bins within `max_speed`. The scale factor
