@@ -24,7 +24,9 @@ Steps for one frame `iq` (rx, chirps, samples):
 2. Hann window, zero-padded range FFT (`range_fft` points), Blackman window and Doppler FFT
    over chirps, non-coherent sum of |.|^2 over RX: the range-Doppler power map. Without a
    background the near-range subspace (below) is first projected out of every chirp, so that
-   DC and clutter do not hide the floor.
+   DC and clutter do not hide the floor; there the map is two matrix products with windows,
+   padding, Doppler shift and projection precomputed (the same to rounding; the calibrated
+   path keeps the first release's FFTs for its bits).
 3. CA-CFAR: the noise level is the mean over Doppler bins of at least `train_doppler_min`
    (fast, nothing indoors moves there) and over ranges up to `noise_range_max`; cells under test
    are the range bins of the gate and the Doppler bins within `max_speed`. The scale factor
@@ -64,6 +66,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -161,7 +164,6 @@ class _Fit:
     residual_db: float = math.nan
     floor_model: np.ndarray | None = None  # (n, rx) floor + multipath in y
     near_excess_db: float = math.nan      # near-range residual re noise (the reset statistic)
-    floor_snr_db: float = -math.inf       # |floor amplitude|^2 over its variance
     near_ac_db: float = math.nan          # near-range energy but DC, re the floor (unweighted)
 
 
@@ -256,6 +258,8 @@ class AltitudePipeline:
         self._noise_to_y = float((self.wd_fit ** 2).sum()) * self._noise_to_x
         self._last_noise = 0.0
         self._build_near()
+        self._build_quality()
+        self._build_dft()
         self._search: dict[bool, _ToneSearch] = {}
         if cfg.refine == "fit":
             self._build_fit_table()
@@ -265,6 +269,11 @@ class AltitudePipeline:
                     self._search[near] = _ToneSearch(
                         f, self._columns(f, near), self.w_fit, cfg.multipath,
                         10 ** (cfg.max_multipath_db / 10))
+        # the searched Doppler rows are one run of bins: a slice reads them without a copy
+        contiguous = bool(np.all(np.diff(self.cut_d) == 1))
+        self._cut_rows = slice(int(self.cut_d[0]), int(self.cut_d[-1]) + 1) if contiguous \
+            else self.cut_d
+        self._n_train = len(self.train_d) * (self.k_noise + 1 - self.k_train_lo)
         self.self_background = SelfBackground(params, cfg.self_background) \
             if self.mode == "self" else None
         # the last frames, for the difference reading (`_difference_reading`)
@@ -286,12 +295,24 @@ class AltitudePipeline:
         projected out)."""
         if self.mode == "file":
             return self._power_map(iq - self.background)
-        return self._power_map(self._project_near(iq))
+        return self._dft_map(iq, near=True)
 
     def _power_map(self, x: np.ndarray) -> np.ndarray:
+        """The first release's map (FFTs), kept for the calibrated pipeline's bits."""
         spec = np.fft.fft(x * self.w_r, n=self.config.range_fft, axis=-1)[..., : self.k_keep]
-        rd = np.fft.fftshift(np.fft.fft(spec * self.w_d[None, :, None], axis=1), axes=1)
-        return (rd.real ** 2 + rd.imag ** 2).sum(axis=0)
+        rd = np.fft.fft(spec * self.w_d[None, :, None], axis=1)
+        # fftshift over Doppler: a permutation of the rows, after the sum over RX
+        return (rd.real ** 2 + rd.imag ** 2).sum(axis=0)[self._shift_d]
+
+    def _dft_map(self, x: np.ndarray, near: bool) -> np.ndarray:
+        """The same map as two matrix products (the same to rounding): the windows, the
+        padded range bins kept, the Doppler shift and (when `near`) the projection of the
+        near range out of every chirp (a weighted projection, `_build_near`) are in the
+        matrices."""
+        rx, nc, n = x.shape
+        spec = (x.reshape(rx * nc, n) @ self._dft_r[near]).reshape(rx, nc, -1)
+        rd = self._dft_d @ spec
+        return np.square(rd.view(np.float64)).reshape(rx, nc, -1, 2).sum(axis=(0, 3))
 
     def process(self, iq: np.ndarray) -> Detection:
         p = self.params
@@ -301,7 +322,7 @@ class AltitudePipeline:
         if self.mode == "file":
             return self._process_file(iq)
         bg = self.self_background
-        det, fit = self._detect(iq, self._project_near(iq), near=True)
+        det, fit = self._detect(iq, near=True)
         if bg is None:
             det.background = "none"
             return det
@@ -313,7 +334,7 @@ class AltitudePipeline:
         excess = math.nan
         if bg.usable:
             x = iq - bg.value[:, None, :]
-            det2, fit2 = self._detect(x, x, near=False)
+            det2, fit2 = self._detect(x, near=False)
             if fit2 is None:
                 # no reading to fit the floor out first (the map's peak may be the clutter
                 # the background misses): the near range of the chirp mean against noise
@@ -335,11 +356,12 @@ class AltitudePipeline:
             elif not det.valid and det.reason in ("uncertain", "no_detection", "outside_gate"):
                 det = det2                  # neither is valid: say why with the background
         noise_x = self._last_noise * self._noise_to_x
-        c_ac = iq.mean(axis=1) @ self._near_ac.conj()
+        xbar = iq.mean(axis=1)
+        c_ac = xbar @ self._near_ac_conj
         near_e = float((c_ac.real ** 2 + c_ac.imag ** 2).sum()) - \
             noise_x / p.n_chirps * c_ac.size
         bg.observe(iq, noise_var=noise_x, floor_model=floor_model,
-                   near_excess_db=excess, near_energy=near_e)
+                   near_excess_db=excess, near_energy=near_e, xbar=xbar)
         # the difference of a floor that hardly moved is mostly the clutter's jitter and the
         # speckle's drift: only when the chirp mean changed by a good part of its near-range
         # energy (the background's change test, over the same frames)
@@ -362,7 +384,7 @@ class AltitudePipeline:
         None otherwise. The map shown stays the frame's."""
         keep = self.last_map, self.last_noise, self._last_noise
         x = iq - self._recent[0]
-        det, _ = self._detect(x, x, near=False)
+        det, _ = self._detect(x, near=False)
         self.last_map, self.last_noise, self._last_noise = keep
         shift = abs(det.velocity) * self._recent.maxlen * self.params.frame_period
         return det if det.valid and shift <= self.config.difference_max_shift else None
@@ -370,8 +392,8 @@ class AltitudePipeline:
     def _peak(self, pm: np.ndarray, noise: float) -> tuple[int, int, float, float, str | None]:
         """The strongest cell in the gate's range bins and searched Doppler cells: (kd, kr,
         power, SNR in dB, the reason it is rejected or None)."""
-        cut = pm[self.cut_d, self.k_lo: self.k_hi + 1]
-        i_d, i_r = np.unravel_index(int(np.argmax(cut)), cut.shape)
+        cut = pm[self._cut_rows, self.k_lo: self.k_hi + 1]
+        i_d, i_r = divmod(int(cut.argmax()), cut.shape[1])
         kd, kr = int(self.cut_d[i_d]), int(self.k_lo + i_r)
         peak = float(pm[kd, kr])
         snr_db = 10 * math.log10(peak / noise) if noise > 0 and peak > 0 else -math.inf
@@ -412,8 +434,10 @@ class AltitudePipeline:
         fit = None
         f = self._coarse_frequency(pm, kd, kr, peak)
         if f is None:
-            f = self._fit(iq, kr * self.bin_hz, v)
-            fit = self._quality(self._derotated(iq - self.background, v), f, noise, False)
+            # (wd_fit is w_d with a calibration: the y of the first release's fit)
+            y = self._derotated(iq - self.background, v)
+            f = self._fit_y(y, kr * self.bin_hz, (self._fit_f, self._fit_bh, self._fit_ginv))
+            fit = self._quality(y, f, noise, False)
         r = float(p.range_of(f))
         if cfg.doppler_correction:
             r -= v * p.f0 / p.slope
@@ -424,13 +448,13 @@ class AltitudePipeline:
                              background="file", estimate=r, **q)
         return Detection(r, v, snr_db, True, "ok", kr, kd, background="file", estimate=r, **q)
 
-    def _detect(self, x: np.ndarray, x_map: np.ndarray, *, near: bool
-                ) -> tuple[Detection, _Fit | None]:
-        """Map of `x_map`, CFAR, velocity, then the fit to `x` (joint with the near-range
-        subspace when `near`) and the validity of the reading."""
+    def _detect(self, x: np.ndarray, *, near: bool) -> tuple[Detection, _Fit | None]:
+        """Map of `x` (with the near range projected out when `near`), CFAR, velocity,
+        then the fit to `x` (joint with the near-range subspace when `near`) and the
+        validity of the reading."""
         p, cfg = self.params, self.config
-        pm = self._power_map(x_map)
-        noise = float(pm[self.train_d, self.k_train_lo: self.k_noise + 1].mean())
+        pm = self._dft_map(x, near)
+        noise = float(pm[self.train_d, self.k_train_lo: self.k_noise + 1].sum()) / self._n_train
         self._last_noise = noise
         self.last_map, self.last_noise = pm, noise      # for display (the ground station)
         kd, kr, peak, snr_db, rejected = self._peak(pm, noise)
@@ -498,11 +522,19 @@ class AltitudePipeline:
         self._near_noise = float(np.trace(
             (u.conj().T @ ((w * w)[:, None] * u)) @ self._near_ginv).real) if k else 1.0
 
-    def _project_near(self, x: np.ndarray) -> np.ndarray:
-        """`x` without its weighted projection on the near-range subspace (per chirp)."""
-        if not self.config.near_rank:
-            return x
-        return x - (x @ self._near_l) @ self._near_r
+    def _build_dft(self) -> None:
+        """The matrices of `_dft_map`: range (n, k_keep) with the Hann window, without and
+        with the near-range projection; Doppler (nc, nc) with the Blackman window, its rows
+        in fftshift order."""
+        p, nf = self.params, self.config.range_fft
+        nc = p.n_chirps
+        self._shift_d = np.fft.fftshift(np.arange(nc))
+        r = self.w_r[:, None] * np.exp(-2j * np.pi * np.outer(self._nn, np.arange(self.k_keep))
+                                        / nf)
+        near = r - self._near_l @ (self._near_r @ r) if self.config.near_rank else r
+        self._dft_r = {False: r, True: np.ascontiguousarray(near)}
+        c = np.arange(nc)
+        self._dft_d = self.w_d[None, :] * np.exp(-2j * np.pi * np.outer(self._shift_d, c) / nc)
 
     # -- the fit ----------------------------------------------------------------------------
 
@@ -534,15 +566,18 @@ class AltitudePipeline:
     def _columns(self, f: np.ndarray, near: bool) -> np.ndarray:
         """The fit's basis at frequencies `f`: (F, K, n)."""
         ph = np.exp(2j * np.pi * np.outer(f / self.params.fs, self._nn))     # (F, n)
-        cols = [ph]
-        if self.config.multipath:
-            cols.append(ph * ph)
-        if self.config.dc_term and not near:
-            cols.append(np.ones_like(ph))
+        mp, dc = self.config.multipath, self.config.dc_term and not near
+        k = 1 + mp + dc
+        out = np.empty((len(f), k + (self._near.shape[1] if near else 0), len(self._nn)),
+                       complex)
+        out[:, 0] = ph
+        if mp:
+            np.multiply(ph, ph, out=out[:, 1])
+        if dc:
+            out[:, k - 1] = 1.0
         if near:
-            cols.extend(np.broadcast_to(self._near[:, i], ph.shape)
-                        for i in range(self._near.shape[1]))
-        return np.stack(cols, axis=1)
+            out[:, k:] = self._near.T
+        return out
 
     def _fit_table(self, near: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         f = np.arange(max(self.k_lo - 2, 0.5 / _FIT_OVERSAMPLE) * _FIT_OVERSAMPLE,
@@ -558,15 +593,9 @@ class AltitudePipeline:
         """The chirps summed coherently after removing the Doppler of `v`: (n, rx)."""
         derot = self.wd_fit * np.exp(-2j * np.pi * (2 * v / self.params.wavelength) *
                                      self._chirp_t)
-        return np.einsum("rcn,c->nr", x, derot)
-
-    def _fit(self, iq: np.ndarray, f_coarse: float, v: float) -> float:
-        """Beat frequency maximising the weighted LS fit of {f, 2f, DC} tones to the frame."""
-        p = self.params
-        x = iq if self.background is None else iq - self.background
-        derot = self.w_d * np.exp(-2j * np.pi * (2 * v / p.wavelength) * self._chirp_t)
-        y = np.einsum("rcn,c->nr", x, derot)                  # (n, rx), coherent over chirps
-        return self._fit_y(y, f_coarse, (self._fit_f, self._fit_bh, self._fit_ginv))
+        if self.mode == "file":                    # the first release's sum, bit for bit
+            return np.einsum("rcn,c->nr", x, derot)
+        return (derot @ x).T                       # the same to rounding, a BLAS product
 
     def _fit_y(self, y: np.ndarray, f_coarse: float,
                table: tuple[np.ndarray, np.ndarray, np.ndarray]) -> float:
@@ -580,6 +609,50 @@ class AltitudePipeline:
         off = _parabolic(j[i - 1], j[i], j[i + 1], log=False) if 0 < i < len(j) - 1 else 0.0
         return float(fgrid[lo + i] + off * self._fit_step)
 
+    def _build_quality(self) -> None:
+        """The layout of `_quality`'s Gram matrix, per fit (joint with the near range or not).
+
+        Rows of `z` (m, n): the floor tones f, 2f (rows 0..nf-1, filled per call), the DC
+        (without the near range, when `dc_term`), the near-range basis N (k), the floor
+        tones' derivatives d/df (nf, per call), y (rx, per call), the near range but DC
+        (k'). The fit's columns A are rows 0..n_a-1 (tones, then DC or N). `c` (m, 4 rx)
+        holds the coefficients of the four vectors whose energies `_quality` needs, in
+        groups of rx columns: the part rd of the floor's derivative the other columns
+        cannot take, the floor A_f theta_f, the residual e = y - A theta, and y less the
+        floor."""
+        p, cfg = self.params, self.config
+        n, rx, k = p.n_samples, p.n_rx, self._near.shape[1]
+        nf = 2 if cfg.multipath else 1
+        self._quality_layout: dict[bool, dict[str, Any]] = {}
+        for near in (False, True):
+            x = int(cfg.dc_term and not near)
+            n_a = nf + x + (k if near else 0)
+            d0 = nf + x + k
+            y0 = d0 + nf
+            c0 = y0 + rx
+            k_ac = self._near_ac.shape[1]
+            z = np.zeros((c0 + k_ac, n), complex)
+            if x:
+                z[nf] = 1.0
+            z[nf + x: d0] = self._near.T
+            z[c0:] = self._near_ac.T
+            c = np.zeros((len(z), 4 * rx), complex)
+            eye = np.eye(rx)
+            c[y0: c0, 2 * rx: 3 * rx] = eye              # e = y - A theta
+            c[y0: c0, 3 * rx:] = eye                     # rest = y - A_f theta_f
+            # the trace of A^H W A: unit tones, then the fixed columns (the same at every f)
+            g_trace = nf * self._sw + float((self.w_fit * np.abs(z[nf:n_a]) ** 2).sum())
+            self._quality_layout[near] = dict(
+                z=z, c=c, nf=nf, n_a=n_a, n=slice(nf + x, d0), d=slice(d0, y0),
+                y=slice(y0, c0), ac=slice(c0, None), ridge=_RIDGE * g_trace * np.eye(n_a))
+        w = self.w_fit
+        self._w_flat = bool(np.all(w == 1.0))
+        self._wd_sum = self.wd_fit.sum()
+        self._near_ac_conj = self._near_ac.conj()
+        self._w2_share = float((w * w).sum() / w.sum())
+        self._dn = 2j * np.pi * self._nn / p.fs
+        self._dn2 = 2 * self._dn
+
     def _quality(self, y: np.ndarray, f: float, noise: float, near: bool,
                  search: tuple[list[tuple[np.ndarray, np.ndarray]], float] | None = None
                  ) -> _Fit:
@@ -587,57 +660,83 @@ class AltitudePipeline:
         residual (module docstring, step 6). The sd is the larger of the curvature's and a
         third of the half-width of the region within 3 sd of the best criterion, among the
         points `search` looked at, with or without the multipath rule, and `f` (a plateau,
-        or a second maximum nearly as good, is no sharp maximum)."""
-        p, w = self.params, self.w_fit
-        a = self._columns(np.array([f]), near)[0].T                     # (n, K)
-        g = a.conj().T @ (w[:, None] * a)
-        g += _RIDGE * np.trace(g).real * np.eye(a.shape[1])
+        or a second maximum nearly as good, is no sharp maximum).
+
+        Every energy and projection is a quadratic form in one Gram matrix Z^H W Z of the
+        basis, its derivative, y and the near range (`_build_quality`): a few small matrix
+        products per frame, whatever the length of a chirp."""
+        p, lay = self.params, self._quality_layout[near]
+        z, c, nf, n_a, rx = lay["z"], lay["c"], lay["nf"], lay["n_a"], p.n_rx
+        w = self.w_fit
+        np.exp((2j * np.pi * f / p.fs) * self._nn, out=z[0])
+        if nf == 2:
+            np.multiply(z[0], z[0], out=z[1])
+        sd_ = lay["d"].start
+        np.multiply(self._dn, z[0], out=z[sd_])
+        if nf == 2:
+            np.multiply(self._dn2, z[1], out=z[sd_ + 1])
+        z[lay["y"]] = y.T
+        zc = z.conj()
+        if self._w_flat:
+            h = h2 = h0 = zc @ z.T                       # (m, m): Z^H W Z
+        else:
+            zw = z * w
+            h = zc @ zw.T
+            h2 = zw.conj() @ zw.T                       # Z^H W^2 Z
+            h0 = zc @ z.T                               # Z^H Z
+        g = h[:n_a, :n_a] + lay["ridge"]
         ginv = np.linalg.inv(g)
-        theta = ginv @ (a.conj().T @ (w[:, None] * y))                 # (K, rx)
-        n_floor = 2 if self.config.multipath else 1
-        floor = a[:, :n_floor] @ theta[:n_floor]                        # (n, rx)
-        e = y - a @ theta
+        # [P | theta] = G^-1 A^H W [D | y]: D and y are adjacent rows
+        pt = ginv @ h[:n_a, lay["d"].start: lay["y"].stop]
+        theta = pt[:, nf:]                                            # (K, rx)
+        tf = theta[:nf]
+        c[lay["d"], :rx] = tf
+        c[:n_a, :rx] = -(pt[:, :nf] @ tf)
+        c[:nf, rx: 2 * rx] = tf
+        c[:n_a, 2 * rx: 3 * rx] = -theta
+        c[:nf, 3 * rx:] = -tf
+        hc = h @ c
+        # curv = |rd|_W^2, e_floor = |floor|_W^2, res = |e|_W^2
+        curv, e_floor, res, _ = (c.conj() * hc).real.reshape(-1, 4, rx).sum(axis=(0, 2)).tolist()
+        if self._w_flat:
+            spread, e_floor_raw, hc0 = curv, e_floor, hc
+        else:
+            crd, cf = c[:, :rx], c[:, rx: 2 * rx]
+            spread = float((crd.conj() * (h2 @ crd)).real.sum())
+            hc0 = h0 @ c
+            e_floor_raw = float((cf.conj() * hc0[:, rx: 2 * rx]).real.sum())
         # noise variance per sample of y, per RX, from the CFAR training mean
         sigma2 = noise * self._noise_to_y if noise > 0 else math.inf
-        dof = self._sw - float(np.trace(ginv @ (a.conj().T @ ((w * w)[:, None] * a))).real)
-        res = float((w[:, None] * np.abs(e) ** 2).sum())
+        dof = self._sw - float((ginv * h2[:n_a, :n_a].T).real.sum())
         ratio = res / (sigma2 * p.n_rx * max(dof, 1e-9))
-        # d(model)/df, then the part of it the other columns cannot take (weighted LS)
-        dn = 2j * np.pi * self._nn / p.fs
-        dm = (dn[:, None] * a[:, 0:1]) * theta[0][None, :]
-        if n_floor == 2:
-            dm = dm + (2 * dn[:, None] * a[:, 1:2]) * theta[1][None, :]
-        rd = dm - a @ (ginv @ (a.conj().T @ (w[:, None] * dm)))
-        curv = float((w[:, None] * np.abs(rd) ** 2).sum())
-        spread = float(((w * w)[:, None] * np.abs(rd) ** 2).sum())
         var_f = sigma2 * max(ratio, 1.0) * spread / (2 * curv * curv) if curv > 0 else math.inf
         sd_f = math.sqrt(var_f)
         if search:
             # 3 sd of one parameter: the criterion drops by 9/2 sigma^2 (rect weights)
-            drop = 4.5 * sigma2 * max(ratio, 1.0) * float((w * w).sum() / w.sum())
+            drop = 4.5 * sigma2 * max(ratio, 1.0) * self._w2_share
             looked, best = search
-            region = np.concatenate([fq[j >= best - drop] for fq, j in looked] + [[f]])
-            half = 0.5 * (float(region.max() - region.min()) + self._fit_step)
+            f_lo = f_hi = f
+            for fq, j in looked:                    # each fq ascending: its ends are enough
+                sel = fq[j >= best - drop]
+                if len(sel):
+                    f_lo, f_hi = min(f_lo, sel[0]), max(f_hi, sel[-1])
+            half = 0.5 * (float(f_hi - f_lo) + self._fit_step)
             sd_f = max(sd_f, half / 3)
         sd = float(p.range_of(sd_f)) if math.isfinite(sd_f) else math.inf
         # near-range energy not explained by the floor (clutter left), re the floor's energy
-        rest = y - floor
         if self._near.shape[1]:
-            c = self._near_ginv @ (self._near.conj().T @ (w[:, None] * rest))
-            e_near = float(np.einsum("kr,kl,lr->", c.conj(), self._near_g, c).real)
-            c_ac = self._near_ac.conj().T @ rest
-            e_near_ac = float((c_ac.real ** 2 + c_ac.imag ** 2).sum())
-            c_e = self._near_ginv @ (self._near.conj().T @ (w[:, None] * e))
-            e_near_res = float(np.einsum("kr,kl,lr->", c_e.conj(), self._near_g, c_e).real)
+            # N^H W e and N^H W (y - floor); their energies in the subspace
+            nw = hc[lay["n"], 2 * rx:]
+            e_near_res, e_near = (nw.conj() * (self._near_ginv @ nw)).real.reshape(
+                -1, 2, rx).sum(axis=(0, 2)).tolist()
+            c_ac = hc0[lay["ac"], 3 * rx:]
+            e_near_ac = float((c_ac.conj() * c_ac).real.sum())
             excess = e_near_res / (sigma2 * p.n_rx * self._near_noise)
         else:
             e_near, e_near_ac, excess = 0.0, 0.0, 0.0
-        e_floor = float((w[:, None] * np.abs(floor) ** 2).sum())
-        amp_var = sigma2 * max(ratio, 1.0) * float(ginv[0, 0].real) * p.n_rx
-        amp_snr = float((np.abs(theta[0]) ** 2).sum()) / amp_var if amp_var > 0 else 0.0
-        e_floor_raw = float((np.abs(floor) ** 2).sum())
+        floor = z[:nf].T @ tf                                           # (n, rx)
         return _Fit(f, y, sd, _db(e_near / e_floor) if e_floor > 0 else math.inf,
-                    _db(ratio), floor, _db(excess), _db(amp_snr),
+                    _db(ratio), floor, _db(excess),
                     _db(e_near_ac / e_floor_raw) if e_floor_raw > 0 else math.inf)
 
     def _near_excess_db(self, x: np.ndarray) -> float:
@@ -659,14 +758,15 @@ class AltitudePipeline:
         v = det.velocity
         ph = np.exp(2j * np.pi * (2 * v / p.wavelength) * self._chirp_t)
         # y sums w_d * derotated chirps: a steady tone a*b becomes a*b*sum(w_d)
-        gain = ph.mean() / self.wd_fit.sum()
+        gain = ph.mean() / self._wd_sum
         return (fit.floor_model * gain).T
 
 
 class _ToneSearch:
     """The fit's criterion J(f) = max over the amplitudes of the weighted energy the basis
-    at f explains, on the fine grid `f` (F,), with every basis (F, K, n) orthonormalised
-    once: a frame costs one matrix product per looked-at stretch of the grid.
+    at f explains (less the share of the columns that do not depend on f: the same at every
+    f), on the fine grid `f` (F,), with every basis (F, K, n) orthonormalised once: a frame
+    costs one matrix product per looked-at stretch of the grid.
 
     Rules of the search: grid points whose multipath amplitude would exceed the floor's are
     out (a floor at short range is otherwise as well "explained" as a floor elsewhere plus a
@@ -676,30 +776,44 @@ class _ToneSearch:
 
     def __init__(self, f: np.ndarray, basis: np.ndarray, w: np.ndarray,
                  multipath: bool, mp_max: float = 1.0) -> None:
-        self.mp_max = mp_max
+        # the tones f (and 2f) are the basis' first columns; the others (DC, near range) are
+        # the same at every f. Ordered last, they make J = |L^-1 h|^2 a constant (the fixed
+        # columns' share, which the search needs not) plus the floor tones' rows of L^-1
+        nt = 2 if multipath else 1
+        basis = np.concatenate([basis[:, nt:], basis[:, :nt]], axis=1)
         g = np.einsum("fkn,n,fln->fkl", basis.conj(), w, basis)
         g += _RIDGE * np.trace(g, axis1=1, axis2=2).real[:, None, None] * np.eye(basis.shape[1])
         linv = np.linalg.inv(np.linalg.cholesky(g))            # G = L L^H
-        self.f, self.k = f, basis.shape[1]
+        self.f, self.f_start = f, float(f[0])
         self.step = float(f[1] - f[0])
-        q = linv @ (basis.conj() * w)                          # (F, K, n): J = |q y|^2
+        q = (linv @ (basis.conj() * w))[:, -nt:]                # (F, nt, n): J = c + |q y|^2
+        self.multipath = multipath
+        if multipath:
+            # the amplitudes theta = G^-1 h = L^-H (L^-1 h): L^-H is upper triangular, so
+            # the floor tones' amplitudes take only their own rows of L^-1 h: the floor's is
+            # one more row of q, the echo's |r11|^2 times the 2f row's energy
+            r = np.swapaxes(linv.conj(), 1, 2)[:, -nt:, -nt:]
+            floor_row = r[:, 0, 0, None] * q[:, 0] + r[:, 0, 1, None] * q[:, 1]
+            q = np.concatenate([q, floor_row[:, None]], axis=1)
+            self.mp_w = np.abs(r[:, 1, 1]) ** 2 / mp_max
+        self.rows = q.shape[1]
+        # q y in real arithmetic, [Re q, Im q] @ [[Re y, Im y], [-Im y, Re y]]: a complex
+        # product with two columns is several times slower in BLAS than this real one
+        q = np.concatenate([q.real, q.imag], axis=2)
         self.q = np.ascontiguousarray(q.reshape(-1, q.shape[-1]))
         self.q_coarse = np.ascontiguousarray(q[::_COARSE_STEP].reshape(-1, q.shape[-1]))
-        # amplitudes theta = G^-1 h = L^-H (L^-1 h): the floor's and multipath's rows
-        self.r = np.ascontiguousarray(np.swapaxes(linv.conj(), 1, 2)[:, :2 if multipath else 1])
-        self.multipath = multipath
 
     def _crit(self, q: np.ndarray, lo: int, hi: int, stride: int, y: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray]:
         """J on grid points lo..hi of `q` (every `stride`-th of the fine grid): the
-        criterion with the multipath rule applied (-inf where it fails), and without."""
-        hp = (q[lo * self.k: hi * self.k] @ y).reshape(hi - lo, self.k, -1)
-        j = (hp.real ** 2 + hp.imag ** 2).sum(axis=(1, 2))
+        criterion with the multipath rule applied (-inf where it fails), and without. `y`:
+        the real form (2n, 2rx) of the frame's (n, rx) (`run`)."""
+        v = q[lo * self.rows: hi * self.rows] @ y                 # (F rows, 2rx): Re, Im
+        e = np.square(v).reshape(hi - lo, self.rows, -1).sum(axis=2)
         if not self.multipath:
-            return j, j
-        th = np.einsum("fkl,flr->fkr", self.r[lo * stride: hi * stride: stride], hp)
-        p = th.real ** 2 + th.imag ** 2
-        bad = p[:, 1].sum(axis=1) > self.mp_max * p[:, 0].sum(axis=1)
+            return e[:, 0], e[:, 0]
+        j = e[:, 0] + e[:, 1]
+        bad = e[:, 1] * self.mp_w[lo * stride: hi * stride: stride] > e[:, 2]
         return np.where(bad, -np.inf, j), j
 
     def run(self, y: np.ndarray, f_coarse: float, wide: bool
@@ -707,7 +821,13 @@ class _ToneSearch:
         """The best frequency, the (frequencies, J without the multipath rule) looked at,
         and the best J."""
         n = len(self.f)
-        i0 = int(round((f_coarse - self.f[0]) / self.step))
+        i0 = int(round((f_coarse - self.f_start) / self.step))
+        m, rx = y.shape
+        yr = np.empty((2 * m, 2 * rx))
+        yr[:m, :rx] = yr[m:, rx:] = y.real
+        yr[:m, rx:] = y.imag
+        np.negative(y.imag, out=yr[m:, :rx])
+        y = yr
         looked = []
         if wide:
             top = -(-min(i0 + _FIT_OVERSAMPLE + 1, n) // _COARSE_STEP)
