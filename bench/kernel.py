@@ -14,7 +14,7 @@
 5. the flight model's episode (SPEC section 5b) beside SPEC's episode in the same run.
 
     .venv/bin/python bench/kernel.py [--json OUT.json] [--repeats 20] [--flight-only]
-                                     [--evaluator-only] [--no-protocol]
+                                     [--evaluator-only] [--no-protocol] [--protocol-only]
 """
 
 from __future__ import annotations
@@ -105,9 +105,10 @@ def protocol(repeats: int = 2) -> dict:
     `repeats`: the same result (the evaluators agree bit for bit)."""
     import tempfile
 
+    import backends.cpu as cpu
     from backends.cpu import _native
     from evolve import EvolveConfig, run
-    from evolve.engines import register_engine
+    from evolve.engines import ENGINES, register_engine
 
     def baseline(layout, genomes, scenario):   # the plain episode only (the paper's)
         g = np.ascontiguousarray(np.atleast_2d(genomes), dtype=np.float64)
@@ -116,20 +117,40 @@ def protocol(repeats: int = 2) -> dict:
             np.ascontiguousarray(scenario.references), float(scenario.noise_std),
             int(scenario.seed) % 2**64).mean(axis=1)
 
+    inside = [0.0]
+
+    def timed(layout, genomes, scenario):   # the Rust engine, its time summed up
+        t = time.perf_counter()
+        out = cpu.evaluate_population(layout, genomes, scenario)
+        inside[0] += time.perf_counter() - t
+        return out
+
     register_engine("bench-baseline", baseline)
-    best = {"rust": float("inf"), "bench-baseline": float("inf")}
+    register_engine("bench-rust-timed", timed, tuple(ENGINES["rust"].features))
+    best = {"rust": float("inf"), "bench-baseline": float("inf"),
+            "bench-rust-timed": float("inf")}
+    split = (float("inf"), 0.0)            # (evaluator, the rest) of the fastest timed run
     fitness = {}
     for _ in range(repeats):
         for engine in best:
+            inside[0] = 0.0
             with tempfile.TemporaryDirectory() as d:
                 t = time.perf_counter()
                 res = run(EvolveConfig(controller="snn", engine=engine, seed=0),
                           os.path.join(d, "run"), progress="none")
-                best[engine] = min(best[engine], time.perf_counter() - t)
+                dt = time.perf_counter() - t
+            best[engine] = min(best[engine], dt)
+            if engine == "bench-rust-timed" and dt <= best[engine]:
+                split = (inside[0], dt - inside[0])
             fitness[engine] = res.fitness
     return {"rust_s": best["rust"], "baseline_s": best["bench-baseline"],
             "speedup": best["bench-baseline"] / best["rust"],
-            "same_result": fitness["rust"] == fitness["bench-baseline"]}
+            # where the time of a run goes: inside the Rust evaluator, and the Python around it
+            # (selection, mutation, statistics, hall of fame, checkpoints, run folder, plot)
+            "rust_timed_s": best["bench-rust-timed"], "rust_timed_evaluator_s": split[0],
+            "rust_timed_python_s": split[1],
+            "same_result": fitness["rust"] == fitness["bench-baseline"]
+            == fitness["bench-rust-timed"]}
 
 
 def flight(repeats: int, n_genomes: int = 100) -> dict:
@@ -214,6 +235,9 @@ def main() -> None:
     ap.add_argument("--evaluator-only", action="store_true",
                     help="only the evaluator beside its baseline, and the protocol (section 1)")
     ap.add_argument("--no-protocol", action="store_true", help="skip the paper's protocol")
+    ap.add_argument("--protocol-only", action="store_true",
+                    help="only the paper's protocol (5 x 100 x 300, run folder written) on the "
+                    "Rust evaluator, its baseline, and the Rust one timed inside")
     ap.add_argument("--profile", action="store_true", help="only callgrind's instructions per "
                     "network step by function, the evaluator beside its baseline (AVX2 build)")
     args = ap.parse_args()
@@ -227,6 +251,15 @@ def main() -> None:
             Path(args.json).write_text(text + "\n")
         return
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+    if args.protocol_only:
+        res = {"cpus": os.cpu_count(), "load_1min": load,
+               "protocol": protocol(max(1, args.repeats))}
+        res["load_1min_end"] = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+        text = json.dumps(res, indent=2)
+        print(text)
+        if args.json:
+            Path(args.json).write_text(text + "\n")
+        return
     if args.flight_only:
         res = {"cpus": os.cpu_count(), "load_1min": load, "flight": flight(args.repeats)}
         text = json.dumps(res, indent=2)

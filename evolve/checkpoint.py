@@ -41,6 +41,21 @@ def _enc(x: Any) -> Any:
     return x
 
 
+#: json's tokens for non-finite floats, and the strings `_enc` writes instead
+_NON_FINITE = (("-Infinity", '"-inf"'), ("Infinity", '"inf"'), ("NaN", '"nan"'))
+
+
+def logbook_json(records: list[dict[str, Any]]) -> str:
+    """`json.dumps(_enc(records))` for logbook records (str keys, numbers as values) in one
+    call of json's C encoder: its non-finite tokens become the strings of `_enc` (the keys,
+    the logbook's column names, hold no such token)."""
+    text = json.dumps(records)
+    for token, string in _NON_FINITE:
+        if token in text:
+            text = text.replace(token, string)
+    return text
+
+
 def _dec_record(rec: dict[str, Any]) -> dict[str, Any]:
     return {k: (float(v) if v in ("inf", "-inf", "nan") else v) for k, v in rec.items()}
 
@@ -76,16 +91,17 @@ def save(run_dir: str | Path, generation: int, settings: dict[str, Any],
     data = buf.getvalue()
     name = f"state-{generation:06d}.npz"
     write_bytes(folder / name, data)
-    doc = {
+    head = json.dumps({
         "format": FORMAT, "version": VERSION, "generation": int(generation),
         "arrays": name, "sha256": hashlib.sha256(data).hexdigest(),
-        "settings": settings,
-        "populations": [{"index": s.index, "generation": s.generation,
-                         "rng_state": s.rng_state, "logbook": _enc(s.logbook)}
-                        for s in states],
-        "provenance": provenance(seed=settings.get("seed")),
-    }
-    write_text(folder / INDEX, json.dumps(doc, allow_nan=False) + "\n")
+        "settings": settings}, allow_nan=False)
+    # the document json.dumps would give with "populations" (their logbooks: the bulk of it)
+    # between settings and provenance, the logbooks encoded by json's C encoder in one call
+    pops = ", ".join(json.dumps({"index": s.index, "generation": s.generation,
+                                 "rng_state": s.rng_state}, allow_nan=False)[:-1]
+                     + ', "logbook": ' + logbook_json(s.logbook) + "}" for s in states)
+    tail = json.dumps({"provenance": provenance(seed=settings.get("seed"))}, allow_nan=False)
+    write_text(folder / INDEX, f"{head[:-1]}, \"populations\": [{pops}], {tail[1:]}\n")
     for old in folder.glob("state-*.npz"):
         if old.name != name:
             old.unlink(missing_ok=True)

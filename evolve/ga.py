@@ -44,6 +44,35 @@ def population_rng(seed: int, p: int) -> np.random.Generator:
                                                                       spawn_key=(POPULATION, p))))
 
 
+def distinct_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(first, inverse) of the distinct rows of `a[N, P]` (float64): `a[first]` holds each
+    distinct row once, in order of first appearance, and `a[first][inverse] == a` bitwise.
+
+    Rows are grouped by a 64-bit multiplicative hash of their bytes (a sort of N integers,
+    not of N rows), then every row is checked against its group's first row bitwise; a row
+    that differs (a hash collision) becomes its own distinct row, so the result is exact."""
+    n = a.shape[0]
+    if n == 0:
+        return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
+    bits = np.ascontiguousarray(a).view(np.uint64)
+    mult = (np.arange(1, bits.shape[1] + 1, dtype=np.uint64) * np.uint64(0x9E3779B97F4A7C15)
+            | np.uint64(1))
+    h = (bits * mult).sum(axis=1, dtype=np.uint64)
+    h ^= h >> np.uint64(29)
+    _, first, inverse = np.unique(h, return_index=True, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    rep = first[inverse]                             # each row's group's first row
+    odd = np.flatnonzero(np.any(bits != bits[rep], axis=1))
+    if odd.size:                                     # collisions: exact, slowly
+        keys = {bits[i].tobytes(): int(i) for i in first[::-1]}
+        for i in odd:
+            rep[i] = keys.setdefault(bits[i].tobytes(), int(i))
+    order = np.unique(rep)                           # first appearances, ascending
+    pos = np.empty(n, dtype=np.intp)
+    pos[order] = np.arange(order.size)
+    return order, pos[rep]
+
+
 @dataclass
 class PopState:
     """Everything about one population between two generations (plain arrays and dicts)."""
@@ -61,12 +90,12 @@ class PopState:
 @dataclass
 class _Live:
     """One population while it advances: its last snapshot and the live objects built from it
-    (generator, DEAP hall of fame and logbook, current genomes and their fitness)."""
+    (generator, hall of fame and logbook records, current genomes and their fitness)."""
 
     state: PopState
     rng: np.random.Generator
     hof: Any
-    log: Any
+    log: list[dict[str, Any]]
     genomes: np.ndarray
     fitness: np.ndarray
 
@@ -76,10 +105,8 @@ class _Live:
 
         rng = np.random.Generator(np.random.PCG64())
         rng.bit_generator.state = st.rng_state
-        log = tb.logbook()
-        for rec in st.logbook:
-            log.record(**rec)
-        return cls(st, rng, hof_from_arrays(tb, st.hof_genomes, st.hof_fitness), log,
+        return cls(st, rng, hof_from_arrays(tb, st.hof_genomes, st.hof_fitness),
+                   list(st.logbook),
                    st.genomes, st.fitness)
 
     def snapshot(self, gen: int, size: int) -> PopState:
@@ -88,7 +115,7 @@ class _Live:
         hg, hf = hof_to_arrays(self.hof, size)
         return PopState(self.state.index, max(gen, self.state.generation), self.genomes,
                         self.fitness, hg, hf, self.rng.bit_generator.state,
-                        [dict(r) for r in self.log])
+                        list(self.log))     # records are never changed once written
 
 
 @dataclass
@@ -212,13 +239,9 @@ class Evolver:
         this episode: the evaluator is deterministic, so this is its re-evaluation)."""
         if not populations:
             return []
-        stacked = np.ascontiguousarray(np.concatenate(populations))
-        keys = stacked.view(np.dtype((np.void, stacked.dtype.itemsize * stacked.shape[1])))
-        _, first, inverse = np.unique(keys.ravel(), return_index=True, return_inverse=True)
-        order = np.argsort(first)                    # distinct genomes in population order
-        rank = np.empty_like(order)
-        rank[order] = np.arange(order.size)
-        f = self.evaluate(stacked[first[order]], gen)[rank[inverse.ravel()]]
+        stacked = np.ascontiguousarray(np.concatenate(populations), dtype=np.float64)
+        first, inverse = distinct_rows(stacked)
+        f = self.evaluate(stacked[first], gen)[inverse]
         out, i = [], 0
         for pop in populations:
             out.append(f[i:i + pop.shape[0]])
@@ -268,13 +291,13 @@ class Evolver:
             for w, genomes, fitness in zip(active, offspring, scores):
                 hof_update(w.hof, genomes, fitness)
                 with np.errstate(invalid="ignore", over="ignore"):   # +inf (diverged) scores
-                    rec = tb.statistics.compile(fitness)
-                w.log.record(gen=gen, pop=w.state.index, nevals=int(fitness.shape[0]),
-                             **{k: float(v) for k, v in rec.items()},
-                             hof=float(w.hof[0].fitness.values[0]),
-                             diverged=int(np.isinf(fitness).sum()))
+                    rec = tb.statistics(fitness)
+                rec = {"gen": gen, "pop": w.state.index, "nevals": int(fitness.shape[0]),
+                       **rec, "hof": w.hof.fitness[0],
+                       "diverged": int(np.count_nonzero(np.isinf(fitness)))}
+                w.log.append(rec)
                 w.genomes, w.fitness = genomes, fitness
-                records.append(w.log[-1])
+                records.append(rec)
             if on_generation is not None:
                 on_generation(gen, records)
             gen += 1

@@ -10,11 +10,13 @@ more than the whole batched evaluation). The operators keep DEAP's semantics exa
 - `mutate`: each individual with probability p_individual, then each of its genes with
   probability p_gene, gets `+U(-m, m)` (m from `snnir.genome`), clamped to [low, high];
   no crossover (the paper's mutation-only procedure);
-- the hall of fame is DEAP's `tools.HallOfFame(k, similar=numpy.array_equal)` over
-  `creator.NeuroblimpIndividual` (a numpy-array individual); only individuals that could
-  enter it are wrapped (its `update` skips the others anyway), so the result is DEAP's;
-- statistics are DEAP's `tools.Statistics` over the fitness vector, recorded in a
-  `tools.Logbook`.
+- the hall of fame (`HallOfFame`) is DEAP's `tools.HallOfFame(k, similar=numpy.array_equal)`
+  re-implemented on plain arrays (the same comparisons, bisection and tie order, tested against
+  DEAP's): DEAP's costs a Fitness object and a deep copy per candidate;
+- statistics (`statistics`) are DEAP's `tools.Statistics` with numpy's min, mean, std and max
+  over the fitness vector, computed by the same numpy functions on the same array (hence the
+  same floats) without DEAP's tuple of N values; the logbook is a list of plain dicts, the
+  records DEAP's `tools.Logbook.record` would hold.
 """
 
 from __future__ import annotations
@@ -55,13 +57,18 @@ def mutate_uniform(genomes: np.ndarray, rng: np.random.Generator, low: np.ndarra
     """Mutated copy of `genomes[N, P]` and the mask of the mutated individuals [N].
 
     Always draws the same amount of randomness (N + 2 N P numbers), so the stream does not
-    depend on which individuals were mutated."""
+    depend on which individuals were mutated: N doubles for the individuals, N P for the
+    genes, N P for the deltas, in that order. They are drawn in one call (the same doubles as
+    `random(N)`, `random((N, P))`, `uniform(-1, 1, (N, P))` one after the other: numpy's
+    uniform is `low + (high - low) * next_double`)."""
     n, p = genomes.shape
-    ind = rng.random(n) < p_individual
-    gene = rng.random((n, p)) < p_gene
-    delta = rng.uniform(-1.0, 1.0, size=(n, p)) * half_width
+    u = rng.random(n + 2 * n * p)
+    ind = u[:n] < p_individual
+    gene = u[n:n + n * p].reshape(n, p) < p_gene
+    delta = (-1.0 + 2.0 * u[n + n * p:].reshape(n, p)) * half_width
     mask = ind[:, None] & gene
-    out = np.where(mask, np.clip(genomes + delta, low, high), genomes)
+    # min(max(.)) is np.clip's definition, without its per-call overhead
+    out = np.where(mask, np.minimum(np.maximum(genomes + delta, low), high), genomes)
     return out, ind & mask.any(axis=1)
 
 
@@ -69,7 +76,7 @@ def build_toolbox(config: Any, layout: Any) -> Any:
     """The toolbox of a run: `init`, `select`, `mutate`, `hall_of_fame`, `statistics`,
     `logbook`, `individual` (evaluation is the engine's, see `evolve.ga`)."""
     ensure_creator()
-    from deap import base, creator, tools
+    from deap import base, creator
 
     low, high, half = layout.low, layout.high, layout.mutation
     tb = base.Toolbox()
@@ -77,17 +84,63 @@ def build_toolbox(config: Any, layout: Any) -> Any:
     tb.register("select", select_tournament, k=config.population, tournsize=config.tournament)
     tb.register("mutate", mutate_uniform, low=low, high=high, half_width=half,
                 p_individual=config.p_individual, p_gene=config.p_gene)
-    tb.register("hall_of_fame", tools.HallOfFame, config.hof_size, similar=np.array_equal)
+    tb.register("hall_of_fame", HallOfFame, config.hof_size)
     tb.register("individual", make_individual)
-    stats = tools.Statistics()
-    stats.register("min", np.min)
-    stats.register("mean", np.mean)
-    stats.register("std", np.std)
-    stats.register("max", np.max)
-    tb.statistics = stats
-    tb.register("logbook", tools.Logbook)
+    tb.register("statistics", statistics)
     tb.creator = creator
     return tb
+
+
+def statistics(fitness: np.ndarray) -> dict[str, float]:
+    """DEAP's `Statistics` record of min, mean, std, max (numpy's) over `fitness[N]`."""
+    f = np.asarray(fitness, dtype=np.float64)
+    return {"min": float(np.min(f)), "mean": float(np.mean(f)), "std": float(np.std(f)),
+            "max": float(np.max(f))}
+
+
+class HallOfFame:
+    """DEAP's `tools.HallOfFame(maxsize, similar=numpy.array_equal)` with lower fitness
+    better (weights (-1,)), on arrays: `genomes[i]`, `fitness[i]`, best first.
+
+    DEAP keeps `keys` (the weighted values -f, ascending) and `items` (best first); an
+    individual enters if the hall is not full or `not (-f <= -worst)` (DEAP's
+    `Fitness.__gt__`), and no member is `array_equal` to it; it goes in at
+    `bisect_right(keys, -f)`, i.e. after the members strictly better and before those of
+    equal fitness. The first candidate of an update enters an empty hall unconditionally."""
+
+    def __init__(self, maxsize: int) -> None:
+        self.maxsize = int(maxsize)
+        self.keys: list[float] = []              # -fitness, ascending (DEAP's keys)
+        self.genomes: list[np.ndarray] = []      # best first (DEAP's items)
+        self.fitness: list[float] = []
+
+    def __len__(self) -> int:
+        return len(self.genomes)
+
+    def insert(self, genome: np.ndarray, fitness: float) -> None:
+        from bisect import bisect_right
+
+        w = -float(fitness)
+        i = bisect_right(self.keys, w)
+        at = len(self.genomes) - i
+        self.genomes.insert(at, np.array(genome, dtype=np.float64))
+        self.fitness.insert(at, float(fitness))
+        self.keys.insert(i, w)
+
+    def update(self, genomes: np.ndarray, fitness: np.ndarray) -> None:
+        """DEAP's `update(population)` over the rows of `genomes` in order."""
+        for g, f in zip(genomes, fitness.tolist()):
+            if not self.genomes and self.maxsize != 0:
+                self.insert(g, f)
+                continue
+            if len(self.genomes) < self.maxsize or not (-f <= self.keys[0]):
+                if any(np.array_equal(g, h) for h in self.genomes):
+                    continue
+                if len(self.genomes) >= self.maxsize:
+                    del self.keys[0]
+                    del self.genomes[-1]
+                    del self.fitness[-1]
+                self.insert(g, f)
 
 
 def make_individual(genome: np.ndarray, fitness: float) -> Any:
@@ -101,27 +154,26 @@ def make_individual(genome: np.ndarray, fitness: float) -> Any:
     return ind
 
 
-def hof_update(hof: Any, genomes: np.ndarray, fitness: np.ndarray) -> None:
-    """`hof.update(population)` over the individuals that can enter, in population order."""
-    if len(hof) >= hof.maxsize:
-        worst = hof[-1].fitness.values[0]
-        idx = np.flatnonzero(fitness < worst)
+def hof_update(hof: HallOfFame, genomes: np.ndarray, fitness: np.ndarray) -> None:
+    """`hof.update(population)` over the individuals that can enter, in population order
+    (once full, only a candidate better than today's worst can: the worst only improves)."""
+    if len(hof) >= hof.maxsize and len(hof):
+        idx = np.flatnonzero(~(-fitness <= hof.keys[0]))
     else:
         idx = np.arange(fitness.shape[0])
     if idx.size:
-        hof.update([make_individual(genomes[i], fitness[i]) for i in idx])
+        hof.update(genomes[idx], fitness[idx])
 
 
-def hof_from_arrays(tb: Any, genomes: np.ndarray, fitness: np.ndarray) -> Any:
+def hof_from_arrays(tb: Any, genomes: np.ndarray, fitness: np.ndarray) -> HallOfFame:
     """A hall of fame holding `genomes` (best first) in exactly that order."""
     hof = tb.hall_of_fame()
     for g, f in zip(genomes[::-1], fitness[::-1]):   # later inserts go first among ties
-        hof.insert(make_individual(g, f))
+        hof.insert(g, f)
     return hof
 
 
-def hof_to_arrays(hof: Any, size: int) -> tuple[np.ndarray, np.ndarray]:
+def hof_to_arrays(hof: HallOfFame, size: int) -> tuple[np.ndarray, np.ndarray]:
     if len(hof) == 0:
         return np.zeros((0, size)), np.zeros(0)
-    return (np.array([np.asarray(ind) for ind in hof], dtype=np.float64),
-            np.array([ind.fitness.values[0] for ind in hof], dtype=np.float64))
+    return (np.array(hof.genomes, dtype=np.float64), np.array(hof.fitness, dtype=np.float64))
