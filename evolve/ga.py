@@ -44,6 +44,14 @@ def population_rng(seed: int, p: int) -> np.random.Generator:
                                                                       spawn_key=(POPULATION, p))))
 
 
+def row_hash(bits: np.ndarray) -> np.ndarray:
+    """A 64-bit hash of each row of `bits[N, P]` (uint64): a weighted sum, wrapping."""
+    mult = (np.arange(1, bits.shape[1] + 1, dtype=np.uint64) * np.uint64(0x9E3779B97F4A7C15)
+            | np.uint64(1))
+    h = (bits * mult).sum(axis=1, dtype=np.uint64)
+    return h ^ (h >> np.uint64(29))
+
+
 def distinct_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(first, inverse) of the distinct rows of `a[N, P]` (float64): `a[first]` holds each
     distinct row once, in order of first appearance, and `a[first][inverse] == a` bitwise.
@@ -55,11 +63,7 @@ def distinct_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     if n == 0:
         return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
     bits = np.ascontiguousarray(a).view(np.uint64)
-    mult = (np.arange(1, bits.shape[1] + 1, dtype=np.uint64) * np.uint64(0x9E3779B97F4A7C15)
-            | np.uint64(1))
-    h = (bits * mult).sum(axis=1, dtype=np.uint64)
-    h ^= h >> np.uint64(29)
-    _, first, inverse = np.unique(h, return_index=True, return_inverse=True)
+    _, first, inverse = np.unique(row_hash(bits), return_index=True, return_inverse=True)
     inverse = inverse.reshape(-1)
     rep = first[inverse]                             # each row's group's first row
     odd = np.flatnonzero(np.any(bits != bits[rep], axis=1))

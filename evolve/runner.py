@@ -444,17 +444,23 @@ def _plot(path: Path, res: Result, cfg: EvolveConfig) -> None:
     from nbcore.fileio import savefig
 
     fig, ax = plt.subplots(figsize=(7, 4))
+    gen = np.array([r["gen"] for r in res.logbook])
+    pop = np.array([r["pop"] for r in res.logbook])
+    lo = np.array([r["min"] for r in res.logbook], dtype=np.float64)
+    mean = np.array([r["mean"] for r in res.logbook], dtype=np.float64)
     for p in range(cfg.populations):
-        recs = [r for r in res.logbook if r["pop"] == p]
-        gens = [r["gen"] for r in recs]
-        line, = ax.plot(gens, [r["min"] for r in recs], lw=1, label=f"pop {p} best")
-        ax.plot(gens, [r["mean"] for r in recs], lw=0.6, ls=":", color=line.get_color())
+        at = pop == p
+        line, = ax.plot(gen[at], lo[at], lw=1, label=f"pop {p} best")
+        ax.plot(gen[at], mean[at], lw=0.6, ls=":", color=line.get_color())
     ax.set_yscale("log")
     ax.set_xlabel("generation")
     ax.set_ylabel("RMSAE on the generation's episode [m]")
+    # a fixed title height and legend corner: matplotlib's automatic ones measure every tick
+    # label and test every line point (most of the figure's time, none of its content)
     ax.set_title(f"{cfg.controller.upper()}: {cfg.populations} x {cfg.population}, seed "
-                 f"{cfg.seed}; final best {res.fitness:.3f} m (dotted: mean)", fontsize=9)
-    ax.legend(fontsize=7, ncol=2)
+                 f"{cfg.seed}; final best {res.fitness:.3f} m (dotted: mean)", fontsize=9,
+                 y=1.0)
+    ax.legend(fontsize=7, ncol=2, loc="upper right")
     fig.subplots_adjust(left=0.1, right=0.97, top=0.91, bottom=0.12)
     savefig(fig, path, dpi=110)
     plt.close(fig)

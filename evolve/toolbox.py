@@ -92,10 +92,16 @@ def build_toolbox(config: Any, layout: Any) -> Any:
 
 
 def statistics(fitness: np.ndarray) -> dict[str, float]:
-    """DEAP's `Statistics` record of min, mean, std, max (numpy's) over `fitness[N]`."""
-    f = np.asarray(fitness, dtype=np.float64)
-    return {"min": float(np.min(f)), "mean": float(np.mean(f)), "std": float(np.std(f)),
-            "max": float(np.max(f))}
+    """DEAP's `Statistics` record of `np.min`, `np.mean`, `np.std`, `np.max` over
+    `fitness[N]`, by the ufunc reductions numpy's own functions run (`numpy.core._methods`:
+    the mean is sum / N; the std is sqrt(sum((f - mean)^2) / N)), without their wrappers."""
+    f = np.ascontiguousarray(fitness, dtype=np.float64).reshape(-1)
+    n = f.shape[0]
+    mean = np.add.reduce(f) / n
+    x = f - mean
+    np.multiply(x, x, out=x)
+    return {"min": float(np.minimum.reduce(f)), "mean": float(mean),
+            "std": float(np.sqrt(np.add.reduce(x) / n)), "max": float(np.maximum.reduce(f))}
 
 
 class HallOfFame:
@@ -113,6 +119,15 @@ class HallOfFame:
         self.keys: list[float] = []              # -fitness, ascending (DEAP's keys)
         self.genomes: list[np.ndarray] = []      # best first (DEAP's items)
         self.fitness: list[float] = []
+        self._stack: np.ndarray | None = None    # the genomes as rows, for `holds`
+
+    def holds(self, genome: np.ndarray) -> bool:
+        """Whether a member is `numpy.array_equal` to `genome` (one comparison of all)."""
+        if not self.genomes:
+            return False
+        if self._stack is None:
+            self._stack = np.array(self.genomes, dtype=np.float64)
+        return bool((self._stack == genome).all(axis=1).any())
 
     def __len__(self) -> int:
         return len(self.genomes)
@@ -126,6 +141,7 @@ class HallOfFame:
         self.genomes.insert(at, np.array(genome, dtype=np.float64))
         self.fitness.insert(at, float(fitness))
         self.keys.insert(i, w)
+        self._stack = None
 
     def update(self, genomes: np.ndarray, fitness: np.ndarray) -> None:
         """DEAP's `update(population)` over the rows of `genomes` in order."""
@@ -134,7 +150,7 @@ class HallOfFame:
                 self.insert(g, f)
                 continue
             if len(self.genomes) < self.maxsize or not (-f <= self.keys[0]):
-                if any(np.array_equal(g, h) for h in self.genomes):
+                if self.holds(g):
                     continue
                 if len(self.genomes) >= self.maxsize:
                     del self.keys[0]

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from evolve import checkpoint, run
 from evolve import runner as runner_mod
@@ -172,3 +174,17 @@ def test_atomic_save_leaves_old_or_new(tmp_path, make_config, monkeypatch):
         checkpoint.save(d, 6, settings, states)
     monkeypatch.setattr(fio, "write_text", real)
     assert checkpoint.load(d)[0] == 4
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.fixed_dictionaries({
+    "gen": st.integers(0, 10**6), "pop": st.integers(0, 99),
+    "min": st.floats(allow_nan=True, allow_infinity=True),
+    "std": st.floats(allow_nan=True, allow_infinity=True),
+    "hof": st.floats(allow_nan=True, allow_infinity=True)}), max_size=20))
+def test_logbook_json_is_the_encoded_json(records):
+    """The checkpoint's logbooks, encoded in one call, are the text of the generic encoding
+    (non-finite floats as the strings "inf", "-inf", "nan")."""
+    from evolve.checkpoint import _enc, logbook_json
+
+    assert logbook_json(records) == json.dumps(_enc(records), allow_nan=False)

@@ -97,25 +97,81 @@ def test_tournament_selection_pressure():
     assert abs((win == n - 1).mean() - (1 / n) ** m) < 1e-4
 
 
-def test_hof_update_equals_deap_on_the_whole_population():
+def _deap_arrays(hof):
+    if len(hof) == 0:
+        return np.zeros((0, 3)), np.zeros(0)
+    return (np.array([np.asarray(i) for i in hof]),
+            np.array([i.fitness.values[0] for i in hof]))
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32), size=st.integers(1, 6), batch=st.integers(1, 25),
+       pool=st.integers(1, 10), levels=st.sampled_from([2, 5, 1000]))
+def test_hof_update_equals_deap_on_the_whole_population(seed, size, batch, pool, levels):
+    """Our hall of fame on arrays holds what DEAP's `HallOfFame(k, similar=array_equal)`
+    holds after every update: duplicates, ties (few fitness levels), +inf, every size."""
     from deap import tools
 
     from evolve.config import EvolveConfig
 
     lay = layout("pid")
-    tb = build_toolbox(EvolveConfig(controller="pid", hof_size=5), lay)
-    rng = np.random.default_rng(5)
-    ours, ref = tb.hall_of_fame(), tools.HallOfFame(5, similar=np.array_equal)
-    pool = rng.uniform(lay.low, lay.high, (8, 3))
-    for _ in range(30):
-        g = pool[rng.integers(0, 8, 20)]                 # duplicates
-        f = np.round(rng.uniform(0, 1, 20), 1)           # ties
+    tb = build_toolbox(EvolveConfig(controller="pid", hof_size=size), lay)
+    rng = np.random.default_rng(seed)
+    ours, ref = tb.hall_of_fame(), tools.HallOfFame(size, similar=np.array_equal)
+    genomes = rng.uniform(lay.low, lay.high, (pool, 3))
+    for _ in range(12):
+        g = genomes[rng.integers(0, pool, batch)]             # duplicates
+        f = np.floor(rng.uniform(0, 1, batch) * levels) / levels   # ties
+        f[rng.uniform(size=batch) < 0.1] = np.inf             # diverged
         hof_update(ours, g, f)
         ref.update([make_individual(a, b) for a, b in zip(g, f)])
         ga, fa = hof_to_arrays(ours, 3)
-        gb, fb = hof_to_arrays(ref, 3)
+        gb, fb = _deap_arrays(ref)
         assert np.array_equal(ga, gb) and np.array_equal(fa, fb)
+        assert ours.keys == [k.values[0] * -1.0 for k in ref.keys]
         back = hof_from_arrays(tb, ga, fa)
         gc, fc = hof_to_arrays(back, 3)
-        assert np.array_equal(ga, gc) and np.array_equal(fa, fc)
-        assert [k.values for k in back.keys] == [k.values for k in ours.keys]
+        assert np.array_equal(ga, gc) and np.array_equal(fa, fc) and back.keys == ours.keys
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32), n=st.integers(1, 400), n_inf=st.integers(0, 3))
+def test_statistics_are_deaps_to_the_bit(seed, n, n_inf):
+    from deap import tools
+
+    from evolve.toolbox import statistics
+
+    f = np.random.default_rng(seed).lognormal(0.0, 2.0, n)
+    f[:min(n_inf, n)] = np.inf
+    ref = tools.Statistics()
+    for name, fn in (("min", np.min), ("mean", np.mean), ("std", np.std), ("max", np.max)):
+        ref.register(name, fn)
+    with np.errstate(invalid="ignore", over="ignore"):
+        want = {k: float(v) for k, v in ref.compile(f).items()}
+        got = statistics(f)
+    assert repr(got) == repr(want)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32), n=st.integers(0, 300), p=st.integers(1, 40),
+       distinct=st.integers(1, 20), collide=st.booleans())
+def test_distinct_rows_are_exact_and_in_order(seed, n, p, distinct, collide):
+    """`distinct_rows` gives np.unique's rows in order of first appearance, also when every
+    hash collides (then the bitwise check sorts them out)."""
+    import evolve.ga as ga
+
+    rng = np.random.default_rng(seed)
+    pool = rng.normal(size=(distinct, p))
+    pool[0, 0] = -0.0                                # -0.0 and 0.0 are different genomes
+    if distinct > 1:
+        pool[1] = pool[0]
+        pool[1, 0] = 0.0
+    a = pool[rng.integers(0, distinct, n)]
+    with pytest.MonkeyPatch.context() as m:
+        if collide:
+            m.setattr(ga, "row_hash", lambda bits: np.zeros(bits.shape[0], dtype=np.uint64))
+        first, inverse = ga.distinct_rows(a)
+    keys = np.ascontiguousarray(a).view(np.dtype((np.void, 8 * p))).ravel()
+    _, want_first = np.unique(keys, return_index=True)
+    assert first.tolist() == sorted(want_first.tolist())
+    assert a[first][inverse].tobytes() == a.tobytes()
