@@ -188,3 +188,23 @@ def test_logbook_json_is_the_encoded_json(records):
     from evolve.checkpoint import _enc, logbook_json
 
     assert logbook_json(records) == json.dumps(_enc(records), allow_nan=False)
+
+
+def test_each_checkpoint_holds_the_whole_logbook(tmp_path, make_config):
+    """Checkpoints encode only the records added since the previous one: each still holds
+    every record, as the generic encoding writes them, also after the cached prefix changed."""
+    from evolve.checkpoint import _enc
+    from evolve.ga import evolver_for
+
+    cfg = make_config(generations=6)
+    ev = evolver_for(cfg, "numpy")
+    states = [ev.init_state(p) for p in range(cfg.populations)]
+    settings = cfg.settings(engine="numpy")
+    for until in (0, 2, 3, 6):
+        states = ev.advance(states, until)
+        log = states[0].logbook                      # a record replaced by a new object
+        log[len(log) // 2] = dict(log[len(log) // 2], min=float("inf"))
+        checkpoint.save(tmp_path, until, settings, states)
+        doc = json.loads(checkpoint.path_of(tmp_path).read_text())
+        assert [p["logbook"] for p in doc["populations"]] == [_enc(s.logbook) for s in states]
+        assert checkpoint.load(tmp_path)[2][1].logbook == states[1].logbook
