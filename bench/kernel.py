@@ -244,46 +244,37 @@ def main() -> None:
     if args.profile:
         from neuroblimp.callgrind import PROFILED, function_profile
 
-        prof = function_profile(tuple(PROFILED))
-        text = json.dumps({"callgrind_profile": prof}, indent=2)
-        print(text)
-        if args.json:
-            Path(args.json).write_text(text + "\n")
+        _emit({"callgrind_profile": function_profile(tuple(PROFILED))}, args.json)
         return
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     if args.protocol_only:
         res = {"cpus": os.cpu_count(), "load_1min": load,
                "protocol": protocol(max(1, args.repeats))}
         res["load_1min_end"] = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
-        text = json.dumps(res, indent=2)
-        print(text)
-        if args.json:
-            Path(args.json).write_text(text + "\n")
+        _emit(res, args.json)
         return
     if args.flight_only:
         res = {"cpus": os.cpu_count(), "load_1min": load, "flight": flight(args.repeats)}
-        text = json.dumps(res, indent=2)
-        print(text)
-        if args.json:
-            Path(args.json).write_text(text + "\n")
+        _emit(res, args.json)
         return
     res = {"cpus": os.cpu_count(), "load_1min": load, "evaluator": evaluator(args.repeats)}
     if not args.no_protocol:
         res["protocol"] = protocol()
     if args.evaluator_only:
         res["load_1min_end"] = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
-        text = json.dumps(res, indent=2)
-        print(text)
-        if args.json:
-            Path(args.json).write_text(text + "\n")
+        _emit(res, args.json)
         return
     res.update(flight=flight(args.repeats), kernel=kernel_steps())
     if not args.no_callgrind:
         res["callgrind"] = callgrind()
+    _emit(res, args.json)
+
+
+def _emit(res: dict, path: str | None) -> None:
     text = json.dumps(res, indent=2)
     print(text)
-    if args.json:
-        Path(args.json).write_text(text + "\n")
+    if path:
+        Path(path).write_text(text + "\n")
 
 
 if __name__ == "__main__":
