@@ -64,11 +64,16 @@ def mutate_uniform(genomes: np.ndarray, rng: np.random.Generator, low: np.ndarra
     n, p = genomes.shape
     u = rng.random(n + 2 * n * p)
     ind = u[:n] < p_individual
-    gene = u[n:n + n * p].reshape(n, p) < p_gene
-    delta = (-1.0 + 2.0 * u[n + n * p:].reshape(n, p)) * half_width
-    mask = ind[:, None] & gene
+    mask = ind[:, None] & (u[n:n + n * p].reshape(n, p) < p_gene)
+    out = u[n + n * p:].reshape(n, p)                # the deltas, in place: -1 + 2 u, times m
+    out *= 2.0
+    out += -1.0
+    out *= half_width
+    out += genomes
     # min(max(.)) is np.clip's definition, without its per-call overhead
-    out = np.where(mask, np.minimum(np.maximum(genomes + delta, low), high), genomes)
+    np.maximum(out, low, out=out)
+    np.minimum(out, high, out=out)
+    np.copyto(out, genomes, where=~mask)
     return out, ind & mask.any(axis=1)
 
 

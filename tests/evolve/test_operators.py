@@ -175,3 +175,23 @@ def test_distinct_rows_are_exact_and_in_order(seed, n, p, distinct, collide):
     _, want_first = np.unique(keys, return_index=True)
     assert first.tolist() == sorted(want_first.tolist())
     assert a[first][inverse].tobytes() == a.tobytes()
+
+
+@settings(max_examples=30, deadline=None)
+@given(kind=st.sampled_from(["snn", "ann", "pid"]), seed=st.integers(0, 2**32),
+       n=st.integers(1, 120), p_ind=st.sampled_from([0.4, 1.0]))
+def test_mutation_is_the_three_draw_form_to_the_bit(kind, seed, n, p_ind):
+    """One draw of N + 2 N P doubles is `random(N)`, `random((N, P))`, `uniform(-1, 1, (N, P))`
+    one after the other, and min/max is np.clip: the same genomes, the same generator state."""
+    lay = layout(kind)
+    r1, r2 = np.random.default_rng(seed), np.random.default_rng(seed)
+    g = np.random.default_rng(seed + 1).uniform(lay.low, lay.high, (n, lay.size))
+    out, mutated = mutate_uniform(g, r1, lay.low, lay.high, lay.mutation, p_ind, 0.6)
+    ind = r2.random(n) < p_ind
+    gene = r2.random((n, lay.size)) < 0.6
+    delta = r2.uniform(-1.0, 1.0, size=(n, lay.size)) * lay.mutation
+    mask = ind[:, None] & gene
+    want = np.where(mask, np.clip(g + delta, lay.low, lay.high), g)
+    assert out.tobytes() == want.tobytes()
+    assert np.array_equal(mutated, ind & mask.any(axis=1))
+    assert r1.bit_generator.state == r2.bit_generator.state
