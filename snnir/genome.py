@@ -18,6 +18,8 @@ domains. Validity (snnir.network) is wider than the domains: a hand-made network
 
 from __future__ import annotations
 
+import functools
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -41,7 +43,7 @@ class Field:
 
     @property
     def size(self) -> int:
-        return int(np.prod(self.shape)) if self.shape else 1
+        return math.prod(self.shape)        # 1 for a scalar's (); np.prod costs microseconds
 
 
 @dataclass(frozen=True)
@@ -108,7 +110,12 @@ class Layout:
 
     def native(self) -> dict[str, Any]:
         """What the Rust evaluator receives: kind, genome size, each field's (offset, size),
-        the edges, hidden sizes, u_max and dt."""
+        the edges, hidden sizes, u_max and dt (a fresh dict from one built once: the
+        evaluator asks for it on every call, hundreds of times a run)."""
+        return dict(self._native)
+
+    @functools.cached_property
+    def _native(self) -> dict[str, Any]:
         return {"kind": self.kind, "size": self.size,
                 "fields": {f.name: (s.start, f.size) for f, s in
                            zip(self.fields, self.slices().values())},
