@@ -78,10 +78,9 @@ def mutate_uniform(genomes: np.ndarray, rng: np.random.Generator, low: np.ndarra
 
 
 def build_toolbox(config: Any, layout: Any) -> Any:
-    """The toolbox of a run: `init`, `select`, `mutate`, `hall_of_fame`, `statistics`,
-    `logbook`, `individual` (evaluation is the engine's, see `evolve.ga`)."""
-    ensure_creator()
-    from deap import base, creator
+    """The toolbox of a run: `init`, `select`, `mutate`, `hall_of_fame`, `statistics`
+    (evaluation is the engine's, see `evolve.ga`; the logbook is a list of dicts)."""
+    from deap import base
 
     low, high, half = layout.low, layout.high, layout.mutation
     tb = base.Toolbox()
@@ -90,9 +89,7 @@ def build_toolbox(config: Any, layout: Any) -> Any:
     tb.register("mutate", mutate_uniform, low=low, high=high, half_width=half,
                 p_individual=config.p_individual, p_gene=config.p_gene)
     tb.register("hall_of_fame", HallOfFame, config.hof_size)
-    tb.register("individual", make_individual)
     tb.register("statistics", statistics)
-    tb.creator = creator
     return tb
 
 
