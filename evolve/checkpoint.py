@@ -56,35 +56,6 @@ def logbook_json(records: list[dict[str, Any]]) -> str:
     return text
 
 
-#: (folder, population) -> (the records encoded, their text without the brackets): the
-#: logbook of a run only grows, so a checkpoint encodes only the records added since the
-#: previous one (the text of a list is its items' texts joined by ", ")
-_ENCODED: dict[tuple[str, int], tuple[list[Any], str]] = {}
-
-
-def _logbook_text(folder: Path, state: PopState) -> str:
-    """`logbook_json(state.logbook)`, from the text of the last checkpoint's records when
-    they are the same objects, in order, at its start (records are not changed once written;
-    a record replaced by another object is encoded afresh)."""
-    import operator
-
-    recs = state.logbook
-    key = (str(folder), state.index)
-    hit = _ENCODED.get(key)
-    if hit is not None and 0 < len(hit[0]) <= len(recs) and all(
-            map(operator.is_, hit[0], recs)):
-        body = hit[1]
-        if len(recs) > len(hit[0]):
-            body = f"{body}, {logbook_json(recs[len(hit[0]):])[1:-1]}"
-    else:
-        body = logbook_json(recs)[1:-1]
-    if len(_ENCODED) > 64:
-        _ENCODED.clear()
-    if recs:
-        _ENCODED[key] = (list(recs), body)
-    return f"[{body}]"
-
-
 def _dec_record(rec: dict[str, Any]) -> dict[str, Any]:
     return {k: (float(v) if v in ("inf", "-inf", "nan") else v) for k, v in rec.items()}
 
@@ -128,7 +99,7 @@ def save(run_dir: str | Path, generation: int, settings: dict[str, Any],
     # between settings and provenance, the logbooks encoded by json's C encoder in one call
     pops = ", ".join(json.dumps({"index": s.index, "generation": s.generation,
                                  "rng_state": s.rng_state}, allow_nan=False)[:-1]
-                     + ', "logbook": ' + _logbook_text(folder, s) + "}" for s in states)
+                     + ', "logbook": ' + logbook_json(s.logbook) + "}" for s in states)
     tail = json.dumps({"provenance": provenance(seed=settings.get("seed"))}, allow_nan=False)
     write_text(folder / INDEX, f"{head[:-1]}, \"populations\": [{pops}], {tail[1:]}\n")
     for old in folder.glob("state-*.npz"):
