@@ -25,10 +25,10 @@ pub trait Controller<const L: usize>: Sync {
     /// Put back `old` in the lanes of `m` (lanes that did not step).
     fn keep(&self, s: &mut Self::State, old: &Self::State, m: &[bool; L]);
     /// One step on the errors `e` (float64; an f32 group rounds them after the encoder).
+    ///
+    /// No spike counts: the episodes return scores only (SPEC section 7's counters are the
+    /// single-network kernel's), and counting cost a tenth of the SNN step (issue 19).
     fn step(&self, s: &mut Self::State, e: &[f64; L]) -> [f64; L];
-    /// Hidden spikes of each lane summed over the steps since `state()` (SPEC section 7's
-    /// only step-dependent count; zero for ANN and PID).
-    fn spikes(&self, s: &Self::State) -> [u64; L];
 }
 
 pub(crate) fn at_genome(i: usize, e: KernelError) -> KernelError {
@@ -70,7 +70,6 @@ struct NeuronLanes<F: Lane, const L: usize> {
 pub struct SnnState<F: Lane, const L: usize> {
     v: Vec<[F; L]>,
     x: Vec<[F; L]>,
-    spikes: [u64; L],
 }
 
 impl<F: Lane, const L: usize> Clone for SnnState<F, L> {
@@ -78,7 +77,6 @@ impl<F: Lane, const L: usize> Clone for SnnState<F, L> {
         SnnState {
             v: self.v.clone(),
             x: self.x.clone(),
-            spikes: self.spikes,
         }
     }
 
@@ -86,7 +84,6 @@ impl<F: Lane, const L: usize> Clone for SnnState<F, L> {
     fn clone_from(&mut self, src: &Self) {
         self.v.clone_from(&src.v);
         self.x.clone_from(&src.x);
-        self.spikes = src.spikes;
     }
 }
 
@@ -161,7 +158,6 @@ impl<F: Lane, const L: usize> Controller<L> for SnnLanes<F, L> {
         SnnState {
             v: vec![[F::ZERO; L]; self.h],
             x: vec![[F::ZERO; L]; self.h],
-            spikes: [0; L],
         }
     }
 
@@ -183,9 +179,6 @@ impl<F: Lane, const L: usize> Controller<L> for SnnLanes<F, L> {
                 s.x[i][l] = sel(m[l], old.x[i][l], s.x[i][l]);
             }
         }
-        for l in 0..L {
-            s.spikes[l] = sel(m[l], old.spikes[l], s.spikes[l]);
-        }
     }
 
     #[inline(always)]
@@ -193,7 +186,6 @@ impl<F: Lane, const L: usize> Controller<L> for SnnLanes<F, L> {
         // -0.0 + p = p for every p (+0.0 + -0.0 would not be): the readout's sum starts
         // from its first term, as in the reference.
         let mut acc = [F::of(-0.0); L];
-        let mut count = [0u32; L];
         // f32 lanes: the column index j = #{m : b_m <= e} once per step (compared in float64,
         // counted in F: small integers, exact), then compares of j in F, as wide as the
         // picks (a float64 mask per pick would be packed to float32 every time).
@@ -233,19 +225,13 @@ impl<F: Lane, const L: usize> Controller<L> for SnnLanes<F, L> {
                 // tau_t * X + alpha_t * z, with alpha_t * 0 = +0.0 as in the reference.
                 x[l] = (nr.tau_t[l] * x[l] + F::pick(z, nr.alpha_t[l], F::ZERO)).flush();
                 acc[l] = acc[l] + nr.w_out[l] * x[l];
-                count[l] += z as u32;
             }
         }
         let mut u = [0.0; L];
         for l in 0..L {
             u[l] = (self.u_max * acc[l].snn_tanh()).wide();
-            s.spikes[l] += count[l] as u64;
         }
         u
-    }
-
-    fn spikes(&self, s: &Self::State) -> [u64; L] {
-        s.spikes
     }
 }
 
@@ -347,10 +333,6 @@ impl<F: Lane, const L: usize> Controller<L> for PidLanes<F, L> {
             u[l] = ul.wide();
         }
         u
-    }
-
-    fn spikes(&self, _: &Self::State) -> [u64; L] {
-        [0; L]
     }
 }
 
@@ -490,10 +472,6 @@ impl<F: Lane, const L: usize> Controller<L> for AnnLanes<F, L> {
             u[l] = clip(a[l], self.u_max).wide();
         }
         u
-    }
-
-    fn spikes(&self, _: &Self::State) -> [u64; L] {
-        [0; L]
     }
 }
 
