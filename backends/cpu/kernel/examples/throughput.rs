@@ -3,10 +3,51 @@
 //! (`episode::evaluate_population`) beside the kept baseline (`episode::baseline`), in one
 //! process; bench/kernel.py is the full benchmark.
 
+use neuroblimp_kernel::episode::lanes::{dispatch, Work};
 use neuroblimp_kernel::episode::{baseline, evaluate_population, Episodes, Plant};
 use neuroblimp_kernel::genome::{contiguous, GenomeLayout};
 use neuroblimp_kernel::noise::mix64;
 use std::time::Instant;
+
+/// The machine's ceiling for the step's arithmetic: `reps` rounds of `a = a * m + c` (a
+/// multiply and an add, unfused, as the SNN's) on 64 independent float64 lanes (8 AVX-512
+/// registers: enough chains to hide the latency), in the build the evaluator runs in.
+struct Ceiling {
+    reps: usize,
+}
+
+impl Work for Ceiling {
+    type Out = f64;
+    #[inline(always)]
+    fn run(self) -> f64 {
+        let mut a = [0.0f64; 64];
+        for (k, v) in a.iter_mut().enumerate() {
+            *v = 1.0 + k as f64 * 1e-9;
+        }
+        let (m, c) = (
+            std::hint::black_box(0.999_999_9),
+            std::hint::black_box(1e-7),
+        );
+        for _ in 0..self.reps {
+            for v in a.iter_mut() {
+                *v = *v * m + c;
+            }
+        }
+        a.iter().sum()
+    }
+}
+
+/// Lane float operations (multiplies and adds) per second on one thread.
+fn ceiling() -> f64 {
+    let reps = 2_000_000;
+    let mut best = f64::INFINITY;
+    for _ in 0..5 {
+        let t = Instant::now();
+        std::hint::black_box(dispatch(Ceiling { reps }));
+        best = best.min(t.elapsed().as_secs_f64());
+    }
+    (2 * 64 * reps) as f64 / best
+}
 
 fn main() {
     let parallel = std::env::args().nth(1).map(|a| a != "1").unwrap_or(true);
@@ -72,6 +113,14 @@ fn main() {
         }
     }
     let rate = |dt: f64| (reps * n * 750) as f64 / dt / 1e6;
+    let flops = ceiling();
+    println!(
+        "ceiling: {:.2} G lane multiplies and adds per second on one thread ({} build): \
+         {:.0} of them per network step at the lanes' rate",
+        flops / 1e9,
+        neuroblimp_kernel::episode::lanes::isa(),
+        flops / (rate(best[0]) * 1e6) * if parallel { 2.0 } else { 1.0 }
+    );
     println!(
         "lanes {:.1} M network steps/s, baseline {:.1} M (x{:.2}; parallel={parallel}, {n} genomes)",
         rate(best[0]),
