@@ -19,10 +19,11 @@ demo: venv native
 test: test-rust test-python
 
 # pytest-xdist: one worker per core, a test file per worker (module fixtures built once);
-# TEST_WORKERS=0 runs in this process, serially
+# TEST_WORKERS=0 runs in this process, serially; the 20 slowest tests are listed at the end
+# (the suite must stay under 10 minutes on 2 cores)
 TEST_WORKERS ?= auto
 test-python: venv native
-	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile --durations=20
 
 test-rust:
 	cargo test --workspace --exclude neuroblimp-native --release
