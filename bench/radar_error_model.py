@@ -89,6 +89,7 @@ PEAK_SPEED = (0.1, 0.8)
 BOB_M = (0.0005, 0.15)
 BOB_PERIOD_S = (4.0, 14.0)
 FINE_S = 1.0 / 30.0             # the path's grid (the simulated blimp's 30 Hz)
+SPEED_BANDS = ((0.0, 0.05), (0.05, 0.25), (0.25, 0.5), (0.5, 2.0))   # m/s, source.by_speed
 
 
 def flight_path(rng: np.random.Generator, duration: float) -> tuple[np.ndarray, np.ndarray]:
@@ -177,7 +178,7 @@ def fly(seed: int, duration: float, path_seed: int) -> dict[str, Any]:
     t, h = flight_path(np.random.default_rng([path_seed, seed, 0xF1]), duration)
     world = PathWorld(t, h)
     source, pipe, _ = fly_sim_radar(seed, world)
-    hr, valid, rng_out, reasons = [], [], [], []
+    hr, vel, valid, rng_out, reasons = [], [], [], [], []
     run = prearm = 0
     while True:
         frame = source.read_frame()
@@ -192,10 +193,12 @@ def fly(seed: int, duration: float, path_seed: int) -> dict[str, Any]:
         if frame.t - world.t_arm > duration:
             break
         hr.append(h_r)
+        vel.append(world.v)
         valid.append(bool(d.valid))
         rng_out.append(float(d.range) if d.valid else math.nan)
         reasons.append(d.reason)
-    return {"h": np.array(hr), "valid": np.array(valid), "range": np.array(rng_out),
+    return {"h": np.array(hr), "v": np.array(vel), "valid": np.array(valid),
+            "range": np.array(rng_out),
             "reasons": reasons, "prearm": prearm}
 
 
@@ -231,6 +234,7 @@ def measure(seeds: tuple[int, ...], duration: float, step: float, min_frames: in
     grid = np.round(np.arange(0.05, 4.5 + 1e-9, step), 6)
     parts = [fly(s, duration, path_seed) for s in seeds]
     h = np.concatenate([p["h"] for p in parts])
+    speed = np.abs(np.concatenate([p["v"] for p in parts]))
     valid = np.concatenate([p["valid"] for p in parts])
     rng_out = np.concatenate([p["range"] for p in parts])
     reasons: dict[str, int] = {}
@@ -242,8 +246,25 @@ def measure(seeds: tuple[int, ...], duration: float, step: float, min_frames: in
     stats = {"frames": int(len(h)), "prearm_frames": [p["prearm"] for p in parts],
              "outliers": int((err > outlier).sum()), "max_valid_error": float(err.max()),
              "reasons": dict(sorted(reasons.items())),
-             "valid_share": float(valid.mean()) if len(h) else 0.0}
+             "valid_share": float(valid.mean()) if len(h) else 0.0,
+             "by_speed": by_speed(h, speed, valid, rng_out, outlier)}
     return res, stats
+
+
+def by_speed(h: np.ndarray, speed: np.ndarray, valid: np.ndarray, rng_out: np.ndarray,
+             outlier: float) -> list[dict[str, Any]]:
+    """What the table leaves out: p_valid, bias and sd per band of |range rate|, 0.3-4 m."""
+    err = np.where(valid, rng_out - h, 0.0)
+    inside = (h >= 0.3) & (h <= 3.9)
+    out = []
+    for lo, hi in SPEED_BANDS:
+        m = inside & (speed >= lo) & (speed < hi)
+        e = err[m & valid & (np.abs(err) <= outlier)]
+        out.append({"speed": [lo, hi], "frames": int(m.sum()),
+                    "p_valid": float((m & valid).sum() / m.sum()) if m.sum() else None,
+                    "bias": float(e.mean()) if len(e) else None,
+                    "sd": float(e.std(ddof=1)) if len(e) > 1 else None})
+    return out
 
 
 # ----------------------------------------------------------------------------- the check

@@ -138,9 +138,14 @@ class RadarErrorModel:
 
     @classmethod
     def load(cls, path: str | Path = DEFAULT_ERROR_MODEL) -> RadarErrorModel:
+        """A table file (FORMATS.md): version 1, or 2 (which adds the `n_frames` and
+        `n_outliers` counts, not read here)."""
         obj = json.loads(Path(path).read_text())
         if obj.get("format") != "neuroblimp-radar-error-model":
             raise ValueError(f"{path}: not a radar error model")
+        if obj.get("version") not in (1, 2):
+            raise ValueError(f"{path}: radar error model version {obj.get('version')!r} is not "
+                             "supported (1 or 2)")
         return cls(tuple(obj["altitude"]), tuple(obj["p_valid"]), tuple(obj["bias"]),
                    tuple(obj["sd"]), obj.get("check", {}).get("digest", ""))
 
