@@ -90,6 +90,7 @@ BOB_M = (0.0005, 0.15)
 BOB_PERIOD_S = (4.0, 14.0)
 FINE_S = 1.0 / 30.0             # the path's grid (the simulated blimp's 30 Hz)
 SPEED_BANDS = ((0.0, 0.05), (0.05, 0.25), (0.25, 0.5), (0.5, 2.0))   # m/s, source.by_speed
+ALTITUDE_BANDS = ((0.3, 1.0), (1.0, 3.9))                            # m, source.by_speed
 
 
 def flight_path(rng: np.random.Generator, duration: float) -> tuple[np.ndarray, np.ndarray]:
@@ -253,17 +254,19 @@ def measure(seeds: tuple[int, ...], duration: float, step: float, min_frames: in
 
 def by_speed(h: np.ndarray, speed: np.ndarray, valid: np.ndarray, rng_out: np.ndarray,
              outlier: float) -> list[dict[str, Any]]:
-    """What the table leaves out: p_valid, bias and sd per band of |range rate|, 0.3-4 m."""
+    """What the table leaves out: p_valid, bias and sd per band of |range rate|, in two bands
+    of altitude."""
     err = np.where(valid, rng_out - h, 0.0)
-    inside = (h >= 0.3) & (h <= 3.9)
     out = []
-    for lo, hi in SPEED_BANDS:
-        m = inside & (speed >= lo) & (speed < hi)
-        e = err[m & valid & (np.abs(err) <= outlier)]
-        out.append({"speed": [lo, hi], "frames": int(m.sum()),
-                    "p_valid": float((m & valid).sum() / m.sum()) if m.sum() else None,
-                    "bias": float(e.mean()) if len(e) else None,
-                    "sd": float(e.std(ddof=1)) if len(e) > 1 else None})
+    for a, b in ALTITUDE_BANDS:
+        inside = (h >= a) & (h < b)
+        for lo, hi in SPEED_BANDS:
+            m = inside & (speed >= lo) & (speed < hi)
+            e = err[m & valid & (np.abs(err) <= outlier)]
+            out.append({"altitude": [a, b], "speed": [lo, hi], "frames": int(m.sum()),
+                        "p_valid": float((m & valid).sum() / m.sum()) if m.sum() else None,
+                        "bias": float(e.mean()) if len(e) else None,
+                        "sd": float(e.std(ddof=1)) if len(e) > 1 else None})
     return out
 
 

@@ -39,7 +39,8 @@ implementation (Rust) draws the same values:
     seed      N   measurement noise, gaussian(seed, r, n) (SPEC section 6 itself)
 
 Where this model knowingly differs from `fly --sim`: the radar frames are replaced by the error
-table (no per-frame speckle correlation, no velocity dependence); after a floor contact the
+table (no correlation between frames, of the speckle or of the self background's state, no
+velocity dependence, no outliers, one table for every scene); after a floor contact the
 simulator's fine-step grid restarts at the contact time while here it stays on the tick grid;
 random fault bursts (`--sim-fault-rate`) are i.i.d. dropouts here.
 """
