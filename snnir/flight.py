@@ -39,7 +39,8 @@ implementation (Rust) draws the same values:
     seed      N   measurement noise, gaussian(seed, r, n) (SPEC section 6 itself)
 
 Where this model knowingly differs from `fly --sim`: the radar frames are replaced by the error
-table (no per-frame speckle correlation, no velocity dependence); after a floor contact the
+table (no correlation between frames, of the speckle or of the self background's state, no
+velocity dependence, no outliers, one table for every scene); after a floor contact the
 simulator's fine-step grid restarts at the contact time while here it stays on the tick grid;
 random fault bursts (`--sim-fault-rate`) are i.i.d. dropouts here.
 """
@@ -138,9 +139,14 @@ class RadarErrorModel:
 
     @classmethod
     def load(cls, path: str | Path = DEFAULT_ERROR_MODEL) -> RadarErrorModel:
+        """A table file (FORMATS.md): version 1, or 2 (which adds the `n_frames` and
+        `n_outliers` counts, not read here)."""
         obj = json.loads(Path(path).read_text())
         if obj.get("format") != "neuroblimp-radar-error-model":
             raise ValueError(f"{path}: not a radar error model")
+        if obj.get("version") not in (1, 2):
+            raise ValueError(f"{path}: radar error model version {obj.get('version')!r} is not "
+                             "supported (1 or 2)")
         return cls(tuple(obj["altitude"]), tuple(obj["p_valid"]), tuple(obj["bias"]),
                    tuple(obj["sd"]), obj.get("check", {}).get("digest", ""))
 
