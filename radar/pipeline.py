@@ -72,7 +72,7 @@ import numpy as np
 
 from nbcore.errors import UserError
 from radar.background import BackgroundConfig, SelfBackground
-from radar.frames import RadarParams
+from radar.frames import C, RadarParams
 
 REFINE_METHODS = ("fit", "parabolic", "none")
 BACKGROUNDS = ("self", "none")     # or an array: a calibration (radar.calibration)
@@ -162,7 +162,7 @@ class _Fit:
     range_sd: float = math.nan
     near_db: float = math.nan
     residual_db: float = math.nan
-    floor_model: np.ndarray | None = None  # (n, rx) floor + multipath in y
+    floor_model: np.ndarray | None = None  # (rx, n) floor + multipath in y
     near_excess_db: float = math.nan      # near-range residual re noise (the reset statistic)
     near_ac_db: float = math.nan          # near-range energy but DC, re the floor (unweighted)
 
@@ -245,6 +245,9 @@ class AltitudePipeline:
         self.background = background
         self._nn = np.arange(n)
         self._chirp_t = np.arange(nc) * params.prt
+        self._mean_c = np.full(nc, 1.0 / nc)             # the chirp mean, as a product
+        self._wavelength, self._slope = params.wavelength, params.slope
+        self._two_slope = 2.0 * self._slope               # range_of(f) = f C / (2 S)
         self.last_map: np.ndarray | None = None   # power map of the last frame (for display)
         self.last_noise = math.nan                 # and its CFAR noise estimate
         if self.mode == "file":
@@ -252,6 +255,7 @@ class AltitudePipeline:
         else:
             self.w_fit, self.wd_fit = _tukey(n, cfg.fit_taper), _tukey(nc, cfg.fit_taper)
         self._sw = float(self.w_fit.sum())
+        self._wd_flat = bool(np.all(self.wd_fit == 1.0))
         # map noise per cell = rx sigma_x^2 sum(w_r^2) sum(w_d^2); y's = sigma_x^2 sum(wd_fit^2)
         self._noise_to_x = 1.0 / float(
             params.n_rx * (self.w_r ** 2).sum() * (self.w_d ** 2).sum())
@@ -268,7 +272,7 @@ class AltitudePipeline:
                     f = self._fit_f
                     self._search[near] = _ToneSearch(
                         f, self._columns(f, near), self.w_fit, cfg.multipath,
-                        10 ** (cfg.max_multipath_db / 10))
+                        10 ** (cfg.max_multipath_db / 10), params.n_rx)
         # the searched Doppler rows are one run of bins: a slice reads them without a copy
         contiguous = bool(np.all(np.diff(self.cut_d) == 1))
         self._cut_rows = slice(int(self.cut_d[0]), int(self.cut_d[-1]) + 1) if contiguous \
@@ -295,7 +299,7 @@ class AltitudePipeline:
         projected out)."""
         if self.mode == "file":
             return self._power_map(iq - self.background)
-        return self._dft_map(iq, near=True)
+        return self._maps(self._chirps(iq), near=True, far=False)[0]
 
     def _power_map(self, x: np.ndarray) -> np.ndarray:
         """The first release's map (FFTs), kept for the calibrated pipeline's bits."""
@@ -304,15 +308,39 @@ class AltitudePipeline:
         # fftshift over Doppler: a permutation of the rows, after the sum over RX
         return (rd.real ** 2 + rd.imag ** 2).sum(axis=0)[self._shift_d]
 
-    def _dft_map(self, x: np.ndarray, near: bool) -> np.ndarray:
-        """The same map as two matrix products (the same to rounding): the windows, the
-        padded range bins kept, the Doppler shift and (when `near`) the projection of the
-        near range out of every chirp (a weighted projection, `_build_near`) are in the
-        matrices."""
-        rx, nc, n = x.shape
-        spec = (x.reshape(rx * nc, n) @ self._dft_r[near]).reshape(rx, nc, -1)
-        rd = self._dft_d @ spec
-        return np.square(rd.view(np.float64)).reshape(rx, nc, -1, 2).sum(axis=(0, 3))
+    def _chirps(self, iq: np.ndarray) -> np.ndarray:
+        """The frame as the matrix products of the uncalibrated path take it: (chirps, rx,
+        samples), complex128 (a product of complex64 with complex128 misses BLAS)."""
+        p = self.params
+        xc = np.empty((p.n_chirps, p.n_rx, p.n_samples), complex)
+        np.copyto(xc, iq.transpose(1, 0, 2))
+        return xc
+
+    def _maps(self, xc: np.ndarray, *, near: bool, far: bool,
+              bg: np.ndarray | None = None) -> np.ndarray:
+        """Power maps (maps, doppler, range bins 0..k_keep) of the chirps `xc` (`_chirps`):
+        with the near range projected out of every chirp (when `near`), then of the chirps
+        less `bg` (rx, samples; when `far`). The same maps as the FFTs of `_power_map` to
+        rounding, in two matrix products for all of them: the range DFT (Hann window, the
+        padded bins kept, and the near range's coefficients N^H W x as extra columns), and
+        the Doppler DFT (Blackman window, rows in fftshift order). Between them the
+        weighted projection of the near range (`_build_near`) and the background (the
+        same in every chirp) come off the range spectra: both are linear."""
+        nc, rx, n = xc.shape
+        k, m = self.k_keep, int(near) + int(far)
+        spec = xc.reshape(nc * rx, n) @ self._dft_rn             # (nc rx, k + K)
+        s = spec[:, :k].reshape(nc, rx, k)
+        buf = np.empty((nc, m, rx, k), complex)
+        if near:
+            np.subtract(s, (spec[:, k:] @ self._near_m).reshape(nc, rx, k), out=buf[:, 0])
+        if far:
+            if bg is None:
+                buf[:, m - 1] = s
+            else:
+                np.subtract(s, bg @ self._dft_rn[:, :k], out=buf[:, m - 1])
+        rd = self._dft_d @ buf.reshape(nc, m * rx * k)
+        pm = np.square(rd.view(np.float64)).reshape(nc * m, rx * k * 2) @ self._sum_rx
+        return pm.reshape(nc, m, k).transpose(1, 0, 2)
 
     def process(self, iq: np.ndarray) -> Detection:
         p = self.params
@@ -322,7 +350,11 @@ class AltitudePipeline:
         if self.mode == "file":
             return self._process_file(iq)
         bg = self.self_background
-        det, fit = self._detect(iq, near=True)
+        xc = self._chirps(iq)
+        # the background's map is made with the frame's (it needs no reading of the frame)
+        bgv = bg.value if bg is not None and bg.usable else None
+        pms = self._maps(xc, near=True, far=bgv is not None, bg=bgv)
+        det, fit = self._detect(xc, pms[0], near=True)
         if bg is None:
             det.background = "none"
             return det
@@ -332,13 +364,13 @@ class AltitudePipeline:
         # again; `radar.background`)
         floor_model = self._chirp_mean_model(fit, det) if det.valid else None
         excess = math.nan
-        if bg.usable:
-            x = iq - bg.value[:, None, :]
-            det2, fit2 = self._detect(x, near=False)
+        xbar = (self._mean_c @ xc.reshape(p.n_chirps, -1)).reshape(p.n_rx, p.n_samples)
+        if bgv is not None:
+            det2, fit2 = self._detect(xc, pms[1], near=False, bg=bgv)
             if fit2 is None:
                 # no reading to fit the floor out first (the map's peak may be the clutter
                 # the background misses): the near range of the chirp mean against noise
-                excess = self._near_excess_db(x)
+                excess = self._near_excess_db(xbar - bgv)
             else:
                 excess = fit2.near_excess_db
                 if floor_model is None:
@@ -356,10 +388,9 @@ class AltitudePipeline:
             elif not det.valid and det.reason in ("uncertain", "no_detection", "outside_gate"):
                 det = det2                  # neither is valid: say why with the background
         noise_x = self._last_noise * self._noise_to_x
-        xbar = iq.mean(axis=1)
-        c_ac = xbar @ self._near_ac_conj
-        near_e = float((c_ac.real ** 2 + c_ac.imag ** 2).sum()) - \
-            noise_x / p.n_chirps * c_ac.size
+        c_ac = (xbar @ self._near_ac_conj).view(np.float64)
+        near_e = float(np.dot(c_ac.ravel(), c_ac.ravel())) - \
+            noise_x / p.n_chirps * (c_ac.size // 2)
         bg.observe(iq, noise_var=noise_x, floor_model=floor_model,
                    near_excess_db=excess, near_energy=near_e, xbar=xbar)
         # the difference of a floor that hardly moved is mostly the clutter's jitter and the
@@ -367,24 +398,24 @@ class AltitudePipeline:
         # energy (the background's change test, over the same frames)
         if not det.valid and self.config.difference_reading and bg.moved and \
                 len(self._recent) == self._recent.maxlen:
-            det3 = self._difference_reading(iq)
+            det3 = self._difference_reading(xc)
             if det3 is not None:
                 det = det3
-        self._recent.append(iq.copy())     # the caller may reuse its buffer
+        self._recent.append(xc)            # a copy: the caller may reuse its buffer
         det.background = bg.state
         if not det.valid and det.reason == "uncertain" and not bg.usable:
             det.reason = "warming_up"
         return det
 
-    def _difference_reading(self, iq: np.ndarray) -> Detection | None:
+    def _difference_reading(self, xc: np.ndarray) -> Detection | None:
         """The floor read from the frame minus the one `motion_lag` frames before: the rigid
         clutter cancels (and with it whatever the background got wrong), a floor that turned
         its phase is left. Only a valid reading of a floor that moved less than
         `difference_max_shift` in between counts (the two frames then see it at one range);
         None otherwise. The map shown stays the frame's."""
         keep = self.last_map, self.last_noise, self._last_noise
-        x = iq - self._recent[0]
-        det, _ = self._detect(x, near=False)
+        x = xc - self._recent[0]
+        det, _ = self._detect(x, self._maps(x, near=False, far=True)[0], near=False)
         self.last_map, self.last_noise, self._last_noise = keep
         shift = abs(det.velocity) * self._recent.maxlen * self.params.frame_period
         return det if det.valid and shift <= self.config.difference_max_shift else None
@@ -448,12 +479,12 @@ class AltitudePipeline:
                              background="file", estimate=r, **q)
         return Detection(r, v, snr_db, True, "ok", kr, kd, background="file", estimate=r, **q)
 
-    def _detect(self, x: np.ndarray, *, near: bool) -> tuple[Detection, _Fit | None]:
-        """Map of `x` (with the near range projected out when `near`), CFAR, velocity,
-        then the fit to `x` (joint with the near-range subspace when `near`) and the
-        validity of the reading."""
+    def _detect(self, xc: np.ndarray, pm: np.ndarray, *, near: bool,
+                bg: np.ndarray | None = None) -> tuple[Detection, _Fit | None]:
+        """CFAR and velocity on the map `pm` of the chirps `xc` (`_chirps`) less `bg`
+        (with the near range projected out when `near`: `_maps`), then the fit to them
+        (joint with the near-range subspace when `near`) and the validity of the reading."""
         p, cfg = self.params, self.config
-        pm = self._dft_map(x, near)
         noise = float(pm[self.train_d, self.k_train_lo: self.k_noise + 1].sum()) / self._n_train
         self._last_noise = noise
         self.last_map, self.last_noise = pm, noise      # for display (the ground station)
@@ -464,12 +495,13 @@ class AltitudePipeline:
         fit = None
         f = self._coarse_frequency(pm, kd, kr, peak)
         if f is None:
-            y = self._derotated(x, v)
+            y = self._summed(xc, v, bg)
             f, search, j_best = self._search[near].run(y, kr * self.bin_hz, wide=near)
-            fit = self._quality(y, f, noise, near, (search, j_best))
-        r = float(p.range_of(f))
+            fit = self._quality_flat(y, f, noise, near, (search, j_best)) if self._w_flat \
+                else self._quality(y.T, f, noise, near, (search, j_best))
+        r = f * C / self._two_slope                     # p.range_of(f), as Python floats
         if cfg.doppler_correction:
-            r -= v * p.f0 / p.slope
+            r -= v * p.f0 / self._slope
         det = Detection(r, v, snr_db, True, "ok", kr, kd, estimate=r)
         if fit is not None:
             det.range_sd, det.near_db, det.residual_db = \
@@ -523,18 +555,19 @@ class AltitudePipeline:
             (u.conj().T @ ((w * w)[:, None] * u)) @ self._near_ginv).real) if k else 1.0
 
     def _build_dft(self) -> None:
-        """The matrices of `_dft_map`: range (n, k_keep) with the Hann window, without and
-        with the near-range projection; Doppler (nc, nc) with the Blackman window, its rows
-        in fftshift order."""
+        """The matrices of `_maps`: range (n, k_keep + K) with the Hann window, then the
+        near range's N^H W; the near range's share of the range bins (K, k_keep); Doppler
+        (nc, nc) with the Blackman window, its rows in fftshift order; the sum over RX and
+        real and imaginary parts of |.|^2 (rx k_keep 2, k_keep)."""
         p, nf = self.params, self.config.range_fft
-        nc = p.n_chirps
+        nc, k = p.n_chirps, self.k_keep
         self._shift_d = np.fft.fftshift(np.arange(nc))
-        r = self.w_r[:, None] * np.exp(-2j * np.pi * np.outer(self._nn, np.arange(self.k_keep))
-                                        / nf)
-        near = r - self._near_l @ (self._near_r @ r) if self.config.near_rank else r
-        self._dft_r = {False: r, True: np.ascontiguousarray(near)}
+        r = self.w_r[:, None] * np.exp(-2j * np.pi * np.outer(self._nn, np.arange(k)) / nf)
+        self._dft_rn = np.ascontiguousarray(np.concatenate([r, self._near_l], axis=1))
+        self._near_m = self._near_r @ r                           # (K, k)
         c = np.arange(nc)
         self._dft_d = self.w_d[None, :] * np.exp(-2j * np.pi * np.outer(self._shift_d, c) / nc)
+        self._sum_rx = np.tile(np.repeat(np.eye(k), 2, axis=0), (p.n_rx, 1))
 
     # -- the fit ----------------------------------------------------------------------------
 
@@ -589,13 +622,24 @@ class AltitudePipeline:
         g += _RIDGE * np.trace(g, axis1=1, axis2=2).real[:, None, None] * np.eye(b.shape[1])
         return f, np.ascontiguousarray(b.conj() * w), np.linalg.inv(g)
 
+    def _summed(self, xc: np.ndarray, v: float, bg: np.ndarray | None) -> np.ndarray:
+        """The chirps `xc` (`_chirps`) less `bg` summed coherently after removing the
+        Doppler of `v`: (rx, n), contiguous (`_derotated` for the uncalibrated path)."""
+        nc, rx, n = xc.shape
+        derot = np.exp(-2j * np.pi * (2 * v / self._wavelength) * self._chirp_t)
+        if not self._wd_flat:
+            derot *= self.wd_fit
+        y = (derot @ xc.reshape(nc, rx * n)).reshape(rx, n)
+        if bg is not None:                 # the same in every chirp: its sum of weights
+            y -= derot.sum() * bg
+        return y
+
     def _derotated(self, x: np.ndarray, v: float) -> np.ndarray:
-        """The chirps summed coherently after removing the Doppler of `v`: (n, rx)."""
+        """The chirps summed coherently after removing the Doppler of `v`: (n, rx), the
+        first release's sum, bit for bit (the calibrated path)."""
         derot = self.wd_fit * np.exp(-2j * np.pi * (2 * v / self.params.wavelength) *
                                      self._chirp_t)
-        if self.mode == "file":                    # the first release's sum, bit for bit
-            return np.einsum("rcn,c->nr", x, derot)
-        return (derot @ x).T                       # the same to rounding, a BLAS product
+        return np.einsum("rcn,c->nr", x, derot)
 
     def _fit_y(self, y: np.ndarray, f_coarse: float,
                table: tuple[np.ndarray, np.ndarray, np.ndarray]) -> float:
@@ -652,6 +696,23 @@ class AltitudePipeline:
         self._w2_share = float((w * w).sum() / w.sum())
         self._dn = 2j * np.pi * self._nn / p.fs
         self._dn2 = 2 * self._dn
+        # `_quality_flat`: the tones' sample indices (n, 2n) and their derivatives' factors
+        self._tone_n = np.stack([self._nn, 2 * self._nn])[:nf]
+        self._dn_tones = np.stack([self._dn, self._dn2])[:nf]
+        for lay in self._quality_layout.values():
+            n_a, m = lay["n_a"], len(lay["z"])
+            lay["ph"] = np.empty((nf, n), complex)
+            lay["zc"] = np.empty_like(lay["z"])
+            rhs = np.zeros((n_a, nf + rx + n_a), complex)
+            rhs[:, nf + rx:] = np.eye(n_a)
+            lay["rhs"] = rhs
+            lay["r"] = float(lay["ridge"][0, 0].real) if n_a else 0.0
+            lay["pq"] = np.empty((m, 16 * rx))
+            sel = np.zeros((3, m))
+            sel[0] = 1.0
+            sel[1, lay["n"]] = 1.0
+            sel[2, lay["ac"]] = 1.0
+            lay["sel"] = sel
 
     def _quality(self, y: np.ndarray, f: float, noise: float, near: bool,
                  search: tuple[list[tuple[np.ndarray, np.ndarray]], float] | None = None
@@ -712,16 +773,7 @@ class AltitudePipeline:
         var_f = sigma2 * max(ratio, 1.0) * spread / (2 * curv * curv) if curv > 0 else math.inf
         sd_f = math.sqrt(var_f)
         if search:
-            # 3 sd of one parameter: the criterion drops by 9/2 sigma^2 (rect weights)
-            drop = 4.5 * sigma2 * max(ratio, 1.0) * self._w2_share
-            looked, best = search
-            f_lo = f_hi = f
-            for fq, j in looked:                    # each fq ascending: its ends are enough
-                sel = fq[j >= best - drop]
-                if len(sel):
-                    f_lo, f_hi = min(f_lo, sel[0]), max(f_hi, sel[-1])
-            half = 0.5 * (float(f_hi - f_lo) + self._fit_step)
-            sd_f = max(sd_f, half / 3)
+            sd_f = max(sd_f, self._search_half(search, f, sigma2 * max(ratio, 1.0)) / 3)
         sd = float(p.range_of(sd_f)) if math.isfinite(sd_f) else math.inf
         # near-range energy not explained by the floor (clutter left), re the floor's energy
         if self._near.shape[1]:
@@ -734,17 +786,86 @@ class AltitudePipeline:
             excess = e_near_res / (sigma2 * p.n_rx * self._near_noise)
         else:
             e_near, e_near_ac, excess = 0.0, 0.0, 0.0
-        floor = z[:nf].T @ tf                                           # (n, rx)
+        floor = tf.T @ z[:nf]                                           # (rx, n)
         return _Fit(f, y, sd, _db(e_near / e_floor) if e_floor > 0 else math.inf,
                     _db(ratio), floor, _db(excess),
                     _db(e_near_ac / e_floor_raw) if e_floor_raw > 0 else math.inf)
 
-    def _near_excess_db(self, x: np.ndarray) -> float:
-        """Energy of the chirp mean of `x` in the near-range subspace re its noise, dB."""
+    def _quality_flat(self, y: np.ndarray, f: float, noise: float, near: bool,
+                      search: tuple[list[tuple[np.ndarray, np.ndarray]], float] | None = None
+                      ) -> _Fit:
+        """`_quality` for flat fit weights (W = I: the uncalibrated path's default), with y
+        (rx, n): the same quantities in fewer and larger steps (tests/radar/test_fast_path
+        holds them equal). With W = I the near-range basis is orthonormal (its Gram matrix
+        is I), the residual's degrees of freedom are n - tr(G^-1 A^H A) = n - n_a + ridge
+        tr(G^-1), and every energy is a column sum of conj(c) o (H c) or of |H c|^2 over
+        some rows of the Gram matrix H: one product with a row selector."""
+        p, lay = self.params, self._quality_layout[near]
+        z, c, nf, n_a, rx = lay["z"], lay["c"], lay["nf"], lay["n_a"], p.n_rx
+        d0, y0 = lay["d"].start, lay["y"].start
+        ph = lay["ph"]
+        np.multiply(self._tone_n, 2j * np.pi * f / p.fs, out=ph)
+        np.exp(ph, out=z[:nf])                                          # f, 2f
+        np.multiply(self._dn_tones, z[:nf], out=z[d0: d0 + nf])        # d/df
+        z[y0: y0 + rx] = y
+        h = np.conjugate(z, out=lay["zc"]) @ z.T                        # Z^H Z
+        # [P | theta | G^-1] = G^-1 [A^H D | A^H y | I]
+        rhs = lay["rhs"]
+        rhs[:, : nf + rx] = h[:n_a, d0: y0 + rx]
+        sol = np.linalg.solve(h[:n_a, :n_a] + lay["ridge"], rhs)
+        theta = sol[:, nf: nf + rx]                                     # (K, rx)
+        tf = theta[:nf]
+        ntf = -tf
+        c[d0: d0 + nf, :rx] = tf
+        np.matmul(sol[:, :nf], ntf, out=c[:n_a, :rx])
+        c[:nf, rx: 2 * rx] = tf
+        np.negative(theta, out=c[:n_a, 2 * rx: 3 * rx])
+        c[:nf, 3 * rx:] = ntf
+        hc = h @ c
+        # per real column of c: sum over rows of c o Hc (all rows), |Hc|^2 (near, near-AC)
+        hv, pq = hc.view(np.float64), lay["pq"]
+        np.multiply(c.view(np.float64), hv, out=pq[:, : 8 * rx])
+        np.multiply(hv, hv, out=pq[:, 8 * rx:])
+        s_all, s_near, s_ac = (lay["sel"] @ pq).tolist()
+        curv, e_floor, res = sum(s_all[: 2 * rx]), sum(s_all[2 * rx: 4 * rx]), \
+            sum(s_all[4 * rx: 6 * rx])
+        e_near_res, e_near = sum(s_near[12 * rx: 14 * rx]), sum(s_near[14 * rx:])
+        e_near_ac = sum(s_ac[14 * rx:])
+        # noise variance per sample of y, per RX, from the CFAR training mean
+        sigma2 = noise * self._noise_to_y if noise > 0 else math.inf
+        dof = self._sw - n_a + lay["r"] * float(sol[:, nf + rx:].trace().real)
+        ratio = res / (sigma2 * rx * max(dof, 1e-9))
+        var_f = sigma2 * max(ratio, 1.0) / (2 * curv) if curv > 0 else math.inf
+        sd_f = math.sqrt(var_f)
+        if search:
+            sd_f = max(sd_f, self._search_half(search, f, sigma2 * max(ratio, 1.0)) / 3)
+        sd = sd_f * C / self._two_slope if math.isfinite(sd_f) else math.inf
+        excess = e_near_res / (sigma2 * rx * self._near_noise) if self._near.shape[1] \
+            else 0.0
+        return _Fit(f, y, sd, _db(e_near / e_floor) if e_floor > 0 else math.inf,
+                    _db(ratio), tf.T @ z[:nf], _db(excess),
+                    _db(e_near_ac / e_floor) if e_floor > 0 else math.inf)
+
+    def _search_half(self, search: tuple[list[tuple[np.ndarray, np.ndarray]], float],
+                     f: float, s2: float) -> float:
+        """Half the width of the region within 3 sd of the best criterion among the points
+        the search looked at (and `f`), `s2` the noise variance the residual says."""
+        # 3 sd of one parameter: the criterion drops by 9/2 sigma^2 (rect weights)
+        drop = 4.5 * s2 * self._w2_share
+        looked, best = search
+        f_lo = f_hi = f
+        for fq, j in looked:                    # each fq ascending: its ends are enough
+            sel = fq[j >= best - drop]
+            if len(sel):
+                f_lo, f_hi = min(f_lo, sel[0]), max(f_hi, sel[-1])
+        return 0.5 * (float(f_hi - f_lo) + self._fit_step)
+
+    def _near_excess_db(self, xbar: np.ndarray) -> float:
+        """Energy of a chirp mean (rx, samples) in the near-range subspace re its noise, dB."""
         if not self._near.shape[1] or not self._last_noise > 0:
             return math.nan
         p, w = self.params, self.w_fit
-        xbar = x.mean(axis=1).T                                       # (n, rx)
+        xbar = xbar.T                                                 # (n, rx)
         c = self._near_ginv @ (self._near.conj().T @ (w[:, None] * xbar))
         e = float(np.einsum("kr,kl,lr->", c.conj(), self._near_g, c).real)
         sigma2 = self._last_noise * self._noise_to_x / p.n_chirps
@@ -759,7 +880,7 @@ class AltitudePipeline:
         ph = np.exp(2j * np.pi * (2 * v / p.wavelength) * self._chirp_t)
         # y sums w_d * derotated chirps: a steady tone a*b becomes a*b*sum(w_d)
         gain = ph.mean() / self._wd_sum
-        return (fit.floor_model * gain).T
+        return fit.floor_model * gain
 
 
 class _ToneSearch:
@@ -775,7 +896,7 @@ class _ToneSearch:
     floor), first at every `_COARSE_STEP`-th point, then around the best one."""
 
     def __init__(self, f: np.ndarray, basis: np.ndarray, w: np.ndarray,
-                 multipath: bool, mp_max: float = 1.0) -> None:
+                 multipath: bool, mp_max: float = 1.0, rx: int = 2) -> None:
         # the tones f (and 2f) are the basis' first columns; the others (DC, near range) are
         # the same at every f. Ordered last, they make J = |L^-1 h|^2 a constant (the fixed
         # columns' share, which the search needs not) plus the floor tones' rows of L^-1
@@ -791,47 +912,59 @@ class _ToneSearch:
         if multipath:
             # the amplitudes theta = G^-1 h = L^-H (L^-1 h): L^-H is upper triangular, so
             # the floor tones' amplitudes take only their own rows of L^-1 h: the floor's is
-            # one more row of q, the echo's |r11|^2 times the 2f row's energy
+            # one more row of q, the echo's |r11|^2 times the 2f row's energy. The rule
+            # (echo |r11|^2 |q1 y|^2 / mp_max above the floor's |floor y|^2) is read as
+            # |q1 y|^2 > |floor y|^2 / mp_w: the floor's row is scaled by mp_w^-1/2
             r = np.swapaxes(linv.conj(), 1, 2)[:, -nt:, -nt:]
             floor_row = r[:, 0, 0, None] * q[:, 0] + r[:, 0, 1, None] * q[:, 1]
-            q = np.concatenate([q, floor_row[:, None]], axis=1)
-            self.mp_w = np.abs(r[:, 1, 1]) ** 2 / mp_max
+            mp_w = np.abs(r[:, 1, 1]) ** 2 / mp_max
+            q = np.concatenate([q, (floor_row / np.sqrt(mp_w)[:, None])[:, None]], axis=1)
         self.rows = q.shape[1]
-        # q y in real arithmetic, [Re q, Im q] @ [[Re y, Im y], [-Im y, Re y]]: a complex
-        # product with two columns is several times slower in BLAS than this real one
-        q = np.concatenate([q.real, q.imag], axis=2)
-        self.q = np.ascontiguousarray(q.reshape(-1, q.shape[-1]))
-        self.q_coarse = np.ascontiguousarray(q[::_COARSE_STEP].reshape(-1, q.shape[-1]))
+        # q y in real arithmetic, q's rows as reals [Re q_0, Im q_0, Re q_1, ...] times
+        # [conj(y) | i conj(y)] as reals (2n, 2 rx): [Re(q y) | Im(q y)] (a complex product
+        # with two columns is several times slower in BLAS than this real one, and one
+        # with two real columns, or a transposed one, slower than with four)
+        n = q.shape[2]
+        q = np.ascontiguousarray(q)
+        self.q = q.view(np.float64).reshape(-1, 2 * n)
+        self.q_coarse = np.ascontiguousarray(q[::_COARSE_STEP]).view(np.float64).reshape(
+            -1, 2 * n)
+        self._y2 = np.empty((2 * rx, n), complex)
+        # |q y|^2 summed per grid point: J = |q0 y|^2 + |q1 y|^2 and, with the multipath,
+        # the rule's |q1 y|^2 - |floor y|^2 / mp_w (> 0: out)
+        per = 2 * rx
+        sums = np.zeros((self.rows * per, 2 if multipath else 1))
+        sums[: min(self.rows, 2) * per, 0] = 1.0
+        if multipath:
+            sums[per: 2 * per, 1] = 1.0
+            sums[2 * per:, 1] = -1.0
+        self._sums = sums
 
-    def _crit(self, q: np.ndarray, lo: int, hi: int, stride: int, y: np.ndarray
+    def _crit(self, q: np.ndarray, lo: int, hi: int, y: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray]:
-        """J on grid points lo..hi of `q` (every `stride`-th of the fine grid): the
-        criterion with the multipath rule applied (-inf where it fails), and without. `y`:
-        the real form (2n, 2rx) of the frame's (n, rx) (`run`)."""
-        v = q[lo * self.rows: hi * self.rows] @ y                 # (F rows, 2rx): Re, Im
-        e = np.square(v).reshape(hi - lo, self.rows, -1).sum(axis=2)
+        """J on grid points lo..hi of `q` (the fine grid or every `_COARSE_STEP`-th of it):
+        the criterion with the multipath rule applied (-inf where it fails), and without.
+        `y`: the real form (2n, 2 rx) of the frame's (rx, n) (`run`)."""
+        v = q[lo * self.rows: hi * self.rows] @ y            # (F rows, 2rx): Re, Im
+        e = np.square(v, out=v).reshape(hi - lo, -1) @ self._sums
         if not self.multipath:
             return e[:, 0], e[:, 0]
-        j = e[:, 0] + e[:, 1]
-        bad = e[:, 1] * self.mp_w[lo * stride: hi * stride: stride] > e[:, 2]
-        return np.where(bad, -np.inf, j), j
+        return np.where(e[:, 1] > 0, -np.inf, e[:, 0]), e[:, 0]
 
     def run(self, y: np.ndarray, f_coarse: float, wide: bool
             ) -> tuple[float, list[tuple[np.ndarray, np.ndarray]], float]:
-        """The best frequency, the (frequencies, J without the multipath rule) looked at,
-        and the best J."""
+        """The best frequency for `y` (rx, n) contiguous, the (frequencies, J without the
+        multipath rule) looked at, and the best J."""
         n = len(self.f)
         i0 = int(round((f_coarse - self.f_start) / self.step))
-        m, rx = y.shape
-        yr = np.empty((2 * m, 2 * rx))
-        yr[:m, :rx] = yr[m:, rx:] = y.real
-        yr[:m, rx:] = y.imag
-        np.negative(y.imag, out=yr[m:, :rx])
-        y = yr
+        y2, rx = self._y2, len(y)
+        np.conjugate(y, out=y2[:rx])
+        np.multiply(y2[:rx], 1j, out=y2[rx:])
+        y = np.ascontiguousarray(y2.view(np.float64).T)
         looked = []
         if wide:
             top = -(-min(i0 + _FIT_OVERSAMPLE + 1, n) // _COARSE_STEP)
-            j, j_all = self._crit(self.q_coarse, 0, top, _COARSE_STEP, y)
+            j, j_all = self._crit(self.q_coarse, 0, top, y)
             looked.append((self.f[: top * _COARSE_STEP: _COARSE_STEP], j))
             i0 = int(np.argmax(j)) * _COARSE_STEP
             half = _COARSE_STEP + 1
@@ -839,7 +972,7 @@ class _ToneSearch:
             half = _FIT_OVERSAMPLE
         for _ in range(_CLIMBS):
             lo, hi = max(i0 - half, 0), min(i0 + half + 1, n)
-            j, j_all = self._crit(self.q, lo, hi, 1, y)
+            j, j_all = self._crit(self.q, lo, hi, y)
             i = int(np.argmax(j))
             # a maximum on the window's edge is no maximum: look again around it
             if not ((i == 0 and lo > 0) or (i == len(j) - 1 and hi < n)):
@@ -850,13 +983,14 @@ class _ToneSearch:
             looked.append((self.f[[0, -1]], np.full(2, np.inf)))    # unresolved: no sd
         # the best plausible point next to an implausible better one: the data would rather
         # have a floor elsewhere with a strong echo; that is no measurement of the floor
-        edge = (i > 0 and j_all[i - 1] > j[i] and not np.isfinite(j[i - 1])) or (
-            i < len(j) - 1 and j_all[i + 1] > j[i] and not np.isfinite(j[i + 1]))
+        jl, ji, jr = (float(j[i - 1]) if i > 0 else math.nan), float(j[i]), \
+            (float(j[i + 1]) if i < len(j) - 1 else math.nan)
+        edge = (i > 0 and j_all[i - 1] > ji and not math.isfinite(jl)) or (
+            i < len(j) - 1 and j_all[i + 1] > ji and not math.isfinite(jr))
         if edge:
             looked.append((self.f[lo:hi], np.where(np.isfinite(j), j, j_all)))
-        off = _parabolic(j[i - 1], j[i], j[i + 1], log=False) \
-            if 0 < i < len(j) - 1 and np.isfinite(j[i - 1] + j[i + 1]) else 0.0
-        return float(self.f[lo + i] + off * self.step), looked, float(j[i])
+        off = _parabolic(jl, ji, jr, log=False) if math.isfinite(jl + jr) else 0.0
+        return float(self.f[lo + i]) + off * self.step, looked, ji
 
 
 def _tukey(n: int, taper: float) -> np.ndarray:
