@@ -143,7 +143,7 @@ class SelfBackground:
         if len(self._prev) == cfg.motion_lag and noise_var > 0:
             d = xbar - self._prev[0]
             expect = 2 * noise_var / p.n_chirps * d.size
-            e = float((d.real ** 2 + d.imag ** 2).sum())
+            e = _energy(d)
             self.change = e / expect
             # a floor that moved by a good part of a wavelength changed by a good part of
             # itself, and it is no more than the near-range energy (a floor in view there)
@@ -155,10 +155,8 @@ class SelfBackground:
                 # whose phase turned by phi changed by 2 (1 - cos phi) of its energy; over
                 # one frame as well, so that a steady climb whose turn over motion_lag
                 # frames is a whole number of turns is no still floor
-                d1 = xbar - self._prev[-1]
-                e1 = float((d1.real ** 2 + d1.imag ** 2).sum())
-                f = np.asarray(floor_model)
-                e_floor = float((f.real ** 2 + f.imag ** 2).sum())
+                e1 = _energy(xbar - self._prev[-1])
+                e_floor = _energy(np.asarray(floor_model))
                 self.floor_change = (max(e, e1) - expect) / (2 * e_floor) if e_floor > 0 \
                     else math.nan
                 floor_moved = self.floor_change >= cfg.motion_floor
@@ -183,3 +181,8 @@ class SelfBackground:
         self._weight = (1 - a) * self._weight + a
         self.learned += 1
         self.state = "learning" if self.usable else "cold"
+
+
+def _energy(x: np.ndarray) -> float:
+    """sum |x|^2 of a complex array."""
+    return float(np.vdot(x, x).real)

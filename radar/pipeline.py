@@ -165,6 +165,7 @@ class _Fit:
     floor_model: np.ndarray | None = None  # (rx, n) floor + multipath in y
     near_excess_db: float = math.nan      # near-range residual re noise (the reset statistic)
     near_ac_db: float = math.nan          # near-range energy but DC, re the floor (unweighted)
+    chirp_sum: complex | None = None       # sum of the derotation (flat Doppler weights)
 
 
 class AltitudePipeline:
@@ -278,6 +279,8 @@ class AltitudePipeline:
         self._cut_rows = slice(int(self.cut_d[0]), int(self.cut_d[-1]) + 1) if contiguous \
             else self.cut_d
         self._n_train = len(self.train_d) * (self.k_noise + 1 - self.k_train_lo)
+        self._train_w = np.zeros(params.n_chirps)       # the training rows, as a product
+        self._train_w[self.train_d] = 1.0
         self.self_background = SelfBackground(params, cfg.self_background) \
             if self.mode == "self" else None
         # the last frames, for the difference reading (`_difference_reading`)
@@ -309,12 +312,9 @@ class AltitudePipeline:
         return (rd.real ** 2 + rd.imag ** 2).sum(axis=0)[self._shift_d]
 
     def _chirps(self, iq: np.ndarray) -> np.ndarray:
-        """The frame as the matrix products of the uncalibrated path take it: (chirps, rx,
+        """The frame as the matrix products of the uncalibrated path take it: (rx, chirps,
         samples), complex128 (a product of complex64 with complex128 misses BLAS)."""
-        p = self.params
-        xc = np.empty((p.n_chirps, p.n_rx, p.n_samples), complex)
-        np.copyto(xc, iq.transpose(1, 0, 2))
-        return xc
+        return iq.astype(complex)
 
     def _maps(self, xc: np.ndarray, *, near: bool, far: bool,
               bg: np.ndarray | None = None) -> np.ndarray:
@@ -326,21 +326,21 @@ class AltitudePipeline:
         the Doppler DFT (Blackman window, rows in fftshift order). Between them the
         weighted projection of the near range (`_build_near`) and the background (the
         same in every chirp) come off the range spectra: both are linear."""
-        nc, rx, n = xc.shape
+        rx, nc, n = xc.shape
         k, m = self.k_keep, int(near) + int(far)
-        spec = xc.reshape(nc * rx, n) @ self._dft_rn             # (nc rx, k + K)
-        s = spec[:, :k].reshape(nc, rx, k)
-        buf = np.empty((nc, m, rx, k), complex)
+        spec = xc.reshape(rx * nc, n) @ self._dft_rn             # (rx nc, k + K)
+        s = spec[:, :k].reshape(rx, nc, k)
+        buf = np.empty((rx, nc, m, k), complex)
         if near:
-            np.subtract(s, (spec[:, k:] @ self._near_m).reshape(nc, rx, k), out=buf[:, 0])
+            np.subtract(s, (spec[:, k:] @ self._near_m).reshape(rx, nc, k), out=buf[:, :, 0])
         if far:
             if bg is None:
-                buf[:, m - 1] = s
+                buf[:, :, m - 1] = s
             else:
-                np.subtract(s, bg @ self._dft_rn[:, :k], out=buf[:, m - 1])
-        rd = self._dft_d @ buf.reshape(nc, m * rx * k)
-        pm = np.square(rd.view(np.float64)).reshape(nc * m, rx * k * 2) @ self._sum_rx
-        return pm.reshape(nc, m, k).transpose(1, 0, 2)
+                np.subtract(s, (bg @ self._dft_rn[:, :k])[:, None], out=buf[:, :, m - 1])
+        rd = np.square(np.matmul(self._dft_d, buf.reshape(rx, nc, m * k)).view(np.float64))
+        pm = rd.sum(axis=0).reshape(nc, m, k, 2)                  # |.|^2 summed over RX
+        return (pm[..., 0] + pm[..., 1]).transpose(1, 0, 2)
 
     def process(self, iq: np.ndarray) -> Detection:
         p = self.params
@@ -354,7 +354,8 @@ class AltitudePipeline:
         # the background's map is made with the frame's (it needs no reading of the frame)
         bgv = bg.value if bg is not None and bg.usable else None
         pms = self._maps(xc, near=True, far=bgv is not None, bg=bgv)
-        det, fit = self._detect(xc, pms[0], near=True)
+        found = self._detect(xc, pms, (True, False)[: len(pms)], (None, bgv))
+        det, fit = found[0]
         if bg is None:
             det.background = "none"
             return det
@@ -364,9 +365,9 @@ class AltitudePipeline:
         # again; `radar.background`)
         floor_model = self._chirp_mean_model(fit, det) if det.valid else None
         excess = math.nan
-        xbar = (self._mean_c @ xc.reshape(p.n_chirps, -1)).reshape(p.n_rx, p.n_samples)
+        xbar = self._mean_c @ xc                                       # (rx, n)
         if bgv is not None:
-            det2, fit2 = self._detect(xc, pms[1], near=False, bg=bgv)
+            det2, fit2 = found[1]
             if fit2 is None:
                 # no reading to fit the floor out first (the map's peak may be the clutter
                 # the background misses): the near range of the chirp mean against noise
@@ -415,16 +416,20 @@ class AltitudePipeline:
         None otherwise. The map shown stays the frame's."""
         keep = self.last_map, self.last_noise, self._last_noise
         x = xc - self._recent[0]
-        det, _ = self._detect(x, self._maps(x, near=False, far=True)[0], near=False)
+        det, _ = self._detect(x, self._maps(x, near=False, far=True), (False,), (None,))[0]
         self.last_map, self.last_noise, self._last_noise = keep
         shift = abs(det.velocity) * self._recent.maxlen * self.params.frame_period
         return det if det.valid and shift <= self.config.difference_max_shift else None
 
-    def _peak(self, pm: np.ndarray, noise: float) -> tuple[int, int, float, float, str | None]:
+    def _peak(self, pm: np.ndarray, noise: float, at: int | None = None
+              ) -> tuple[int, int, float, float, str | None]:
         """The strongest cell in the gate's range bins and searched Doppler cells: (kd, kr,
-        power, SNR in dB, the reason it is rejected or None)."""
-        cut = pm[self._cut_rows, self.k_lo: self.k_hi + 1]
-        i_d, i_r = divmod(int(cut.argmax()), cut.shape[1])
+        power, SNR in dB, the reason it is rejected or None); `at`: its index in them,
+        when the caller found it."""
+        n_r = self.k_hi + 1 - self.k_lo
+        if at is None:
+            at = int(pm[self._cut_rows, self.k_lo: self.k_hi + 1].argmax())
+        i_d, i_r = divmod(at, n_r)
         kd, kr = int(self.cut_d[i_d]), int(self.k_lo + i_r)
         peak = float(pm[kd, kr])
         snr_db = 10 * math.log10(peak / noise) if noise > 0 and peak > 0 else -math.inf
@@ -479,47 +484,73 @@ class AltitudePipeline:
                              background="file", estimate=r, **q)
         return Detection(r, v, snr_db, True, "ok", kr, kd, background="file", estimate=r, **q)
 
-    def _detect(self, xc: np.ndarray, pm: np.ndarray, *, near: bool,
-                bg: np.ndarray | None = None) -> tuple[Detection, _Fit | None]:
-        """CFAR and velocity on the map `pm` of the chirps `xc` (`_chirps`) less `bg`
-        (with the near range projected out when `near`: `_maps`), then the fit to them
-        (joint with the near-range subspace when `near`) and the validity of the reading."""
+    def _detect(self, xc: np.ndarray, pms: np.ndarray, nears: tuple[bool, ...],
+                bgs: tuple[np.ndarray | None, ...]) -> list[tuple[Detection, _Fit | None]]:
+        """CFAR and velocity on each map `pms[i]` of the chirps `xc` (`_chirps`) less
+        `bgs[i]` (with the near range projected out when `nears[i]`: `_maps`), then the fit
+        to them (joint with the near-range subspace when `nears[i]`) and the validity of the
+        reading; the maps' steps taken together where they are alike."""
         p, cfg = self.params, self.config
-        noise = float(pm[self.train_d, self.k_train_lo: self.k_noise + 1].sum()) / self._n_train
-        self._last_noise = noise
-        self.last_map, self.last_noise = pm, noise      # for display (the ground station)
-        kd, kr, peak, snr_db, rejected = self._peak(pm, noise)
-        if rejected:
-            return Detection(math.nan, math.nan, snr_db, False, rejected, kr, kd), None
-        v = self._velocity(pm, kd, kr, peak)
-        fit = None
-        f = self._coarse_frequency(pm, kd, kr, peak)
-        if f is None:
-            y = self._summed(xc, v, bg)
-            f, search, j_best = self._search[near].run(y, kr * self.bin_hz, wide=near)
-            fit = self._quality_flat(y, f, noise, near, (search, j_best)) if self._w_flat \
-                else self._quality(y.T, f, noise, near, (search, j_best))
-        r = f * C / self._two_slope                     # p.range_of(f), as Python floats
-        if cfg.doppler_correction:
-            r -= v * p.f0 / self._slope
-        det = Detection(r, v, snr_db, True, "ok", kr, kd, estimate=r)
-        if fit is not None:
-            det.range_sd, det.near_db, det.residual_db = \
-                fit.range_sd, fit.near_db, fit.residual_db
-        if not cfg.gate[0] <= r <= cfg.gate[1]:
-            det.valid, det.reason = False, "outside_gate"
-        elif fit is not None and not fit.range_sd <= (
-                cfg.max_range_sd if near else cfg.max_range_sd_background):
-            det.valid, det.reason = False, "uncertain"
-        elif fit is not None and not fit.residual_db <= cfg.max_residual_db:
-            det.valid, det.reason = False, "mismatch"
-        elif fit is not None and r < 2 * cfg.ambiguous_range and not fit.near_ac_db < (
-                cfg.max_near_db if near else cfg.max_near_db_background):
-            # so much near-range energy may be a floor at r/2, and this its echo at 2R
-            det.valid, det.reason = False, "uncertain"
-        if not det.valid:
-            det.range = math.nan
-        return det, fit
+        m = len(nears)
+        noises = ((pms[:, :, self.k_train_lo: self.k_noise + 1].sum(axis=2) @ self._train_w)
+                  / self._n_train).tolist()
+        self._last_noise = noises[-1]
+        self.last_map, self.last_noise = pms[-1], noises[-1]   # for display
+        at = pms[:, self._cut_rows, self.k_lo: self.k_hi + 1].reshape(m, -1).argmax(
+            axis=1).tolist()
+        out: list[Any] = []
+        todo = []
+        for i in range(m):
+            kd, kr, peak, snr_db, rejected = self._peak(pms[i], noises[i], at[i])
+            if rejected:
+                out.append((Detection(math.nan, math.nan, snr_db, False, rejected, kr, kd),
+                            None))
+                continue
+            v = self._velocity(pms[i], kd, kr, peak)
+            f = self._coarse_frequency(pms[i], kd, kr, peak)
+            out.append([kd, kr, snr_db, v, f, None])
+            if f is None:
+                todo.append(i)
+        if todo:
+            ys, sums = self._summed(xc, [out[i][3] for i in todo], [bgs[i] for i in todo])
+            looks = [self._search[nears[i]].run(y, out[i][1] * self.bin_hz, wide=nears[i])
+                     for y, i in zip(ys, todo)]
+            args = ([f for f, _, _ in looks], [noises[i] for i in todo],
+                    tuple(nears[i] for i in todo), [(s, j) for _, s, j in looks])
+            fits = self._quality_many(ys, *args) if self._batch_fit else [
+                self._quality(y.T, f, nz, nr, sr) for y, f, nz, nr, sr in zip(ys, *args)]
+            for i, fit, d in zip(todo, fits, sums):
+                fit.chirp_sum = d if self._wd_flat else None
+                out[i][4:] = fit.f, fit
+        found = []
+        for i in range(m):
+            if isinstance(out[i], tuple):
+                found.append(out[i])
+                continue
+            kd, kr, snr_db, v, f, fit = out[i]
+            near = nears[i]
+            r = f * C / self._two_slope                     # p.range_of(f), as Python floats
+            if cfg.doppler_correction:
+                r -= v * p.f0 / self._slope
+            det = Detection(r, v, snr_db, True, "ok", kr, kd, estimate=r)
+            if fit is not None:
+                det.range_sd, det.near_db, det.residual_db = \
+                    fit.range_sd, fit.near_db, fit.residual_db
+            if not cfg.gate[0] <= r <= cfg.gate[1]:
+                det.valid, det.reason = False, "outside_gate"
+            elif fit is not None and not fit.range_sd <= (
+                    cfg.max_range_sd if near else cfg.max_range_sd_background):
+                det.valid, det.reason = False, "uncertain"
+            elif fit is not None and not fit.residual_db <= cfg.max_residual_db:
+                det.valid, det.reason = False, "mismatch"
+            elif fit is not None and r < 2 * cfg.ambiguous_range and not fit.near_ac_db < (
+                    cfg.max_near_db if near else cfg.max_near_db_background):
+                # so much near-range energy may be a floor at r/2, and this its echo at 2R
+                det.valid, det.reason = False, "uncertain"
+            if not det.valid:
+                det.range = math.nan
+            found.append((det, fit))
+        return found
 
     # -- the near-range subspace ------------------------------------------------------------
 
@@ -557,8 +588,7 @@ class AltitudePipeline:
     def _build_dft(self) -> None:
         """The matrices of `_maps`: range (n, k_keep + K) with the Hann window, then the
         near range's N^H W; the near range's share of the range bins (K, k_keep); Doppler
-        (nc, nc) with the Blackman window, its rows in fftshift order; the sum over RX and
-        real and imaginary parts of |.|^2 (rx k_keep 2, k_keep)."""
+        (nc, nc) with the Blackman window, its rows in fftshift order."""
         p, nf = self.params, self.config.range_fft
         nc, k = p.n_chirps, self.k_keep
         self._shift_d = np.fft.fftshift(np.arange(nc))
@@ -567,7 +597,6 @@ class AltitudePipeline:
         self._near_m = self._near_r @ r                           # (K, k)
         c = np.arange(nc)
         self._dft_d = self.w_d[None, :] * np.exp(-2j * np.pi * np.outer(self._shift_d, c) / nc)
-        self._sum_rx = np.tile(np.repeat(np.eye(k), 2, axis=0), (p.n_rx, 1))
 
     # -- the fit ----------------------------------------------------------------------------
 
@@ -622,17 +651,22 @@ class AltitudePipeline:
         g += _RIDGE * np.trace(g, axis1=1, axis2=2).real[:, None, None] * np.eye(b.shape[1])
         return f, np.ascontiguousarray(b.conj() * w), np.linalg.inv(g)
 
-    def _summed(self, xc: np.ndarray, v: float, bg: np.ndarray | None) -> np.ndarray:
-        """The chirps `xc` (`_chirps`) less `bg` summed coherently after removing the
-        Doppler of `v`: (rx, n), contiguous (`_derotated` for the uncalibrated path)."""
-        nc, rx, n = xc.shape
-        derot = np.exp(-2j * np.pi * (2 * v / self._wavelength) * self._chirp_t)
+    def _summed(self, xc: np.ndarray, vs: list[float], bgs: list[np.ndarray | None]
+                ) -> tuple[np.ndarray, list[complex]]:
+        """The chirps `xc` (`_chirps`) less `bgs[i]` summed coherently after removing the
+        Doppler of `vs[i]`: (len(vs), rx, n), each contiguous (`_derotated` of the
+        uncalibrated path), and the sums of the derotations. A background is the same in
+        every chirp: less its share, the sum of the weights times it."""
+        k = np.array([-2j * np.pi * (2 * v / self._wavelength) for v in vs])
+        derot = np.exp(k[:, None] * self._chirp_t)
         if not self._wd_flat:
             derot *= self.wd_fit
-        y = (derot @ xc.reshape(nc, rx * n)).reshape(rx, n)
-        if bg is not None:                 # the same in every chirp: its sum of weights
-            y -= derot.sum() * bg
-        return y
+        ys = (derot[:, None, None] @ xc)[:, :, 0]                  # (len(vs), rx, n)
+        sums = derot.sum(axis=1).tolist()
+        for y, d, bg in zip(ys, sums, bgs):
+            if bg is not None:
+                y -= d * bg
+        return ys, sums
 
     def _derotated(self, x: np.ndarray, v: float) -> np.ndarray:
         """The chirps summed coherently after removing the Doppler of `v`: (n, rx), the
@@ -696,26 +730,44 @@ class AltitudePipeline:
         self._w2_share = float((w * w).sum() / w.sum())
         self._dn = 2j * np.pi * self._nn / p.fs
         self._dn2 = 2 * self._dn
-        # `_quality_flat`: the tones' sample indices (n, 2n) and their derivatives' factors
+        # `_quality_many`: flat weights, and the same rows of z with and without the near
+        # range in the fit (no DC column); the tones' sample indices and derivatives' factors
+        self._batch_fit = self._w_flat and not cfg.dc_term
         self._tone_n = np.stack([self._nn, 2 * self._nn])[:nf]
         self._dn_tones = np.stack([self._dn, self._dn2])[:nf]
-        for lay in self._quality_layout.values():
-            n_a, m = lay["n_a"], len(lay["z"])
-            lay["ph"] = np.empty((nf, n), complex)
-            lay["zc"] = np.empty_like(lay["z"])
-            rhs = np.zeros((n_a, nf + rx + n_a), complex)
-            rhs[:, nf + rx:] = np.eye(n_a)
-            lay["rhs"] = rhs
-            lay["r"] = float(lay["ridge"][0, 0].real) if n_a else 0.0
-            lay["pq"] = np.empty((m, 16 * rx))
-            sel = np.zeros((3, m))
+        self._batch: dict[tuple[bool, ...], dict[str, Any]] = {}
+        for nears in ((True,), (False,), (True, False)):
+            lays = [self._quality_layout[near] for near in nears]
+            m, na = len(nears), nf + k
+            z = np.stack([lay["z"] for lay in lays])
+            # G of a fit without the near range in the fit: its N block the identity and
+            # apart, and no N rows on the right: the same solution, tr G^-1 + K
+            gmask = np.ones((m, na, na))
+            gadd = np.zeros((m, na, na), complex)
+            rmask = np.ones((m, na, 1))
+            for i, (near, lay) in enumerate(zip(nears, lays)):
+                gadd[i, : lay["n_a"], : lay["n_a"]] = lay["ridge"]
+                if not near:
+                    gmask[i, nf:] = gmask[i, :, nf:] = 0.0
+                    gadd[i, nf:, nf:] = np.eye(k)
+                    rmask[i, nf:] = 0.0
+            rhs = np.zeros((m, na, nf + rx + na), complex)
+            rhs[:, :, nf + rx:] = np.eye(na)
+            sel = np.zeros((3, len(lays[0]["z"])))
             sel[0] = 1.0
-            sel[1, lay["n"]] = 1.0
-            sel[2, lay["ac"]] = 1.0
-            lay["sel"] = sel
+            sel[1, lays[0]["n"]] = 1.0
+            sel[2, lays[0]["ac"]] = 1.0
+            self._batch[nears] = dict(
+                z=z, zc=np.empty_like(z), c=np.stack([lay["c"] for lay in lays]),
+                gmask=gmask, gadd=gadd, rmask=rmask, rhs=rhs,
+                tr_pad=[0.0 if near else float(k) for near in nears],
+                r=[float(lay["ridge"][0, 0].real) for lay in lays],
+                n_a=[lay["n_a"] for lay in lays], sel=sel,
+                na=na,
+                pq=np.empty((m, len(lays[0]["z"]), 16 * rx)))
 
     def _quality(self, y: np.ndarray, f: float, noise: float, near: bool,
-                 search: tuple[list[tuple[np.ndarray, np.ndarray]], float] | None = None
+                 search: tuple[tuple[np.ndarray, np.ndarray], float] | None = None
                  ) -> _Fit:
         """Refit at `f`: the floor's amplitude, the predicted range sd, near-range energy and
         residual (module docstring, step 6). The sd is the larger of the curvature's and a
@@ -791,74 +843,85 @@ class AltitudePipeline:
                     _db(ratio), floor, _db(excess),
                     _db(e_near_ac / e_floor_raw) if e_floor_raw > 0 else math.inf)
 
-    def _quality_flat(self, y: np.ndarray, f: float, noise: float, near: bool,
-                      search: tuple[list[tuple[np.ndarray, np.ndarray]], float] | None = None
-                      ) -> _Fit:
-        """`_quality` for flat fit weights (W = I: the uncalibrated path's default), with y
-        (rx, n): the same quantities in fewer and larger steps (tests/radar/test_fast_path
-        holds them equal). With W = I the near-range basis is orthonormal (its Gram matrix
-        is I), the residual's degrees of freedom are n - tr(G^-1 A^H A) = n - n_a + ridge
-        tr(G^-1), and every energy is a column sum of conj(c) o (H c) or of |H c|^2 over
-        some rows of the Gram matrix H: one product with a row selector."""
-        p, lay = self.params, self._quality_layout[near]
-        z, c, nf, n_a, rx = lay["z"], lay["c"], lay["nf"], lay["n_a"], p.n_rx
-        d0, y0 = lay["d"].start, lay["y"].start
-        ph = lay["ph"]
-        np.multiply(self._tone_n, 2j * np.pi * f / p.fs, out=ph)
-        np.exp(ph, out=z[:nf])                                          # f, 2f
-        np.multiply(self._dn_tones, z[:nf], out=z[d0: d0 + nf])        # d/df
-        z[y0: y0 + rx] = y
-        h = np.conjugate(z, out=lay["zc"]) @ z.T                        # Z^H Z
-        # [P | theta | G^-1] = G^-1 [A^H D | A^H y | I]
-        rhs = lay["rhs"]
-        rhs[:, : nf + rx] = h[:n_a, d0: y0 + rx]
-        sol = np.linalg.solve(h[:n_a, :n_a] + lay["ridge"], rhs)
-        theta = sol[:, nf: nf + rx]                                     # (K, rx)
-        tf = theta[:nf]
+    def _quality_many(self, ys: np.ndarray, fs: list[float], noises: list[float],
+                      nears: tuple[bool, ...],
+                      searches: list[tuple[tuple[np.ndarray, np.ndarray], float]]
+                      ) -> list[_Fit]:
+        """`_quality` of several fits at once (y (rx, n) each; flat weights, no DC column:
+        the uncalibrated path's default), the same quantities to rounding in fewer, larger
+        steps (tests/radar/test_fast_path.py holds them equal). With W = I the near-range
+        basis N is orthonormal and its block of G = A^H A + ridge is a constant: G is
+        solved through the Schur complement S = G_TT - X G_NT of the floor tones T, X =
+        G_TN (G_NN)^-1 (a 2x2, in Python), its trace tr G^-1 = tr S^-1 + tr G_NN^-1 +
+        tr S^-1 X X^H; a fit without the near range is the same with G_NN^-1 = 0. Every
+        energy is a column sum of conj(c) o (H c) or of |H c|^2 over some rows of the Gram
+        matrix H: one product with a row selector."""
+        p, b = self.params, self._batch[nears]
+        rx, lay = p.n_rx, self._quality_layout[nears[0]]
+        nf, m = len(self._tone_n), len(nears)
+        d0, y0, na = lay["d"].start, lay["y"].start, b["na"]
+        z, c = b["z"], b["c"]
+        k = np.array([2j * np.pi * f / p.fs for f in fs])
+        np.exp(k[:, None, None] * self._tone_n, out=z[:, :nf])            # f, 2f
+        np.multiply(self._dn_tones, z[:, :nf], out=z[:, d0: d0 + nf])     # d/df
+        z[:, y0: y0 + rx] = ys
+        h = np.conjugate(z, out=b["zc"]) @ z.transpose(0, 2, 1)           # Z^H Z
+        # [P | theta | G^-1] = G^-1 [A^H D | A^H y | I], all fits in one solve: a fit
+        # without the near range has it as an identity block, apart (`_build_quality`)
+        rhs = b["rhs"]
+        np.multiply(h[:, :na, d0: y0 + rx], b["rmask"], out=rhs[:, :, : nf + rx])
+        sol = np.linalg.solve(h[:, :na, :na] * b["gmask"] + b["gadd"], rhs)
+        tr_g = np.trace(sol[:, :, nf + rx:], axis1=1, axis2=2).real.tolist()
+        theta = sol[:, :, nf: nf + rx]                                    # (m, K, rx)
+        tf = theta[:, :nf]
         ntf = -tf
-        c[d0: d0 + nf, :rx] = tf
-        np.matmul(sol[:, :nf], ntf, out=c[:n_a, :rx])
-        c[:nf, rx: 2 * rx] = tf
-        np.negative(theta, out=c[:n_a, 2 * rx: 3 * rx])
-        c[:nf, 3 * rx:] = ntf
+        c[:, d0: d0 + nf, :rx] = tf
+        np.matmul(sol[:, :, :nf], ntf, out=c[:, :na, :rx])
+        c[:, :nf, rx: 2 * rx] = tf
+        np.negative(theta, out=c[:, :na, 2 * rx: 3 * rx])
+        c[:, :nf, 3 * rx:] = ntf
         hc = h @ c
         # per real column of c: sum over rows of c o Hc (all rows), |Hc|^2 (near, near-AC)
-        hv, pq = hc.view(np.float64), lay["pq"]
-        np.multiply(c.view(np.float64), hv, out=pq[:, : 8 * rx])
-        np.multiply(hv, hv, out=pq[:, 8 * rx:])
-        s_all, s_near, s_ac = (lay["sel"] @ pq).tolist()
-        curv, e_floor, res = sum(s_all[: 2 * rx]), sum(s_all[2 * rx: 4 * rx]), \
-            sum(s_all[4 * rx: 6 * rx])
-        e_near_res, e_near = sum(s_near[12 * rx: 14 * rx]), sum(s_near[14 * rx:])
-        e_near_ac = sum(s_ac[14 * rx:])
-        # noise variance per sample of y, per RX, from the CFAR training mean
-        sigma2 = noise * self._noise_to_y if noise > 0 else math.inf
-        dof = self._sw - n_a + lay["r"] * float(sol[:, nf + rx:].trace().real)
-        ratio = res / (sigma2 * rx * max(dof, 1e-9))
-        var_f = sigma2 * max(ratio, 1.0) / (2 * curv) if curv > 0 else math.inf
-        sd_f = math.sqrt(var_f)
-        if search:
-            sd_f = max(sd_f, self._search_half(search, f, sigma2 * max(ratio, 1.0)) / 3)
-        sd = sd_f * C / self._two_slope if math.isfinite(sd_f) else math.inf
-        excess = e_near_res / (sigma2 * rx * self._near_noise) if self._near.shape[1] \
-            else 0.0
-        return _Fit(f, y, sd, _db(e_near / e_floor) if e_floor > 0 else math.inf,
-                    _db(ratio), tf.T @ z[:nf], _db(excess),
-                    _db(e_near_ac / e_floor) if e_floor > 0 else math.inf)
+        hv, pq = hc.view(np.float64), b["pq"]
+        np.multiply(c.view(np.float64), hv, out=pq[:, :, : 8 * rx])
+        np.multiply(hv, hv, out=pq[:, :, 8 * rx:])
+        sums = (b["sel"] @ pq).tolist()
+        floors = tf.transpose(0, 2, 1) @ z[:, :nf]                      # (m, rx, n)
+        fits = []
+        for i in range(m):
+            s_all, s_near, s_ac = sums[i]
+            curv, e_floor, res = sum(s_all[: 2 * rx]), sum(s_all[2 * rx: 4 * rx]), \
+                sum(s_all[4 * rx: 6 * rx])
+            e_near_res, e_near = sum(s_near[12 * rx: 14 * rx]), sum(s_near[14 * rx:])
+            e_near_ac = sum(s_ac[14 * rx:])
+            # noise variance per sample of y, per RX, from the CFAR training mean
+            noise = noises[i]
+            sigma2 = noise * self._noise_to_y if noise > 0 else math.inf
+            dof = self._sw - b["n_a"][i] + b["r"][i] * (tr_g[i] - b["tr_pad"][i])
+            ratio = res / (sigma2 * rx * max(dof, 1e-9))
+            var_f = sigma2 * max(ratio, 1.0) / (2 * curv) if curv > 0 else math.inf
+            sd_f = math.sqrt(var_f)
+            if searches[i]:
+                sd_f = max(sd_f, self._search_half(searches[i], fs[i],
+                                                   sigma2 * max(ratio, 1.0)) / 3)
+            sd = sd_f * C / self._two_slope if math.isfinite(sd_f) else math.inf
+            excess = e_near_res / (sigma2 * rx * self._near_noise) if self._near.shape[1] \
+                else 0.0
+            fits.append(_Fit(fs[i], ys[i], sd, _db(e_near / e_floor) if e_floor > 0 else
+                             math.inf, _db(ratio), floors[i], _db(excess),
+                             _db(e_near_ac / e_floor) if e_floor > 0 else math.inf))
+        return fits
 
-    def _search_half(self, search: tuple[list[tuple[np.ndarray, np.ndarray]], float],
-                     f: float, s2: float) -> float:
+    def _search_half(self, search: tuple[tuple[np.ndarray, np.ndarray], float], f: float,
+                     s2: float) -> float:
         """Half the width of the region within 3 sd of the best criterion among the points
         the search looked at (and `f`), `s2` the noise variance the residual says."""
         # 3 sd of one parameter: the criterion drops by 9/2 sigma^2 (rect weights)
-        drop = 4.5 * s2 * self._w2_share
-        looked, best = search
-        f_lo = f_hi = f
-        for fq, j in looked:                    # each fq ascending: its ends are enough
-            sel = fq[j >= best - drop]
-            if len(sel):
-                f_lo, f_hi = min(f_lo, sel[0]), max(f_hi, sel[-1])
-        return 0.5 * (float(f_hi - f_lo) + self._fit_step)
+        (fq, jq), best = search
+        sel = fq[jq >= best - 4.5 * s2 * self._w2_share]
+        if len(sel):
+            return 0.5 * (max(f, float(sel.max())) - min(f, float(sel.min())) + self._fit_step)
+        return 0.5 * self._fit_step
 
     def _near_excess_db(self, xbar: np.ndarray) -> float:
         """Energy of a chirp mean (rx, samples) in the near-range subspace re its noise, dB."""
@@ -875,11 +938,13 @@ class AltitudePipeline:
         """The fitted floor + multipath as it appears in the chirp mean: (rx, n)."""
         if fit is None or fit.floor_model is None:
             return None
-        p = self.params
-        v = det.velocity
-        ph = np.exp(2j * np.pi * (2 * v / p.wavelength) * self._chirp_t)
         # y sums w_d * derotated chirps: a steady tone a*b becomes a*b*sum(w_d)
-        gain = ph.mean() / self._wd_sum
+        if fit.chirp_sum is not None:     # flat w_d: the chirps' phases, conjugated
+            gain = fit.chirp_sum.conjugate() / self.params.n_chirps / self._wd_sum
+        else:
+            ph = np.exp(2j * np.pi * (2 * det.velocity / self.params.wavelength) *
+                        self._chirp_t)
+            gain = ph.mean() / self._wd_sum
         return fit.floor_model * gain
 
 
@@ -952,7 +1017,7 @@ class _ToneSearch:
         return np.where(e[:, 1] > 0, -np.inf, e[:, 0]), e[:, 0]
 
     def run(self, y: np.ndarray, f_coarse: float, wide: bool
-            ) -> tuple[float, list[tuple[np.ndarray, np.ndarray]], float]:
+            ) -> tuple[float, tuple[np.ndarray, np.ndarray], float]:
         """The best frequency for `y` (rx, n) contiguous, the (frequencies, J without the
         multipath rule) looked at, and the best J."""
         n = len(self.f)
@@ -981,6 +1046,7 @@ class _ToneSearch:
         looked.append((self.f[lo:hi], j))
         if (i == 0 and lo > 0) or (i == len(j) - 1 and hi < n):
             looked.append((self.f[[0, -1]], np.full(2, np.inf)))    # unresolved: no sd
+
         # the best plausible point next to an implausible better one: the data would rather
         # have a floor elsewhere with a strong echo; that is no measurement of the floor
         jl, ji, jr = (float(j[i - 1]) if i > 0 else math.nan), float(j[i]), \
@@ -990,7 +1056,8 @@ class _ToneSearch:
         if edge:
             looked.append((self.f[lo:hi], np.where(np.isfinite(j), j, j_all)))
         off = _parabolic(jl, ji, jr, log=False) if math.isfinite(jl + jr) else 0.0
-        return float(self.f[lo + i]) + off * self.step, looked, ji
+        fq, jq = (np.concatenate(x) for x in zip(*looked)) if len(looked) > 1 else looked[0]
+        return float(self.f[lo + i]) + off * self.step, (fq, jq), ji
 
 
 def _tukey(n: int, taper: float) -> np.ndarray:
