@@ -1,0 +1,125 @@
+"""The uncalibrated path's fast steps equal the plain ones they replace (to rounding).
+
+`_maps` (both power maps from two matrix products) against the FFT map of the frame with the
+near range projected out, or less the background; `_summed` against the derotated sum of the
+frame less the background; `_quality_many` (both fits at once, one solve) against `_quality`
+(one fit, its Gram matrix with the weights); the tone search's criterion against a direct
+least-squares fit. Frames and fit frequencies are drawn by hypothesis.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from radar.frames import RadarParams
+from radar.pipeline import AltitudePipeline, PipelineConfig
+
+PARAMS = RadarParams()
+CONFIGS = {
+    "default": PipelineConfig(),
+    "no multipath, no near range": PipelineConfig(multipath=False, near_rank=0),
+}
+PIPES = {name: AltitudePipeline(PARAMS, cfg, background="self") for name, cfg in CONFIGS.items()}
+
+
+def _frame(seed: int, scale: float) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    shape = (PARAMS.n_rx, PARAMS.n_chirps, PARAMS.n_samples)
+    return (scale * (rng.normal(size=shape) + 1j * rng.normal(size=shape))).astype(np.complex64)
+
+
+def _close(a, b, rtol=1e-9, atol=0.0) -> None:
+    np.testing.assert_allclose(a, b, rtol=rtol, atol=atol)
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 2**31), scale=st.floats(0.1, 1e3), with_bg=st.booleans())
+def test_maps_equal_the_fft_maps(seed, scale, with_bg):
+    pipe = PIPES["default"]
+    iq = _frame(seed, scale)
+    bg = _frame(seed + 1, scale)[:, 0].astype(complex) if with_bg else None
+    pms = pipe._maps(pipe._chirps(iq), near=True, far=True, bg=bg)
+    x = iq.astype(complex)
+    near = x - (x @ pipe._near_l) @ pipe._near_r           # the weighted projection
+    far = x if bg is None else x - bg[:, None, :]
+    for pm, ref in zip(pms, (pipe._power_map(near), pipe._power_map(far))):
+        _close(pm, ref, rtol=1e-9, atol=1e-12 * ref.max())
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 2**31), v=st.floats(-1.5, 1.5), with_bg=st.booleans())
+def test_summed_equals_the_derotated_sum(seed, v, with_bg):
+    pipe = PIPES["default"]
+    iq = _frame(seed, 10.0)
+    bg = _frame(seed + 1, 10.0)[:, 0].astype(complex) if with_bg else None
+    ys, sums = pipe._summed(pipe._chirps(iq), [v, -v], [None, bg])
+    derot = np.exp(-2j * np.pi * (2 * v / PARAMS.wavelength) * pipe._chirp_t)
+    _close(ys[0], np.einsum("rcn,c->rn", iq.astype(complex), derot), atol=1e-12 * scale_of(ys))
+    x = iq.astype(complex) - (0 if bg is None else bg[:, None, :])
+    _close(ys[1], np.einsum("rcn,c->rn", x, derot.conj()), atol=1e-12 * scale_of(ys))
+    _close(sums, [derot.sum(), derot.conj().sum()])
+
+
+def scale_of(x: np.ndarray) -> float:
+    return float(np.abs(x).max())
+
+
+@pytest.mark.parametrize("name", sorted(CONFIGS))
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 2**31), bins=st.tuples(st.floats(1.5, 21.0), st.floats(1.5, 21.0)),
+       noise=st.floats(0.3, 3.0), both=st.sampled_from([(True,), (False,), (True, False)]))
+def test_quality_many_equals_quality(name, seed, bins, noise, both):
+    pipe = PIPES[name]
+    rng = np.random.default_rng(seed)
+    n = PARAMS.n_samples
+    fs = [b * pipe.bin_hz for b in bins[: len(both)]]
+    # a floor (and its echo) at f, the near range's clutter and noise
+    ys = np.empty((len(both), PARAMS.n_rx, n), complex)
+    for i, f in enumerate(fs):
+        tone = np.exp(2j * np.pi * f / PARAMS.fs * np.arange(n))
+        amp = rng.normal(size=(PARAMS.n_rx, 3)) + 1j * rng.normal(size=(PARAMS.n_rx, 3))
+        ys[i] = 30 * amp[:, :1] * tone + 10 * amp[:, 1:2] * tone ** 2 + 20 * amp[:, 2:] + \
+            rng.normal(size=(PARAMS.n_rx, n)) + 1j * rng.normal(size=(PARAMS.n_rx, n))
+    searches = [((np.sort(rng.uniform(0, 2 * f, 8)), rng.uniform(0, 1e5, 8)), 9e4) for f in fs]
+    noises = [noise / pipe._noise_to_y] * len(both)   # y's noise variance per sample
+    fast = pipe._quality_many(ys, fs, noises, both, searches)
+    for y, f, nz, near, sr, got in zip(ys, fs, noises, both, searches, fast):
+        ref = pipe._quality(y.T, f, nz, near, sr)
+        assert got.range_sd == pytest.approx(ref.range_sd, rel=1e-7)
+        # energy ratios in dB: compared as ratios (a joint fit leaves ~0 in the near range)
+        for key in ("near_db", "residual_db", "near_excess_db", "near_ac_db"):
+            a, b = 10 ** (getattr(got, key) / 10), 10 ** (getattr(ref, key) / 10)
+            assert abs(a - b) <= 1e-6 * max(1.0, b), (key, a, b)
+        _close(got.floor_model, ref.floor_model, rtol=1e-7, atol=1e-7 * scale_of(ref.floor_model))
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 2**31), near=st.booleans())
+def test_search_criterion_is_the_least_squares_energy(seed, near):
+    """J(f) = the energy the basis at f explains less what the fixed columns explain."""
+    pipe = PIPES["default"]
+    search = pipe._search[near]
+    rng = np.random.default_rng(seed)
+    y = rng.normal(size=(PARAMS.n_rx, PARAMS.n_samples)) + \
+        1j * rng.normal(size=(PARAMS.n_rx, PARAMS.n_samples))
+    y2 = np.empty((2 * PARAMS.n_rx, PARAMS.n_samples), complex)
+    y2[:PARAMS.n_rx] = y.conj()
+    y2[PARAMS.n_rx:] = 1j * y.conj()
+    yr = np.ascontiguousarray(y2.view(np.float64).T)
+    lo = int(rng.integers(40, len(search.f) - 10))
+    _, j_all = search._crit(search.q, lo, lo + 5, yr)
+    fixed = pipe._near if near else np.zeros((PARAMS.n_samples, 0))
+
+    def explained(a: np.ndarray) -> float:
+        if not a.shape[1]:
+            return 0.0
+        theta = np.linalg.lstsq(a, y.T, rcond=None)[0]
+        return float(np.sum(np.abs(a @ theta) ** 2))
+
+    for i, j in enumerate(j_all):
+        ph = np.exp(2j * np.pi * search.f[lo + i] / PARAMS.fs * np.arange(PARAMS.n_samples))
+        a = np.column_stack([ph, ph ** 2, fixed])
+        assert j == pytest.approx(explained(a) - explained(fixed), rel=1e-6)
