@@ -26,7 +26,10 @@ Steps for one frame `iq` (rx, chirps, samples):
    background the near-range subspace (below) is first projected out of every chirp, so that
    DC and clutter do not hide the floor; there the map is two matrix products with windows,
    padding, Doppler shift and projection precomputed (the same to rounding; the calibrated
-   path keeps the first release's FFTs for its bits).
+   path keeps the first release's FFTs for its bits). With the self background, the map of
+   the frame less the background comes out of the same two products, and the two readings
+   (steps 3-6) go through their steps together (`_detect`, `_quality_many`: one solve for
+   both fits), in fewer numpy calls (the time per frame: BENCHMARKS).
 3. CA-CFAR: the noise level is the mean over Doppler bins of at least `train_doppler_min`
    (fast, nothing indoors moves there) and over ranges up to `noise_range_max`; cells under test
    are the range bins of the gate and the Doppler bins within `max_speed`. The scale factor
@@ -1018,8 +1021,9 @@ class _ToneSearch:
 
     def run(self, y: np.ndarray, f_coarse: float, wide: bool
             ) -> tuple[float, tuple[np.ndarray, np.ndarray], float]:
-        """The best frequency for `y` (rx, n) contiguous, the (frequencies, J without the
-        multipath rule) looked at, and the best J."""
+        """The best frequency for `y` (rx, n) contiguous, the frequencies looked at and J
+        there (without the multipath rule where it ruled a point out; two arrays), and the
+        best J."""
         n = len(self.f)
         i0 = int(round((f_coarse - self.f_start) / self.step))
         y2, rx = self._y2, len(y)
