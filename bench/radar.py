@@ -209,6 +209,9 @@ def uncalibrated(params: RadarParams, n_frames: int, seeds: int, baseline: str) 
     return rows
 
 
+TIMING_BLOCK = 50      # frames per turn of each timed case
+
+
 def timing(params: RadarParams, n: int = 2000, baseline: str | None = None) -> dict:
     scene = Scene(snr_db=-5.0)
     rec = simulate_recording(params, scene, np.full(50, 2.0), np.full(50, 0.1), seed=7)
@@ -234,17 +237,22 @@ def timing(params: RadarParams, n: int = 2000, baseline: str | None = None) -> d
                           (f"{baseline} calibrated", old(params, background=bg).process, rec.iq)]
         except (TypeError, UserError):
             pass
-    for name, fn, frames in cases:
+    # the cases take turns, TIMING_BLOCK frames each, so that the machine's load (shared)
+    # moves every case alike; each pipeline still sees its frames in order
+    for _, fn, frames in cases:
         for f in frames[:20]:
             fn(f)
-        ts = np.empty(n)
-        for i in range(n):
-            f = frames[i % len(frames)]
-            t0 = time.perf_counter()
-            fn(f)
-            ts[i] = time.perf_counter() - t0
-        out[name] = {"median_ms": 1e3 * float(np.median(ts)),
-                     "p99_ms": 1e3 * float(np.percentile(ts, 99))}
+    ts = {name: np.empty(n) for name, _, _ in cases}
+    for start in range(0, n, TIMING_BLOCK):
+        for name, fn, frames in cases:
+            for i in range(start, min(start + TIMING_BLOCK, n)):
+                f = frames[i % len(frames)]
+                t0 = time.perf_counter()
+                fn(f)
+                ts[name][i] = time.perf_counter() - t0
+    for name, _, _ in cases:
+        out[name] = {"median_ms": 1e3 * float(np.median(ts[name])),
+                     "p99_ms": 1e3 * float(np.percentile(ts[name], 99))}
     ref = out["ours_fit (calibrated)"]
     for t in out.values():      # the load moves every figure alike: compare the ratios
         t["median_x_calibrated"] = t["median_ms"] / ref["median_ms"]

@@ -99,7 +99,8 @@ def test_quality_many_equals_quality(name, seed, bins, noise, both):
 @settings(max_examples=15, deadline=None)
 @given(seed=st.integers(0, 2**31), near=st.booleans())
 def test_search_criterion_is_the_least_squares_energy(seed, near):
-    """J(f) = the energy the basis at f explains less what the fixed columns explain."""
+    """J(f) = the energy the basis at f explains less what the fixed columns explain (the
+    criterion the search maximises, from its orthonormalised tables)."""
     pipe = PIPES["default"]
     search = pipe._search[near]
     rng = np.random.default_rng(seed)
@@ -109,7 +110,10 @@ def test_search_criterion_is_the_least_squares_energy(seed, near):
     y2[:PARAMS.n_rx] = y.conj()
     y2[PARAMS.n_rx:] = 1j * y.conj()
     yr = np.ascontiguousarray(y2.view(np.float64).T)
-    lo = int(rng.integers(40, len(search.f) - 10))
+    # beyond the near range and a resolution cell, where the fit's ridge (which keeps f -> 0
+    # solvable) is far below the data
+    lo = int(rng.integers(np.searchsorted(search.f, PARAMS.beat_frequency(1.2)),
+                          len(search.f) - 10))
     _, j_all = search._crit(search.q, lo, lo + 5, yr)
     fixed = pipe._near if near else np.zeros((PARAMS.n_samples, 0))
 
