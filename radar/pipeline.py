@@ -516,8 +516,9 @@ class AltitudePipeline:
                 todo.append(i)
         if todo:
             ys, sums = self._summed(xc, [out[i][3] for i in todo], [bgs[i] for i in todo])
+            yr = _ToneSearch.real_form(ys)
             looks = [self._search[nears[i]].run(y, out[i][1] * self.bin_hz, wide=nears[i])
-                     for y, i in zip(ys, todo)]
+                     for y, i in zip(yr, todo)]
             args = ([f for f, _, _ in looks], [noises[i] for i in todo],
                     tuple(nears[i] for i in todo), [(s, j) for _, s, j in looks])
             fits = self._quality_many(ys, *args) if self._batch_fit else [
@@ -756,16 +757,23 @@ class AltitudePipeline:
                     rmask[i, nf:] = 0.0
             rhs = np.zeros((m, na, nf + rx + na), complex)
             rhs[:, :, nf + rx:] = np.eye(na)
-            sel = np.zeros((3, len(lays[0]["z"])))
-            sel[0] = 1.0
-            sel[1, lays[0]["n"]] = 1.0
-            sel[2, lays[0]["ac"]] = 1.0
+            # the energies from pq (rows, 16 rx): per real column of c, c o Hc and |Hc|^2:
+            # curv, e_floor, res (c o Hc, all rows), e_near_res, e_near (|Hc|^2 over the
+            # near rows) and e_near_ac (over the near-AC rows), one column each
+            n_z = len(lays[0]["z"])
+            sums = np.zeros((n_z, 16 * rx, 6))
+            for j, (rows, cols) in enumerate([
+                    (slice(None), slice(0, 2 * rx)), (slice(None), slice(2 * rx, 4 * rx)),
+                    (slice(None), slice(4 * rx, 6 * rx)), (lays[0]["n"], slice(12 * rx, 14 * rx)),
+                    (lays[0]["n"], slice(14 * rx, 16 * rx)),
+                    (lays[0]["ac"], slice(14 * rx, 16 * rx))]):
+                sums[rows, cols, j] = 1.0
             self._batch[nears] = dict(
                 z=z, zc=np.empty_like(z), c=np.stack([lay["c"] for lay in lays]),
                 gmask=gmask, gadd=gadd, rmask=rmask, rhs=rhs,
                 tr_pad=[0.0 if near else float(k) for near in nears],
                 r=[float(lay["ridge"][0, 0].real) for lay in lays],
-                n_a=[lay["n_a"] for lay in lays], sel=sel,
+                n_a=[lay["n_a"] for lay in lays], sums=sums.reshape(-1, 6),
                 na=na,
                 pq=np.empty((m, len(lays[0]["z"]), 16 * rx)))
 
@@ -888,15 +896,11 @@ class AltitudePipeline:
         hv, pq = hc.view(np.float64), b["pq"]
         np.multiply(c.view(np.float64), hv, out=pq[:, :, : 8 * rx])
         np.multiply(hv, hv, out=pq[:, :, 8 * rx:])
-        sums = (b["sel"] @ pq).tolist()
+        sums = (pq.reshape(m, -1) @ b["sums"]).tolist()
         floors = tf.transpose(0, 2, 1) @ z[:, :nf]                      # (m, rx, n)
         fits = []
         for i in range(m):
-            s_all, s_near, s_ac = sums[i]
-            curv, e_floor, res = sum(s_all[: 2 * rx]), sum(s_all[2 * rx: 4 * rx]), \
-                sum(s_all[4 * rx: 6 * rx])
-            e_near_res, e_near = sum(s_near[12 * rx: 14 * rx]), sum(s_near[14 * rx:])
-            e_near_ac = sum(s_ac[14 * rx:])
+            curv, e_floor, res, e_near_res, e_near, e_near_ac = sums[i]
             # noise variance per sample of y, per RX, from the CFAR training mean
             noise = noises[i]
             sigma2 = noise * self._noise_to_y if noise > 0 else math.inf
@@ -997,7 +1001,6 @@ class _ToneSearch:
         self.q = q.view(np.float64).reshape(-1, 2 * n)
         self.q_coarse = np.ascontiguousarray(q[::_COARSE_STEP]).view(np.float64).reshape(
             -1, 2 * n)
-        self._y2 = np.empty((2 * rx, n), complex)
         # |q y|^2 summed per grid point: J = |q0 y|^2 + |q1 y|^2 and, with the multipath,
         # the rule's |q1 y|^2 - |floor y|^2 / mp_w (> 0: out)
         per = 2 * rx
@@ -1007,6 +1010,16 @@ class _ToneSearch:
             sums[per: 2 * per, 1] = 1.0
             sums[2 * per:, 1] = -1.0
         self._sums = sums
+
+    @staticmethod
+    def real_form(ys: np.ndarray) -> np.ndarray:
+        """The frames' y (m, rx, n) as the searches take them: [conj(y) | i conj(y)] as
+        reals, (m, 2n, 2 rx) each contiguous."""
+        m, rx, n = ys.shape
+        y2 = np.empty((m, 2 * rx, n), complex)
+        np.conjugate(ys, out=y2[:, :rx])
+        np.multiply(y2[:, :rx], 1j, out=y2[:, rx:])
+        return np.ascontiguousarray(y2.view(np.float64).transpose(0, 2, 1))
 
     def _crit(self, q: np.ndarray, lo: int, hi: int, y: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray]:
@@ -1021,15 +1034,11 @@ class _ToneSearch:
 
     def run(self, y: np.ndarray, f_coarse: float, wide: bool
             ) -> tuple[float, tuple[np.ndarray, np.ndarray], float]:
-        """The best frequency for `y` (rx, n) contiguous, the frequencies looked at and J
+        """The best frequency for `y` (its `real_form`), the frequencies looked at and J
         there (without the multipath rule where it ruled a point out; two arrays), and the
         best J."""
         n = len(self.f)
         i0 = int(round((f_coarse - self.f_start) / self.step))
-        y2, rx = self._y2, len(y)
-        np.conjugate(y, out=y2[:rx])
-        np.multiply(y2[:rx], 1j, out=y2[rx:])
-        y = np.ascontiguousarray(y2.view(np.float64).T)
         looked = []
         if wide:
             top = -(-min(i0 + _FIT_OVERSAMPLE + 1, n) // _COARSE_STEP)
