@@ -26,7 +26,10 @@ Steps for one frame `iq` (rx, chirps, samples):
    background the near-range subspace (below) is first projected out of every chirp, so that
    DC and clutter do not hide the floor; there the map is two matrix products with windows,
    padding, Doppler shift and projection precomputed (the same to rounding; the calibrated
-   path keeps the first release's FFTs for its bits).
+   path keeps the first release's FFTs for its bits). With the self background, the map of
+   the frame less the background comes out of the same two products, and the two readings
+   (steps 3-6) go through their steps together (`_detect`, `_quality_many`: one solve for
+   both fits), in fewer numpy calls (the time per frame: BENCHMARKS).
 3. CA-CFAR: the noise level is the mean over Doppler bins of at least `train_doppler_min`
    (fast, nothing indoors moves there) and over ranges up to `noise_range_max`; cells under test
    are the range bins of the gate and the Doppler bins within `max_speed`. The scale factor
@@ -72,7 +75,7 @@ import numpy as np
 
 from nbcore.errors import UserError
 from radar.background import BackgroundConfig, SelfBackground
-from radar.frames import RadarParams
+from radar.frames import C, RadarParams
 
 REFINE_METHODS = ("fit", "parabolic", "none")
 BACKGROUNDS = ("self", "none")     # or an array: a calibration (radar.calibration)
@@ -162,9 +165,10 @@ class _Fit:
     range_sd: float = math.nan
     near_db: float = math.nan
     residual_db: float = math.nan
-    floor_model: np.ndarray | None = None  # (n, rx) floor + multipath in y
+    floor_model: np.ndarray | None = None  # (rx, n) floor + multipath in y
     near_excess_db: float = math.nan      # near-range residual re noise (the reset statistic)
     near_ac_db: float = math.nan          # near-range energy but DC, re the floor (unweighted)
+    chirp_sum: complex | None = None       # sum of the derotation (flat Doppler weights)
 
 
 class AltitudePipeline:
@@ -245,6 +249,9 @@ class AltitudePipeline:
         self.background = background
         self._nn = np.arange(n)
         self._chirp_t = np.arange(nc) * params.prt
+        self._mean_c = np.full(nc, 1.0 / nc)             # the chirp mean, as a product
+        self._wavelength, self._slope = params.wavelength, params.slope
+        self._two_slope = 2.0 * self._slope               # range_of(f) = f C / (2 S)
         self.last_map: np.ndarray | None = None   # power map of the last frame (for display)
         self.last_noise = math.nan                 # and its CFAR noise estimate
         if self.mode == "file":
@@ -252,6 +259,7 @@ class AltitudePipeline:
         else:
             self.w_fit, self.wd_fit = _tukey(n, cfg.fit_taper), _tukey(nc, cfg.fit_taper)
         self._sw = float(self.w_fit.sum())
+        self._wd_flat = bool(np.all(self.wd_fit == 1.0))
         # map noise per cell = rx sigma_x^2 sum(w_r^2) sum(w_d^2); y's = sigma_x^2 sum(wd_fit^2)
         self._noise_to_x = 1.0 / float(
             params.n_rx * (self.w_r ** 2).sum() * (self.w_d ** 2).sum())
@@ -268,12 +276,14 @@ class AltitudePipeline:
                     f = self._fit_f
                     self._search[near] = _ToneSearch(
                         f, self._columns(f, near), self.w_fit, cfg.multipath,
-                        10 ** (cfg.max_multipath_db / 10))
+                        10 ** (cfg.max_multipath_db / 10), params.n_rx)
         # the searched Doppler rows are one run of bins: a slice reads them without a copy
         contiguous = bool(np.all(np.diff(self.cut_d) == 1))
         self._cut_rows = slice(int(self.cut_d[0]), int(self.cut_d[-1]) + 1) if contiguous \
             else self.cut_d
         self._n_train = len(self.train_d) * (self.k_noise + 1 - self.k_train_lo)
+        self._train_w = np.zeros(params.n_chirps)       # the training rows, as a product
+        self._train_w[self.train_d] = 1.0
         self.self_background = SelfBackground(params, cfg.self_background) \
             if self.mode == "self" else None
         # the last frames, for the difference reading (`_difference_reading`)
@@ -295,7 +305,7 @@ class AltitudePipeline:
         projected out)."""
         if self.mode == "file":
             return self._power_map(iq - self.background)
-        return self._dft_map(iq, near=True)
+        return self._maps(self._chirps(iq), near=True, far=False)[0]
 
     def _power_map(self, x: np.ndarray) -> np.ndarray:
         """The first release's map (FFTs), kept for the calibrated pipeline's bits."""
@@ -304,15 +314,36 @@ class AltitudePipeline:
         # fftshift over Doppler: a permutation of the rows, after the sum over RX
         return (rd.real ** 2 + rd.imag ** 2).sum(axis=0)[self._shift_d]
 
-    def _dft_map(self, x: np.ndarray, near: bool) -> np.ndarray:
-        """The same map as two matrix products (the same to rounding): the windows, the
-        padded range bins kept, the Doppler shift and (when `near`) the projection of the
-        near range out of every chirp (a weighted projection, `_build_near`) are in the
-        matrices."""
-        rx, nc, n = x.shape
-        spec = (x.reshape(rx * nc, n) @ self._dft_r[near]).reshape(rx, nc, -1)
-        rd = self._dft_d @ spec
-        return np.square(rd.view(np.float64)).reshape(rx, nc, -1, 2).sum(axis=(0, 3))
+    def _chirps(self, iq: np.ndarray) -> np.ndarray:
+        """The frame as the matrix products of the uncalibrated path take it: (rx, chirps,
+        samples), complex128 (a product of complex64 with complex128 misses BLAS)."""
+        return iq.astype(complex)
+
+    def _maps(self, xc: np.ndarray, *, near: bool, far: bool,
+              bg: np.ndarray | None = None) -> np.ndarray:
+        """Power maps (maps, doppler, range bins 0..k_keep) of the chirps `xc` (`_chirps`):
+        with the near range projected out of every chirp (when `near`), then of the chirps
+        less `bg` (rx, samples; when `far`). The same maps as the FFTs of `_power_map` to
+        rounding, in two matrix products for all of them: the range DFT (Hann window, the
+        padded bins kept, and the near range's coefficients N^H W x as extra columns), and
+        the Doppler DFT (Blackman window, rows in fftshift order). Between them the
+        weighted projection of the near range (`_build_near`) and the background (the
+        same in every chirp) come off the range spectra: both are linear."""
+        rx, nc, n = xc.shape
+        k, m = self.k_keep, int(near) + int(far)
+        spec = xc.reshape(rx * nc, n) @ self._dft_rn             # (rx nc, k + K)
+        s = spec[:, :k].reshape(rx, nc, k)
+        buf = np.empty((rx, nc, m, k), complex)
+        if near:
+            np.subtract(s, (spec[:, k:] @ self._near_m).reshape(rx, nc, k), out=buf[:, :, 0])
+        if far:
+            if bg is None:
+                buf[:, :, m - 1] = s
+            else:
+                np.subtract(s, (bg @ self._dft_rn[:, :k])[:, None], out=buf[:, :, m - 1])
+        rd = np.square(np.matmul(self._dft_d, buf.reshape(rx, nc, m * k)).view(np.float64))
+        pm = rd.sum(axis=0).reshape(nc, m, k, 2)                  # |.|^2 summed over RX
+        return (pm[..., 0] + pm[..., 1]).transpose(1, 0, 2)
 
     def process(self, iq: np.ndarray) -> Detection:
         p = self.params
@@ -322,7 +353,12 @@ class AltitudePipeline:
         if self.mode == "file":
             return self._process_file(iq)
         bg = self.self_background
-        det, fit = self._detect(iq, near=True)
+        xc = self._chirps(iq)
+        # the background's map is made with the frame's (it needs no reading of the frame)
+        bgv = bg.value if bg is not None and bg.usable else None
+        pms = self._maps(xc, near=True, far=bgv is not None, bg=bgv)
+        found = self._detect(xc, pms, (True, False)[: len(pms)], (None, bgv))
+        det, fit = found[0]
         if bg is None:
             det.background = "none"
             return det
@@ -332,13 +368,13 @@ class AltitudePipeline:
         # again; `radar.background`)
         floor_model = self._chirp_mean_model(fit, det) if det.valid else None
         excess = math.nan
-        if bg.usable:
-            x = iq - bg.value[:, None, :]
-            det2, fit2 = self._detect(x, near=False)
+        xbar = self._mean_c @ xc                                       # (rx, n)
+        if bgv is not None:
+            det2, fit2 = found[1]
             if fit2 is None:
                 # no reading to fit the floor out first (the map's peak may be the clutter
                 # the background misses): the near range of the chirp mean against noise
-                excess = self._near_excess_db(x)
+                excess = self._near_excess_db(xbar - bgv)
             else:
                 excess = fit2.near_excess_db
                 if floor_model is None:
@@ -356,10 +392,9 @@ class AltitudePipeline:
             elif not det.valid and det.reason in ("uncertain", "no_detection", "outside_gate"):
                 det = det2                  # neither is valid: say why with the background
         noise_x = self._last_noise * self._noise_to_x
-        xbar = iq.mean(axis=1)
-        c_ac = xbar @ self._near_ac_conj
-        near_e = float((c_ac.real ** 2 + c_ac.imag ** 2).sum()) - \
-            noise_x / p.n_chirps * c_ac.size
+        c_ac = (xbar @ self._near_ac_conj).view(np.float64)
+        near_e = float(np.dot(c_ac.ravel(), c_ac.ravel())) - \
+            noise_x / p.n_chirps * (c_ac.size // 2)
         bg.observe(iq, noise_var=noise_x, floor_model=floor_model,
                    near_excess_db=excess, near_energy=near_e, xbar=xbar)
         # the difference of a floor that hardly moved is mostly the clutter's jitter and the
@@ -367,33 +402,37 @@ class AltitudePipeline:
         # energy (the background's change test, over the same frames)
         if not det.valid and self.config.difference_reading and bg.moved and \
                 len(self._recent) == self._recent.maxlen:
-            det3 = self._difference_reading(iq)
+            det3 = self._difference_reading(xc)
             if det3 is not None:
                 det = det3
-        self._recent.append(iq.copy())     # the caller may reuse its buffer
+        self._recent.append(xc)            # a copy: the caller may reuse its buffer
         det.background = bg.state
         if not det.valid and det.reason == "uncertain" and not bg.usable:
             det.reason = "warming_up"
         return det
 
-    def _difference_reading(self, iq: np.ndarray) -> Detection | None:
+    def _difference_reading(self, xc: np.ndarray) -> Detection | None:
         """The floor read from the frame minus the one `motion_lag` frames before: the rigid
         clutter cancels (and with it whatever the background got wrong), a floor that turned
         its phase is left. Only a valid reading of a floor that moved less than
         `difference_max_shift` in between counts (the two frames then see it at one range);
         None otherwise. The map shown stays the frame's."""
         keep = self.last_map, self.last_noise, self._last_noise
-        x = iq - self._recent[0]
-        det, _ = self._detect(x, near=False)
+        x = xc - self._recent[0]
+        det, _ = self._detect(x, self._maps(x, near=False, far=True), (False,), (None,))[0]
         self.last_map, self.last_noise, self._last_noise = keep
         shift = abs(det.velocity) * self._recent.maxlen * self.params.frame_period
         return det if det.valid and shift <= self.config.difference_max_shift else None
 
-    def _peak(self, pm: np.ndarray, noise: float) -> tuple[int, int, float, float, str | None]:
+    def _peak(self, pm: np.ndarray, noise: float, at: int | None = None
+              ) -> tuple[int, int, float, float, str | None]:
         """The strongest cell in the gate's range bins and searched Doppler cells: (kd, kr,
-        power, SNR in dB, the reason it is rejected or None)."""
-        cut = pm[self._cut_rows, self.k_lo: self.k_hi + 1]
-        i_d, i_r = divmod(int(cut.argmax()), cut.shape[1])
+        power, SNR in dB, the reason it is rejected or None); `at`: its index in them,
+        when the caller found it."""
+        n_r = self.k_hi + 1 - self.k_lo
+        if at is None:
+            at = int(pm[self._cut_rows, self.k_lo: self.k_hi + 1].argmax())
+        i_d, i_r = divmod(at, n_r)
         kd, kr = int(self.cut_d[i_d]), int(self.k_lo + i_r)
         peak = float(pm[kd, kr])
         snr_db = 10 * math.log10(peak / noise) if noise > 0 and peak > 0 else -math.inf
@@ -448,46 +487,74 @@ class AltitudePipeline:
                              background="file", estimate=r, **q)
         return Detection(r, v, snr_db, True, "ok", kr, kd, background="file", estimate=r, **q)
 
-    def _detect(self, x: np.ndarray, *, near: bool) -> tuple[Detection, _Fit | None]:
-        """Map of `x` (with the near range projected out when `near`), CFAR, velocity,
-        then the fit to `x` (joint with the near-range subspace when `near`) and the
-        validity of the reading."""
+    def _detect(self, xc: np.ndarray, pms: np.ndarray, nears: tuple[bool, ...],
+                bgs: tuple[np.ndarray | None, ...]) -> list[tuple[Detection, _Fit | None]]:
+        """CFAR and velocity on each map `pms[i]` of the chirps `xc` (`_chirps`) less
+        `bgs[i]` (with the near range projected out when `nears[i]`: `_maps`), then the fit
+        to them (joint with the near-range subspace when `nears[i]`) and the validity of the
+        reading; the maps' steps taken together where they are alike."""
         p, cfg = self.params, self.config
-        pm = self._dft_map(x, near)
-        noise = float(pm[self.train_d, self.k_train_lo: self.k_noise + 1].sum()) / self._n_train
-        self._last_noise = noise
-        self.last_map, self.last_noise = pm, noise      # for display (the ground station)
-        kd, kr, peak, snr_db, rejected = self._peak(pm, noise)
-        if rejected:
-            return Detection(math.nan, math.nan, snr_db, False, rejected, kr, kd), None
-        v = self._velocity(pm, kd, kr, peak)
-        fit = None
-        f = self._coarse_frequency(pm, kd, kr, peak)
-        if f is None:
-            y = self._derotated(x, v)
-            f, search, j_best = self._search[near].run(y, kr * self.bin_hz, wide=near)
-            fit = self._quality(y, f, noise, near, (search, j_best))
-        r = float(p.range_of(f))
-        if cfg.doppler_correction:
-            r -= v * p.f0 / p.slope
-        det = Detection(r, v, snr_db, True, "ok", kr, kd, estimate=r)
-        if fit is not None:
-            det.range_sd, det.near_db, det.residual_db = \
-                fit.range_sd, fit.near_db, fit.residual_db
-        if not cfg.gate[0] <= r <= cfg.gate[1]:
-            det.valid, det.reason = False, "outside_gate"
-        elif fit is not None and not fit.range_sd <= (
-                cfg.max_range_sd if near else cfg.max_range_sd_background):
-            det.valid, det.reason = False, "uncertain"
-        elif fit is not None and not fit.residual_db <= cfg.max_residual_db:
-            det.valid, det.reason = False, "mismatch"
-        elif fit is not None and r < 2 * cfg.ambiguous_range and not fit.near_ac_db < (
-                cfg.max_near_db if near else cfg.max_near_db_background):
-            # so much near-range energy may be a floor at r/2, and this its echo at 2R
-            det.valid, det.reason = False, "uncertain"
-        if not det.valid:
-            det.range = math.nan
-        return det, fit
+        m = len(nears)
+        noises = ((pms[:, :, self.k_train_lo: self.k_noise + 1].sum(axis=2) @ self._train_w)
+                  / self._n_train).tolist()
+        self._last_noise = noises[-1]
+        self.last_map, self.last_noise = pms[-1], noises[-1]   # for display
+        at = pms[:, self._cut_rows, self.k_lo: self.k_hi + 1].reshape(m, -1).argmax(
+            axis=1).tolist()
+        out: list[Any] = []
+        todo = []
+        for i in range(m):
+            kd, kr, peak, snr_db, rejected = self._peak(pms[i], noises[i], at[i])
+            if rejected:
+                out.append((Detection(math.nan, math.nan, snr_db, False, rejected, kr, kd),
+                            None))
+                continue
+            v = self._velocity(pms[i], kd, kr, peak)
+            f = self._coarse_frequency(pms[i], kd, kr, peak)
+            out.append([kd, kr, snr_db, v, f, None])
+            if f is None:
+                todo.append(i)
+        if todo:
+            ys, sums = self._summed(xc, [out[i][3] for i in todo], [bgs[i] for i in todo])
+            yr = _ToneSearch.real_form(ys)
+            looks = [self._search[nears[i]].run(y, out[i][1] * self.bin_hz, wide=nears[i])
+                     for y, i in zip(yr, todo)]
+            args = ([f for f, _, _ in looks], [noises[i] for i in todo],
+                    tuple(nears[i] for i in todo), [(s, j) for _, s, j in looks])
+            fits = self._quality_many(ys, *args) if self._batch_fit else [
+                self._quality(y.T, f, nz, nr, sr) for y, f, nz, nr, sr in zip(ys, *args)]
+            for i, fit, d in zip(todo, fits, sums):
+                fit.chirp_sum = d if self._wd_flat else None
+                out[i][4:] = fit.f, fit
+        found = []
+        for i in range(m):
+            if isinstance(out[i], tuple):
+                found.append(out[i])
+                continue
+            kd, kr, snr_db, v, f, fit = out[i]
+            near = nears[i]
+            r = f * C / self._two_slope                     # p.range_of(f), as Python floats
+            if cfg.doppler_correction:
+                r -= v * p.f0 / self._slope
+            det = Detection(r, v, snr_db, True, "ok", kr, kd, estimate=r)
+            if fit is not None:
+                det.range_sd, det.near_db, det.residual_db = \
+                    fit.range_sd, fit.near_db, fit.residual_db
+            if not cfg.gate[0] <= r <= cfg.gate[1]:
+                det.valid, det.reason = False, "outside_gate"
+            elif fit is not None and not fit.range_sd <= (
+                    cfg.max_range_sd if near else cfg.max_range_sd_background):
+                det.valid, det.reason = False, "uncertain"
+            elif fit is not None and not fit.residual_db <= cfg.max_residual_db:
+                det.valid, det.reason = False, "mismatch"
+            elif fit is not None and r < 2 * cfg.ambiguous_range and not fit.near_ac_db < (
+                    cfg.max_near_db if near else cfg.max_near_db_background):
+                # so much near-range energy may be a floor at r/2, and this its echo at 2R
+                det.valid, det.reason = False, "uncertain"
+            if not det.valid:
+                det.range = math.nan
+            found.append((det, fit))
+        return found
 
     # -- the near-range subspace ------------------------------------------------------------
 
@@ -523,16 +590,15 @@ class AltitudePipeline:
             (u.conj().T @ ((w * w)[:, None] * u)) @ self._near_ginv).real) if k else 1.0
 
     def _build_dft(self) -> None:
-        """The matrices of `_dft_map`: range (n, k_keep) with the Hann window, without and
-        with the near-range projection; Doppler (nc, nc) with the Blackman window, its rows
-        in fftshift order."""
+        """The matrices of `_maps`: range (n, k_keep + K) with the Hann window, then the
+        near range's N^H W; the near range's share of the range bins (K, k_keep); Doppler
+        (nc, nc) with the Blackman window, its rows in fftshift order."""
         p, nf = self.params, self.config.range_fft
-        nc = p.n_chirps
+        nc, k = p.n_chirps, self.k_keep
         self._shift_d = np.fft.fftshift(np.arange(nc))
-        r = self.w_r[:, None] * np.exp(-2j * np.pi * np.outer(self._nn, np.arange(self.k_keep))
-                                        / nf)
-        near = r - self._near_l @ (self._near_r @ r) if self.config.near_rank else r
-        self._dft_r = {False: r, True: np.ascontiguousarray(near)}
+        r = self.w_r[:, None] * np.exp(-2j * np.pi * np.outer(self._nn, np.arange(k)) / nf)
+        self._dft_rn = np.ascontiguousarray(np.concatenate([r, self._near_l], axis=1))
+        self._near_m = self._near_r @ r                           # (K, k)
         c = np.arange(nc)
         self._dft_d = self.w_d[None, :] * np.exp(-2j * np.pi * np.outer(self._shift_d, c) / nc)
 
@@ -589,13 +655,29 @@ class AltitudePipeline:
         g += _RIDGE * np.trace(g, axis1=1, axis2=2).real[:, None, None] * np.eye(b.shape[1])
         return f, np.ascontiguousarray(b.conj() * w), np.linalg.inv(g)
 
+    def _summed(self, xc: np.ndarray, vs: list[float], bgs: list[np.ndarray | None]
+                ) -> tuple[np.ndarray, list[complex]]:
+        """The chirps `xc` (`_chirps`) less `bgs[i]` summed coherently after removing the
+        Doppler of `vs[i]`: (len(vs), rx, n), each contiguous (`_derotated` of the
+        uncalibrated path), and the sums of the derotations. A background is the same in
+        every chirp: less its share, the sum of the weights times it."""
+        k = np.array([-2j * np.pi * (2 * v / self._wavelength) for v in vs])
+        derot = np.exp(k[:, None] * self._chirp_t)
+        if not self._wd_flat:
+            derot *= self.wd_fit
+        ys = (derot[:, None, None] @ xc)[:, :, 0]                  # (len(vs), rx, n)
+        sums = derot.sum(axis=1).tolist()
+        for y, d, bg in zip(ys, sums, bgs):
+            if bg is not None:
+                y -= d * bg
+        return ys, sums
+
     def _derotated(self, x: np.ndarray, v: float) -> np.ndarray:
-        """The chirps summed coherently after removing the Doppler of `v`: (n, rx)."""
+        """The chirps summed coherently after removing the Doppler of `v`: (n, rx), the
+        first release's sum, bit for bit (the calibrated path)."""
         derot = self.wd_fit * np.exp(-2j * np.pi * (2 * v / self.params.wavelength) *
                                      self._chirp_t)
-        if self.mode == "file":                    # the first release's sum, bit for bit
-            return np.einsum("rcn,c->nr", x, derot)
-        return (derot @ x).T                       # the same to rounding, a BLAS product
+        return np.einsum("rcn,c->nr", x, derot)
 
     def _fit_y(self, y: np.ndarray, f_coarse: float,
                table: tuple[np.ndarray, np.ndarray, np.ndarray]) -> float:
@@ -652,9 +734,51 @@ class AltitudePipeline:
         self._w2_share = float((w * w).sum() / w.sum())
         self._dn = 2j * np.pi * self._nn / p.fs
         self._dn2 = 2 * self._dn
+        # `_quality_many`: flat weights, and the same rows of z with and without the near
+        # range in the fit (no DC column); the tones' sample indices and derivatives' factors
+        self._batch_fit = self._w_flat and not cfg.dc_term
+        self._tone_n = np.stack([self._nn, 2 * self._nn])[:nf]
+        self._dn_tones = np.stack([self._dn, self._dn2])[:nf]
+        self._batch: dict[tuple[bool, ...], dict[str, Any]] = {}
+        for nears in ((True,), (False,), (True, False)):
+            lays = [self._quality_layout[near] for near in nears]
+            m, na = len(nears), nf + k
+            z = np.stack([lay["z"] for lay in lays])
+            # G of a fit without the near range in the fit: its N block the identity and
+            # apart, and no N rows on the right: the same solution, tr G^-1 + K
+            gmask = np.ones((m, na, na))
+            gadd = np.zeros((m, na, na), complex)
+            rmask = np.ones((m, na, 1))
+            for i, (near, lay) in enumerate(zip(nears, lays)):
+                gadd[i, : lay["n_a"], : lay["n_a"]] = lay["ridge"]
+                if not near:
+                    gmask[i, nf:] = gmask[i, :, nf:] = 0.0
+                    gadd[i, nf:, nf:] = np.eye(k)
+                    rmask[i, nf:] = 0.0
+            rhs = np.zeros((m, na, nf + rx + na), complex)
+            rhs[:, :, nf + rx:] = np.eye(na)
+            # the energies from pq (rows, 16 rx): per real column of c, c o Hc and |Hc|^2:
+            # curv, e_floor, res (c o Hc, all rows), e_near_res, e_near (|Hc|^2 over the
+            # near rows) and e_near_ac (over the near-AC rows), one column each
+            n_z = len(lays[0]["z"])
+            sums = np.zeros((n_z, 16 * rx, 6))
+            for j, (rows, cols) in enumerate([
+                    (slice(None), slice(0, 2 * rx)), (slice(None), slice(2 * rx, 4 * rx)),
+                    (slice(None), slice(4 * rx, 6 * rx)), (lays[0]["n"], slice(12 * rx, 14 * rx)),
+                    (lays[0]["n"], slice(14 * rx, 16 * rx)),
+                    (lays[0]["ac"], slice(14 * rx, 16 * rx))]):
+                sums[rows, cols, j] = 1.0
+            self._batch[nears] = dict(
+                z=z, zc=np.empty_like(z), c=np.stack([lay["c"] for lay in lays]),
+                gmask=gmask, gadd=gadd, rmask=rmask, rhs=rhs,
+                tr_pad=[0.0 if near else float(k) for near in nears],
+                r=[float(lay["ridge"][0, 0].real) for lay in lays],
+                n_a=[lay["n_a"] for lay in lays], sums=sums.reshape(-1, 6),
+                na=na,
+                pq=np.empty((m, len(lays[0]["z"]), 16 * rx)))
 
     def _quality(self, y: np.ndarray, f: float, noise: float, near: bool,
-                 search: tuple[list[tuple[np.ndarray, np.ndarray]], float] | None = None
+                 search: tuple[tuple[np.ndarray, np.ndarray], float] | None = None
                  ) -> _Fit:
         """Refit at `f`: the floor's amplitude, the predicted range sd, near-range energy and
         residual (module docstring, step 6). The sd is the larger of the curvature's and a
@@ -712,16 +836,7 @@ class AltitudePipeline:
         var_f = sigma2 * max(ratio, 1.0) * spread / (2 * curv * curv) if curv > 0 else math.inf
         sd_f = math.sqrt(var_f)
         if search:
-            # 3 sd of one parameter: the criterion drops by 9/2 sigma^2 (rect weights)
-            drop = 4.5 * sigma2 * max(ratio, 1.0) * self._w2_share
-            looked, best = search
-            f_lo = f_hi = f
-            for fq, j in looked:                    # each fq ascending: its ends are enough
-                sel = fq[j >= best - drop]
-                if len(sel):
-                    f_lo, f_hi = min(f_lo, sel[0]), max(f_hi, sel[-1])
-            half = 0.5 * (float(f_hi - f_lo) + self._fit_step)
-            sd_f = max(sd_f, half / 3)
+            sd_f = max(sd_f, self._search_half(search, f, sigma2 * max(ratio, 1.0)) / 3)
         sd = float(p.range_of(sd_f)) if math.isfinite(sd_f) else math.inf
         # near-range energy not explained by the floor (clutter left), re the floor's energy
         if self._near.shape[1]:
@@ -734,17 +849,93 @@ class AltitudePipeline:
             excess = e_near_res / (sigma2 * p.n_rx * self._near_noise)
         else:
             e_near, e_near_ac, excess = 0.0, 0.0, 0.0
-        floor = z[:nf].T @ tf                                           # (n, rx)
+        floor = tf.T @ z[:nf]                                           # (rx, n)
         return _Fit(f, y, sd, _db(e_near / e_floor) if e_floor > 0 else math.inf,
                     _db(ratio), floor, _db(excess),
                     _db(e_near_ac / e_floor_raw) if e_floor_raw > 0 else math.inf)
 
-    def _near_excess_db(self, x: np.ndarray) -> float:
-        """Energy of the chirp mean of `x` in the near-range subspace re its noise, dB."""
+    def _quality_many(self, ys: np.ndarray, fs: list[float], noises: list[float],
+                      nears: tuple[bool, ...],
+                      searches: list[tuple[tuple[np.ndarray, np.ndarray], float]]
+                      ) -> list[_Fit]:
+        """`_quality` of several fits at once (y (rx, n) each; flat weights, no DC column:
+        the uncalibrated path's default), the same quantities to rounding in fewer, larger
+        steps (tests/radar/test_fast_path.py holds them equal). With W = I the near-range
+        basis N is orthonormal and its block of G = A^H A + ridge is a constant: G is
+        solved through the Schur complement S = G_TT - X G_NT of the floor tones T, X =
+        G_TN (G_NN)^-1 (a 2x2, in Python), its trace tr G^-1 = tr S^-1 + tr G_NN^-1 +
+        tr S^-1 X X^H; a fit without the near range is the same with G_NN^-1 = 0. Every
+        energy is a column sum of conj(c) o (H c) or of |H c|^2 over some rows of the Gram
+        matrix H: one product with a row selector."""
+        p, b = self.params, self._batch[nears]
+        rx, lay = p.n_rx, self._quality_layout[nears[0]]
+        nf, m = len(self._tone_n), len(nears)
+        d0, y0, na = lay["d"].start, lay["y"].start, b["na"]
+        z, c = b["z"], b["c"]
+        k = np.array([2j * np.pi * f / p.fs for f in fs])
+        np.exp(k[:, None, None] * self._tone_n, out=z[:, :nf])            # f, 2f
+        np.multiply(self._dn_tones, z[:, :nf], out=z[:, d0: d0 + nf])     # d/df
+        z[:, y0: y0 + rx] = ys
+        h = np.conjugate(z, out=b["zc"]) @ z.transpose(0, 2, 1)           # Z^H Z
+        # [P | theta | G^-1] = G^-1 [A^H D | A^H y | I], all fits in one solve: a fit
+        # without the near range has it as an identity block, apart (`_build_quality`)
+        rhs = b["rhs"]
+        np.multiply(h[:, :na, d0: y0 + rx], b["rmask"], out=rhs[:, :, : nf + rx])
+        sol = np.linalg.solve(h[:, :na, :na] * b["gmask"] + b["gadd"], rhs)
+        tr_g = np.trace(sol[:, :, nf + rx:], axis1=1, axis2=2).real.tolist()
+        theta = sol[:, :, nf: nf + rx]                                    # (m, K, rx)
+        tf = theta[:, :nf]
+        ntf = -tf
+        c[:, d0: d0 + nf, :rx] = tf
+        np.matmul(sol[:, :, :nf], ntf, out=c[:, :na, :rx])
+        c[:, :nf, rx: 2 * rx] = tf
+        np.negative(theta, out=c[:, :na, 2 * rx: 3 * rx])
+        c[:, :nf, 3 * rx:] = ntf
+        hc = h @ c
+        # per real column of c: sum over rows of c o Hc (all rows), |Hc|^2 (near, near-AC)
+        hv, pq = hc.view(np.float64), b["pq"]
+        np.multiply(c.view(np.float64), hv, out=pq[:, :, : 8 * rx])
+        np.multiply(hv, hv, out=pq[:, :, 8 * rx:])
+        sums = (pq.reshape(m, -1) @ b["sums"]).tolist()
+        floors = tf.transpose(0, 2, 1) @ z[:, :nf]                      # (m, rx, n)
+        fits = []
+        for i in range(m):
+            curv, e_floor, res, e_near_res, e_near, e_near_ac = sums[i]
+            # noise variance per sample of y, per RX, from the CFAR training mean
+            noise = noises[i]
+            sigma2 = noise * self._noise_to_y if noise > 0 else math.inf
+            dof = self._sw - b["n_a"][i] + b["r"][i] * (tr_g[i] - b["tr_pad"][i])
+            ratio = res / (sigma2 * rx * max(dof, 1e-9))
+            var_f = sigma2 * max(ratio, 1.0) / (2 * curv) if curv > 0 else math.inf
+            sd_f = math.sqrt(var_f)
+            if searches[i]:
+                sd_f = max(sd_f, self._search_half(searches[i], fs[i],
+                                                   sigma2 * max(ratio, 1.0)) / 3)
+            sd = sd_f * C / self._two_slope if math.isfinite(sd_f) else math.inf
+            excess = e_near_res / (sigma2 * rx * self._near_noise) if self._near.shape[1] \
+                else 0.0
+            fits.append(_Fit(fs[i], ys[i], sd, _db(e_near / e_floor) if e_floor > 0 else
+                             math.inf, _db(ratio), floors[i], _db(excess),
+                             _db(e_near_ac / e_floor) if e_floor > 0 else math.inf))
+        return fits
+
+    def _search_half(self, search: tuple[tuple[np.ndarray, np.ndarray], float], f: float,
+                     s2: float) -> float:
+        """Half the width of the region within 3 sd of the best criterion among the points
+        the search looked at (and `f`), `s2` the noise variance the residual says."""
+        # 3 sd of one parameter: the criterion drops by 9/2 sigma^2 (rect weights)
+        (fq, jq), best = search
+        sel = fq[jq >= best - 4.5 * s2 * self._w2_share]
+        if len(sel):
+            return 0.5 * (max(f, float(sel.max())) - min(f, float(sel.min())) + self._fit_step)
+        return 0.5 * self._fit_step
+
+    def _near_excess_db(self, xbar: np.ndarray) -> float:
+        """Energy of a chirp mean (rx, samples) in the near-range subspace re its noise, dB."""
         if not self._near.shape[1] or not self._last_noise > 0:
             return math.nan
         p, w = self.params, self.w_fit
-        xbar = x.mean(axis=1).T                                       # (n, rx)
+        xbar = xbar.T                                                 # (n, rx)
         c = self._near_ginv @ (self._near.conj().T @ (w[:, None] * xbar))
         e = float(np.einsum("kr,kl,lr->", c.conj(), self._near_g, c).real)
         sigma2 = self._last_noise * self._noise_to_x / p.n_chirps
@@ -754,12 +945,14 @@ class AltitudePipeline:
         """The fitted floor + multipath as it appears in the chirp mean: (rx, n)."""
         if fit is None or fit.floor_model is None:
             return None
-        p = self.params
-        v = det.velocity
-        ph = np.exp(2j * np.pi * (2 * v / p.wavelength) * self._chirp_t)
         # y sums w_d * derotated chirps: a steady tone a*b becomes a*b*sum(w_d)
-        gain = ph.mean() / self._wd_sum
-        return (fit.floor_model * gain).T
+        if fit.chirp_sum is not None:     # flat w_d: the chirps' phases, conjugated
+            gain = fit.chirp_sum.conjugate() / self.params.n_chirps / self._wd_sum
+        else:
+            ph = np.exp(2j * np.pi * (2 * det.velocity / self.params.wavelength) *
+                        self._chirp_t)
+            gain = ph.mean() / self._wd_sum
+        return fit.floor_model * gain
 
 
 class _ToneSearch:
@@ -775,7 +968,7 @@ class _ToneSearch:
     floor), first at every `_COARSE_STEP`-th point, then around the best one."""
 
     def __init__(self, f: np.ndarray, basis: np.ndarray, w: np.ndarray,
-                 multipath: bool, mp_max: float = 1.0) -> None:
+                 multipath: bool, mp_max: float = 1.0, rx: int = 2) -> None:
         # the tones f (and 2f) are the basis' first columns; the others (DC, near range) are
         # the same at every f. Ordered last, they make J = |L^-1 h|^2 a constant (the fixed
         # columns' share, which the search needs not) plus the floor tones' rows of L^-1
@@ -791,47 +984,65 @@ class _ToneSearch:
         if multipath:
             # the amplitudes theta = G^-1 h = L^-H (L^-1 h): L^-H is upper triangular, so
             # the floor tones' amplitudes take only their own rows of L^-1 h: the floor's is
-            # one more row of q, the echo's |r11|^2 times the 2f row's energy
+            # one more row of q, the echo's |r11|^2 times the 2f row's energy. The rule
+            # (echo |r11|^2 |q1 y|^2 / mp_max above the floor's |floor y|^2) is read as
+            # |q1 y|^2 > |floor y|^2 / mp_w: the floor's row is scaled by mp_w^-1/2
             r = np.swapaxes(linv.conj(), 1, 2)[:, -nt:, -nt:]
             floor_row = r[:, 0, 0, None] * q[:, 0] + r[:, 0, 1, None] * q[:, 1]
-            q = np.concatenate([q, floor_row[:, None]], axis=1)
-            self.mp_w = np.abs(r[:, 1, 1]) ** 2 / mp_max
+            mp_w = np.abs(r[:, 1, 1]) ** 2 / mp_max
+            q = np.concatenate([q, (floor_row / np.sqrt(mp_w)[:, None])[:, None]], axis=1)
         self.rows = q.shape[1]
-        # q y in real arithmetic, [Re q, Im q] @ [[Re y, Im y], [-Im y, Re y]]: a complex
-        # product with two columns is several times slower in BLAS than this real one
-        q = np.concatenate([q.real, q.imag], axis=2)
-        self.q = np.ascontiguousarray(q.reshape(-1, q.shape[-1]))
-        self.q_coarse = np.ascontiguousarray(q[::_COARSE_STEP].reshape(-1, q.shape[-1]))
+        # q y in real arithmetic, q's rows as reals [Re q_0, Im q_0, Re q_1, ...] times
+        # [conj(y) | i conj(y)] as reals (2n, 2 rx): [Re(q y) | Im(q y)] (a complex product
+        # with two columns is several times slower in BLAS than this real one, and one
+        # with two real columns, or a transposed one, slower than with four)
+        n = q.shape[2]
+        q = np.ascontiguousarray(q)
+        self.q = q.view(np.float64).reshape(-1, 2 * n)
+        self.q_coarse = np.ascontiguousarray(q[::_COARSE_STEP]).view(np.float64).reshape(
+            -1, 2 * n)
+        # |q y|^2 summed per grid point: J = |q0 y|^2 + |q1 y|^2 and, with the multipath,
+        # the rule's |q1 y|^2 - |floor y|^2 / mp_w (> 0: out)
+        per = 2 * rx
+        sums = np.zeros((self.rows * per, 2 if multipath else 1))
+        sums[: min(self.rows, 2) * per, 0] = 1.0
+        if multipath:
+            sums[per: 2 * per, 1] = 1.0
+            sums[2 * per:, 1] = -1.0
+        self._sums = sums
 
-    def _crit(self, q: np.ndarray, lo: int, hi: int, stride: int, y: np.ndarray
+    @staticmethod
+    def real_form(ys: np.ndarray) -> np.ndarray:
+        """The frames' y (m, rx, n) as the searches take them: [conj(y) | i conj(y)] as
+        reals, (m, 2n, 2 rx) each contiguous."""
+        m, rx, n = ys.shape
+        y2 = np.empty((m, 2 * rx, n), complex)
+        np.conjugate(ys, out=y2[:, :rx])
+        np.multiply(y2[:, :rx], 1j, out=y2[:, rx:])
+        return np.ascontiguousarray(y2.view(np.float64).transpose(0, 2, 1))
+
+    def _crit(self, q: np.ndarray, lo: int, hi: int, y: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray]:
-        """J on grid points lo..hi of `q` (every `stride`-th of the fine grid): the
-        criterion with the multipath rule applied (-inf where it fails), and without. `y`:
-        the real form (2n, 2rx) of the frame's (n, rx) (`run`)."""
-        v = q[lo * self.rows: hi * self.rows] @ y                 # (F rows, 2rx): Re, Im
-        e = np.square(v).reshape(hi - lo, self.rows, -1).sum(axis=2)
+        """J on grid points lo..hi of `q` (the fine grid or every `_COARSE_STEP`-th of it):
+        the criterion with the multipath rule applied (-inf where it fails), and without.
+        `y`: the real form (2n, 2 rx) of the frame's (rx, n) (`run`)."""
+        v = q[lo * self.rows: hi * self.rows] @ y            # (F rows, 2rx): Re, Im
+        e = np.square(v, out=v).reshape(hi - lo, -1) @ self._sums
         if not self.multipath:
             return e[:, 0], e[:, 0]
-        j = e[:, 0] + e[:, 1]
-        bad = e[:, 1] * self.mp_w[lo * stride: hi * stride: stride] > e[:, 2]
-        return np.where(bad, -np.inf, j), j
+        return np.where(e[:, 1] > 0, -np.inf, e[:, 0]), e[:, 0]
 
     def run(self, y: np.ndarray, f_coarse: float, wide: bool
-            ) -> tuple[float, list[tuple[np.ndarray, np.ndarray]], float]:
-        """The best frequency, the (frequencies, J without the multipath rule) looked at,
-        and the best J."""
+            ) -> tuple[float, tuple[np.ndarray, np.ndarray], float]:
+        """The best frequency for `y` (its `real_form`), the frequencies looked at and J
+        there (without the multipath rule where it ruled a point out; two arrays), and the
+        best J."""
         n = len(self.f)
         i0 = int(round((f_coarse - self.f_start) / self.step))
-        m, rx = y.shape
-        yr = np.empty((2 * m, 2 * rx))
-        yr[:m, :rx] = yr[m:, rx:] = y.real
-        yr[:m, rx:] = y.imag
-        np.negative(y.imag, out=yr[m:, :rx])
-        y = yr
         looked = []
         if wide:
             top = -(-min(i0 + _FIT_OVERSAMPLE + 1, n) // _COARSE_STEP)
-            j, j_all = self._crit(self.q_coarse, 0, top, _COARSE_STEP, y)
+            j, j_all = self._crit(self.q_coarse, 0, top, y)
             looked.append((self.f[: top * _COARSE_STEP: _COARSE_STEP], j))
             i0 = int(np.argmax(j)) * _COARSE_STEP
             half = _COARSE_STEP + 1
@@ -839,7 +1050,7 @@ class _ToneSearch:
             half = _FIT_OVERSAMPLE
         for _ in range(_CLIMBS):
             lo, hi = max(i0 - half, 0), min(i0 + half + 1, n)
-            j, j_all = self._crit(self.q, lo, hi, 1, y)
+            j, j_all = self._crit(self.q, lo, hi, y)
             i = int(np.argmax(j))
             # a maximum on the window's edge is no maximum: look again around it
             if not ((i == 0 and lo > 0) or (i == len(j) - 1 and hi < n)):
@@ -848,15 +1059,18 @@ class _ToneSearch:
         looked.append((self.f[lo:hi], j))
         if (i == 0 and lo > 0) or (i == len(j) - 1 and hi < n):
             looked.append((self.f[[0, -1]], np.full(2, np.inf)))    # unresolved: no sd
+
         # the best plausible point next to an implausible better one: the data would rather
         # have a floor elsewhere with a strong echo; that is no measurement of the floor
-        edge = (i > 0 and j_all[i - 1] > j[i] and not np.isfinite(j[i - 1])) or (
-            i < len(j) - 1 and j_all[i + 1] > j[i] and not np.isfinite(j[i + 1]))
+        jl, ji, jr = (float(j[i - 1]) if i > 0 else math.nan), float(j[i]), \
+            (float(j[i + 1]) if i < len(j) - 1 else math.nan)
+        edge = (i > 0 and j_all[i - 1] > ji and not math.isfinite(jl)) or (
+            i < len(j) - 1 and j_all[i + 1] > ji and not math.isfinite(jr))
         if edge:
             looked.append((self.f[lo:hi], np.where(np.isfinite(j), j, j_all)))
-        off = _parabolic(j[i - 1], j[i], j[i + 1], log=False) \
-            if 0 < i < len(j) - 1 and np.isfinite(j[i - 1] + j[i + 1]) else 0.0
-        return float(self.f[lo + i] + off * self.step), looked, float(j[i])
+        off = _parabolic(jl, ji, jr, log=False) if math.isfinite(jl + jr) else 0.0
+        fq, jq = (np.concatenate(x) for x in zip(*looked)) if len(looked) > 1 else looked[0]
+        return float(self.f[lo + i]) + off * self.step, (fq, jq), ji
 
 
 def _tukey(n: int, taper: float) -> np.ndarray:
