@@ -31,7 +31,7 @@ from radar.background import SelfBackground  # noqa: E402
 from radar.calibration import background_from  # noqa: E402
 from radar.filters import AltitudeFilter, filter_track  # noqa: E402
 from radar.frames import RadarParams  # noqa: E402
-from radar.pipeline import AltitudePipeline, authors_range  # noqa: E402
+from radar.pipeline import AltitudePipeline, PipelineConfig, authors_range  # noqa: E402
 from radar.simulate import (  # noqa: E402
     Scene,
     altitude_profile,
@@ -114,7 +114,7 @@ def baseline_pipeline(rev: str):
 
 
 def _uncal_trajectory(params: RadarParams, band: tuple[float, float], seed: int,
-                      n_frames: int, bob: float):
+                      n_frames: int, bob: float, climb_rate: float = 0.3):
     lo, hi = band
     if lo == hi:      # a still hover
         t = np.arange(n_frames) * params.frame_period
@@ -122,7 +122,7 @@ def _uncal_trajectory(params: RadarParams, band: tuple[float, float], seed: int,
         return t, lo + bob * np.sin(w * t), bob * w * np.cos(w * t)
     rng = np.random.default_rng([seed, 16, int(lo * 100)])
     way = rng.uniform(lo + 0.03, hi - 0.03, 40)
-    t, h, v = altitude_profile(way, dwell=3.0, climb_rate=0.3,
+    t, h, v = altitude_profile(way, dwell=3.0, climb_rate=climb_rate,
                                frame_period=params.frame_period, wobble=bob)
     return t[:n_frames], h[:n_frames], v[:n_frames]
 
@@ -142,6 +142,9 @@ def issue_scene(seed: int) -> Scene:
 
 
 ISSUE_BAND = (0.8, 3.8)
+#: climbs and descents at the speed where a floor within a resolution cell of the near range
+#: loses to its echo at 2R without a background (the half-range check's case)
+FAST_BAND, FAST_RATE = (0.6, 1.1), 0.65
 
 
 class FixedBackground(SelfBackground):
@@ -170,17 +173,22 @@ def uncalibrated(params: RadarParams, n_frames: int, seeds: int, baseline: str) 
     calibrated one: the targets' scene (`_targets_scene`) per band and still hover, and the
     scene the issue was filed on (`issue_scene`, hover 0.8-3.8 m with a 5 mm bob)."""
     old = baseline_pipeline(baseline)
-    cases = [(f"{lo}-{hi} m", (lo, hi), 0.005, _targets_scene) for lo, hi in BANDS] + \
-        [(f"still {a} m", (a, a), None, _targets_scene) for a in HOVER_ALTITUDES] + \
-        [(f"issue scene {ISSUE_BAND[0]}-{ISSUE_BAND[1]} m", ISSUE_BAND, 0.005, issue_scene)]
+    cases = [(f"{lo}-{hi} m", (lo, hi), 0.005, _targets_scene, 0.3) for lo, hi in BANDS] + \
+        [(f"still {a} m", (a, a), None, _targets_scene, 0.3) for a in HOVER_ALTITUDES] + \
+        [(f"issue scene {ISSUE_BAND[0]}-{ISSUE_BAND[1]} m", ISSUE_BAND, 0.005, issue_scene,
+          0.3)] + \
+        [(f"{FAST_BAND[0]}-{FAST_BAND[1]} m at {FAST_RATE} m/s", FAST_BAND, 0.005,
+          _targets_scene, FAST_RATE)]
     rows = []
-    for name, band, bob, make_scene in cases:
-        acc: dict[str, list] = {k: [] for k in ("calibrated", "today_none", "self",
-                                                "self, perfect bg", "none", "authors")}
+    for name, band, bob, make_scene, rate in cases:
+        keys = ["calibrated", "today_none", "self", "self, perfect bg", "none", "authors"]
+        if rate == FAST_RATE:       # what the half-range check changes (issue 16, 3rd stop)
+            keys[3:3] = ["self, no half-range check"]
+        acc: dict[str, list] = {k: [] for k in keys}
         for s in range(seeds):
             scene = make_scene(s)
             b = bob if bob is not None else 0.001 * s / max(seeds - 1, 1)   # 0..1 mm
-            t, h, v = _uncal_trajectory(params, band, s, n_frames, b)
+            t, h, v = _uncal_trajectory(params, band, s, n_frames, b, rate)
             rec = simulate_recording(params, scene, h, v, t, seed=16000 + s)
             cal = simulate_recording(params, scene.without_floor(), np.ones(100),
                                      np.zeros(100), seed=16500 + s)
@@ -191,6 +199,9 @@ def uncalibrated(params: RadarParams, n_frames: int, seeds: int, baseline: str) 
                      "self": AltitudePipeline(params, background="self"),
                      "self, perfect bg": perfect,
                      "none": AltitudePipeline(params, background="none")}
+            if "self, no half-range check" in acc:
+                pipes["self, no half-range check"] = AltitudePipeline(
+                    params, PipelineConfig(half_range_check=False), background="self")
             for key, pipe in pipes.items():
                 dets = [pipe.process(f) for f in rec.iq]
                 r = np.array([d.range if d.valid else np.nan for d in dets])

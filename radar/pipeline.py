@@ -54,7 +54,12 @@ Steps for one frame `iq` (rx, chirps, samples):
    difference reading, where the predicted sd matches the errors: BENCHMARKS' "self, perfect
    bg" rows) and `residual_db <= max_residual_db` (not with a calibration file, whose
    validity is the first release's): a reading the pipeline cannot vouch for is invalid,
-   with its reason.
+   with its reason. Without a background one more: a reading is "uncertain" when the wide
+   search saw a point near half its frequency that explains the frame better and that only
+   the multipath rule (`max_multipath_db`) ruled out (`half_range_check`): a floor within a
+   resolution cell of the near range loses part of itself to the near-range components, so
+   its echo can look the stronger, and the best point may be that echo at 2R (at 0.65 m/s
+   over 0.6-1.1 m: most of the valid readings at twice the range, BENCHMARKS).
 
 Output: `Detection(range, velocity, snr_db, valid, reason, ..., range_sd, near_db,
 residual_db, background)`; `snr_db` is the peak-to-noise ratio of the integrated map (about
@@ -82,6 +87,7 @@ BACKGROUNDS = ("self", "none")     # or an array: a calibration (radar.calibrati
 _FIT_OVERSAMPLE = 32   # fit grid points per padded range bin
 _CLIMBS = 4            # re-centred searches when the best point is on the window's edge
 _COARSE_STEP = 4       # grid points between the first looks of a wide search
+_HALF_FLOOR = 10 ** (-20 / 10)   # the half-range check's floor re its echo (power, -20 dB)
 _RIDGE = 1e-9          # relative ridge: keeps f -> 0 (where f, 2f and DC coincide) solvable
 
 
@@ -108,6 +114,7 @@ class PipelineConfig:
     #                                          makes a reading under 2 ambiguous_range unsure
     max_near_db_background: float = -14.0    # the same after a background (clutter removed)
     max_multipath_db: float = -3.0           # dB re floor: a stronger echo at 2R is no fit
+    half_range_check: bool = True            # unsure when only that rule kept a floor at r/2
     difference_reading: bool = True          # self: read the frame minus an earlier one
     difference_max_shift: float = 0.02       # m the floor may move between the two
     fit_taper: float = 0.0                   # Tukey taper of the fit's weights (1: Hann)
@@ -511,7 +518,7 @@ class AltitudePipeline:
                 continue
             v = self._velocity(pms[i], kd, kr, peak)
             f = self._coarse_frequency(pms[i], kd, kr, peak)
-            out.append([kd, kr, snr_db, v, f, None])
+            out.append([kd, kr, snr_db, v, f, None, False])
             if f is None:
                 todo.append(i)
         if todo:
@@ -519,19 +526,19 @@ class AltitudePipeline:
             yr = _ToneSearch.real_form(ys)
             looks = [self._search[nears[i]].run(y, out[i][1] * self.bin_hz, wide=nears[i])
                      for y, i in zip(yr, todo)]
-            args = ([f for f, _, _ in looks], [noises[i] for i in todo],
-                    tuple(nears[i] for i in todo), [(s, j) for _, s, j in looks])
+            args = ([look[0] for look in looks], [noises[i] for i in todo],
+                    tuple(nears[i] for i in todo), [(look[1], look[2]) for look in looks])
             fits = self._quality_many(ys, *args) if self._batch_fit else [
                 self._quality(y.T, f, nz, nr, sr) for y, f, nz, nr, sr in zip(ys, *args)]
-            for i, fit, d in zip(todo, fits, sums):
+            for i, fit, d, look in zip(todo, fits, sums, looks):
                 fit.chirp_sum = d if self._wd_flat else None
-                out[i][4:] = fit.f, fit
+                out[i][4:] = fit.f, fit, look[3]
         found = []
         for i in range(m):
             if isinstance(out[i], tuple):
                 found.append(out[i])
                 continue
-            kd, kr, snr_db, v, f, fit = out[i]
+            kd, kr, snr_db, v, f, fit, half = out[i]
             near = nears[i]
             r = f * C / self._two_slope                     # p.range_of(f), as Python floats
             if cfg.doppler_correction:
@@ -550,6 +557,8 @@ class AltitudePipeline:
             elif fit is not None and r < 2 * cfg.ambiguous_range and not fit.near_ac_db < (
                     cfg.max_near_db if near else cfg.max_near_db_background):
                 # so much near-range energy may be a floor at r/2, and this its echo at 2R
+                det.valid, det.reason = False, "uncertain"
+            elif half and cfg.half_range_check:
                 det.valid, det.reason = False, "uncertain"
             if not det.valid:
                 det.range = math.nan
@@ -979,6 +988,8 @@ class _ToneSearch:
         linv = np.linalg.inv(np.linalg.cholesky(g))            # G = L L^H
         self.f, self.f_start = f, float(f[0])
         self.step = float(f[1] - f[0])
+        self.half_tolerance = _FIT_OVERSAMPLE * self.step      # one padded range bin
+        self.mp_max = mp_max
         q = (linv @ (basis.conj() * w))[:, -nt:]                # (F, nt, n): J = c + |q y|^2
         self.multipath = multipath
         if multipath:
@@ -1004,11 +1015,14 @@ class _ToneSearch:
         # |q y|^2 summed per grid point: J = |q0 y|^2 + |q1 y|^2 and, with the multipath,
         # the rule's |q1 y|^2 - |floor y|^2 / mp_w (> 0: out)
         per = 2 * rx
-        sums = np.zeros((self.rows * per, 2 if multipath else 1))
+        # the columns: J; the multipath rule (> 0: ruled out); the echo's row alone (so that
+        # the floor's, scaled by the rule, is the echo's less the rule's)
+        sums = np.zeros((self.rows * per, 3 if multipath else 1))
         sums[: min(self.rows, 2) * per, 0] = 1.0
         if multipath:
             sums[per: 2 * per, 1] = 1.0
             sums[2 * per:, 1] = -1.0
+            sums[per: 2 * per, 2] = 1.0
         self._sums = sums
 
     @staticmethod
@@ -1022,35 +1036,41 @@ class _ToneSearch:
         return np.ascontiguousarray(y2.view(np.float64).transpose(0, 2, 1))
 
     def _crit(self, q: np.ndarray, lo: int, hi: int, y: np.ndarray
-              ) -> tuple[np.ndarray, np.ndarray]:
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """J on grid points lo..hi of `q` (the fine grid or every `_COARSE_STEP`-th of it):
-        the criterion with the multipath rule applied (-inf where it fails), and without.
+        the criterion with the multipath rule applied (-inf where it fails), and without;
+        and the floor's amplitude re its echo's, squared (None without multipath).
         `y`: the real form (2n, 2 rx) of the frame's (rx, n) (`run`)."""
         v = q[lo * self.rows: hi * self.rows] @ y            # (F rows, 2rx): Re, Im
         e = np.square(v, out=v).reshape(hi - lo, -1) @ self._sums
         if not self.multipath:
-            return e[:, 0], e[:, 0]
-        return np.where(e[:, 1] > 0, -np.inf, e[:, 0]), e[:, 0]
+            return e[:, 0], e[:, 0], None
+        with np.errstate(divide="ignore", invalid="ignore"):
+            floor_re_echo = (e[:, 2] - e[:, 1]) / e[:, 2] / self.mp_max
+        return np.where(e[:, 1] > 0, -np.inf, e[:, 0]), e[:, 0], floor_re_echo
 
     def run(self, y: np.ndarray, f_coarse: float, wide: bool
-            ) -> tuple[float, tuple[np.ndarray, np.ndarray], float]:
+            ) -> tuple[float, tuple[np.ndarray, np.ndarray], float, bool]:
         """The best frequency for `y` (its `real_form`), the frequencies looked at and J
-        there (without the multipath rule where it ruled a point out; two arrays), and the
-        best J."""
+        there (without the multipath rule where it ruled a point out; two arrays), the
+        best J, and whether a wide search saw a better point at half the frequency that the
+        multipath rule ruled out (the best may be the echo of a floor there)."""
         n = len(self.f)
         i0 = int(round((f_coarse - self.f_start) / self.step))
         looked = []
+        coarse = None
         if wide:
             top = -(-min(i0 + _FIT_OVERSAMPLE + 1, n) // _COARSE_STEP)
-            j, j_all = self._crit(self.q_coarse, 0, top, y)
-            looked.append((self.f[: top * _COARSE_STEP: _COARSE_STEP], j))
+            j, j_all, ratio = self._crit(self.q_coarse, 0, top, y)
+            coarse = self.f[: top * _COARSE_STEP: _COARSE_STEP], j, j_all, ratio
+            looked.append((coarse[0], j))
             i0 = int(np.argmax(j)) * _COARSE_STEP
             half = _COARSE_STEP + 1
         else:
             half = _FIT_OVERSAMPLE
         for _ in range(_CLIMBS):
             lo, hi = max(i0 - half, 0), min(i0 + half + 1, n)
-            j, j_all = self._crit(self.q, lo, hi, y)
+            j, j_all, _ = self._crit(self.q, lo, hi, y)
             i = int(np.argmax(j))
             # a maximum on the window's edge is no maximum: look again around it
             if not ((i == 0 and lo > 0) or (i == len(j) - 1 and hi < n)):
@@ -1070,7 +1090,19 @@ class _ToneSearch:
             looked.append((self.f[lo:hi], np.where(np.isfinite(j), j, j_all)))
         off = _parabolic(jl, ji, jr, log=False) if math.isfinite(jl + jr) else 0.0
         fq, jq = (np.concatenate(x) for x in zip(*looked)) if len(looked) > 1 else looked[0]
-        return float(self.f[lo + i]) + off * self.step, (fq, jq), ji
+        f_best = float(self.f[lo + i]) + off * self.step
+        # a floor at half the range that would explain the frame better but for the
+        # multipath rule (the near range takes part of a floor within a resolution cell of it,
+        # so its echo can look the stronger): the best point may be that echo, at 2R
+        half = False
+        # (a floor there at least as strong as `_HALF_FLOOR` re its echo: a floor at f alone
+        # is also explained by noise at f/2 with the floor as its "echo", as well as by f)
+        if coarse is not None and coarse[3] is not None:
+            fc, jc, jc_all, ratio = coarse
+            at_half = np.abs(fc - f_best / 2) <= self.half_tolerance
+            half = bool(np.any(at_half & ~np.isfinite(jc) & (jc_all > ji)
+                               & (ratio > _HALF_FLOOR)))
+        return f_best, (fq, jq), ji, half
 
 
 def _tukey(n: int, taper: float) -> np.ndarray:

@@ -114,7 +114,7 @@ def test_search_criterion_is_the_least_squares_energy(seed, near):
     # solvable) is far below the data
     lo = int(rng.integers(np.searchsorted(search.f, PARAMS.beat_frequency(1.2)),
                           len(search.f) - 10))
-    _, j_all = search._crit(search.q, lo, lo + 5, yr)
+    _, j_all, _ = search._crit(search.q, lo, lo + 5, yr)
     fixed = pipe._near if near else np.zeros((PARAMS.n_samples, 0))
 
     def explained(a: np.ndarray) -> float:

@@ -87,3 +87,33 @@ def test_cfar_scale_exponential_closed_form():
     # one channel (k=1): pfa = (1 + alpha/N)^-N
     a = cfar_scale(1e-3, 50, 1)
     assert abs((1 + a / 50) ** -50 - 1e-3) < 1e-6
+
+
+@pytest.mark.parametrize("seed", [26, 30])
+def test_the_echo_of_a_floor_near_the_near_range_is_unsure_not_a_floor(params, seed):
+    # without a background, a floor within a resolution cell of the near range loses part of
+    # itself to the near-range fit; at 0.65 m/s its echo at 2R then explains the frame about
+    # as well, and only the multipath rule kept the floor at R from winning: "uncertain"
+    rng = np.random.default_rng(seed)
+    r, v = float(rng.uniform(0.6, 1.1)), 0.65 * float(rng.choice([-1, 1]))
+    rec = simulate_recording(params, Scene(snr_db=10.0), np.array([r]), np.array([v]),
+                             seed=seed)
+    unchecked = AltitudePipeline(params, PipelineConfig(half_range_check=False), "none")
+    old = unchecked.process(rec.iq[0])
+    assert old.valid and abs(old.range - 2 * r) < 0.15       # the failure the check is for
+    new = AltitudePipeline(params, background="none").process(rec.iq[0])
+    assert not new.valid and new.reason == "uncertain"
+    assert abs(new.estimate - old.estimate) < 1e-9
+
+
+def test_the_half_range_check_keeps_floors_far_from_the_near_range(params):
+    # a floor at 1.5-4 m has nothing at half its range that the multipath rule rules out
+    rng = np.random.default_rng(4)
+    r, v = rng.uniform(1.5, 4.0, 30), rng.uniform(-0.8, 0.8, 30)
+    rec = simulate_recording(params, Scene(snr_db=10.0), r, v, seed=4)
+
+    def valid(check: bool) -> int:
+        pipe = AltitudePipeline(params, PipelineConfig(half_range_check=check), "none")
+        return sum(pipe.process(f).valid for f in rec.iq)
+
+    assert valid(True) >= valid(False) - 1 >= 25
