@@ -133,6 +133,12 @@ def _targets_scene(seed: int) -> Scene:
     return random_scene(1600 + seed, snr_db=-5.0, multipath_db=-12.0)
 
 
+def _fast_scene(seed: int) -> Scene:
+    """The targets' scene at `fly --sim`'s 10 dB per sample (at -5 dB no reading without a
+    background survives at these ranges, right or wrong)."""
+    return random_scene(1600 + seed, snr_db=10.0, multipath_db=-12.0)
+
+
 def issue_scene(seed: int) -> Scene:
     """The scene the issue was filed on: gondola clutter at 8 cm, -6 dB (and the envelope's
     tone 12 dB below it at 22 cm, as in `Scene()`), no DC offset, multipath at 2R -12 dB,
@@ -177,8 +183,8 @@ def uncalibrated(params: RadarParams, n_frames: int, seeds: int, baseline: str) 
         [(f"still {a} m", (a, a), None, _targets_scene, 0.3) for a in HOVER_ALTITUDES] + \
         [(f"issue scene {ISSUE_BAND[0]}-{ISSUE_BAND[1]} m", ISSUE_BAND, 0.005, issue_scene,
           0.3)] + \
-        [(f"{FAST_BAND[0]}-{FAST_BAND[1]} m at {FAST_RATE} m/s", FAST_BAND, 0.005,
-          _targets_scene, FAST_RATE)]
+        [(f"{FAST_BAND[0]}-{FAST_BAND[1]} m at {FAST_RATE} m/s, 10 dB", FAST_BAND, 0.005,
+          _fast_scene, FAST_RATE)]
     rows = []
     for name, band, bob, make_scene, rate in cases:
         keys = ["calibrated", "today_none", "self", "self, perfect bg", "none", "authors"]
