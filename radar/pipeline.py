@@ -1036,18 +1036,16 @@ class _ToneSearch:
         return np.ascontiguousarray(y2.view(np.float64).transpose(0, 2, 1))
 
     def _crit(self, q: np.ndarray, lo: int, hi: int, y: np.ndarray
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """J on grid points lo..hi of `q` (the fine grid or every `_COARSE_STEP`-th of it):
         the criterion with the multipath rule applied (-inf where it fails), and without;
-        and the floor's amplitude re its echo's, squared (None without multipath).
+        and the sums (`_sums`' columns: J, the rule, the echo's row).
         `y`: the real form (2n, 2 rx) of the frame's (rx, n) (`run`)."""
         v = q[lo * self.rows: hi * self.rows] @ y            # (F rows, 2rx): Re, Im
         e = np.square(v, out=v).reshape(hi - lo, -1) @ self._sums
         if not self.multipath:
-            return e[:, 0], e[:, 0], None
-        with np.errstate(divide="ignore", invalid="ignore"):
-            floor_re_echo = (e[:, 2] - e[:, 1]) / e[:, 2] / self.mp_max
-        return np.where(e[:, 1] > 0, -np.inf, e[:, 0]), e[:, 0], floor_re_echo
+            return e[:, 0], e[:, 0], e
+        return np.where(e[:, 1] > 0, -np.inf, e[:, 0]), e[:, 0], e
 
     def run(self, y: np.ndarray, f_coarse: float, wide: bool
             ) -> tuple[float, tuple[np.ndarray, np.ndarray], float, bool]:
@@ -1061,8 +1059,8 @@ class _ToneSearch:
         coarse = None
         if wide:
             top = -(-min(i0 + _FIT_OVERSAMPLE + 1, n) // _COARSE_STEP)
-            j, j_all, ratio = self._crit(self.q_coarse, 0, top, y)
-            coarse = self.f[: top * _COARSE_STEP: _COARSE_STEP], j, j_all, ratio
+            j, j_all, e = self._crit(self.q_coarse, 0, top, y)
+            coarse = self.f[: top * _COARSE_STEP: _COARSE_STEP], j, j_all, e
             looked.append((coarse[0], j))
             i0 = int(np.argmax(j)) * _COARSE_STEP
             half = _COARSE_STEP + 1
@@ -1097,11 +1095,12 @@ class _ToneSearch:
         half = False
         # (a floor there at least as strong as `_HALF_FLOOR` re its echo: a floor at f alone
         # is also explained by noise at f/2 with the floor as its "echo", as well as by f)
-        if coarse is not None and coarse[3] is not None:
-            fc, jc, jc_all, ratio = coarse
-            at_half = np.abs(fc - f_best / 2) <= self.half_tolerance
-            half = bool(np.any(at_half & ~np.isfinite(jc) & (jc_all > ji)
-                               & (ratio > _HALF_FLOOR)))
+        if coarse is not None and self.multipath:
+            fc, jc, jc_all, e = coarse
+            k = np.flatnonzero((np.abs(fc - f_best / 2) <= self.half_tolerance)
+                               & ~np.isfinite(jc) & (jc_all > ji))
+            # the floor's squared amplitude re its echo's: (echo - rule) / echo / mp_max
+            half = bool(np.any(e[k, 2] - e[k, 1] > _HALF_FLOOR * self.mp_max * e[k, 2]))
         return f_best, (fq, jq), ji, half
 
 
