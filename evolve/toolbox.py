@@ -27,21 +27,6 @@ import numpy as np
 
 from nbcore.errors import require
 
-FITNESS = "NeuroblimpFitnessMin"
-INDIVIDUAL = "NeuroblimpIndividual"
-
-
-def ensure_creator() -> Any:
-    """Create the DEAP creator classes once per process (creator is global)."""
-    deap = require("deap", "evolve")
-    from deap import base, creator
-
-    if not hasattr(creator, FITNESS):
-        creator.create(FITNESS, base.Fitness, weights=(-1.0,))
-    if not hasattr(creator, INDIVIDUAL):
-        creator.create(INDIVIDUAL, np.ndarray, fitness=getattr(creator, FITNESS))
-    return deap
-
 
 def select_tournament(fitness: np.ndarray, rng: np.random.Generator, k: int,
                       tournsize: int) -> np.ndarray:
@@ -80,6 +65,7 @@ def mutate_uniform(genomes: np.ndarray, rng: np.random.Generator, low: np.ndarra
 def build_toolbox(config: Any, layout: Any) -> Any:
     """The toolbox of a run: `init`, `select`, `mutate`, `hall_of_fame`, `statistics`
     (evaluation is the engine's, see `evolve.ga`; the logbook is a list of dicts)."""
+    require("deap", "evolve")
     from deap import base
 
     low, high, half = layout.low, layout.high, layout.mutation
@@ -159,17 +145,6 @@ class HallOfFame:
                     del self.genomes[-1]
                     del self.fitness[-1]
                 self.insert(g, f)
-
-
-def make_individual(genome: np.ndarray, fitness: float) -> Any:
-    """A `creator.NeuroblimpIndividual` (numpy array) with its fitness set."""
-    from deap import creator
-
-    if not hasattr(creator, INDIVIDUAL):
-        ensure_creator()
-    ind = np.array(genome, dtype=np.float64).view(getattr(creator, INDIVIDUAL))
-    ind.fitness = getattr(creator, FITNESS)((float(fitness),))
-    return ind
 
 
 def hof_update(hof: HallOfFame, genomes: np.ndarray, fitness: np.ndarray) -> None:

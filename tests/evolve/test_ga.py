@@ -69,8 +69,7 @@ def test_hall_of_fame_holds_the_best_across_generations(make_config):
     res = run(cfg, progress="none")
     assert np.array_equal(res.finals[0].genomes[cfg.hof_size:], states[0].genomes)
     from deap import tools
-
-    from evolve.toolbox import make_individual
+    from deap_kit import make_individual
 
     ref = tools.HallOfFame(cfg.hof_size, similar=np.array_equal)
     for _, g, f in training:                 # DEAP's own hall of fame over every generation

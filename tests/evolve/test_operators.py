@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from deap_kit import make_individual
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -12,7 +13,6 @@ from evolve.toolbox import (
     hof_from_arrays,
     hof_to_arrays,
     hof_update,
-    make_individual,
     mutate_uniform,
     select_tournament,
 )
