@@ -127,16 +127,11 @@ def _uncal_trajectory(params: RadarParams, band: tuple[float, float], seed: int,
     return t[:n_frames], h[:n_frames], v[:n_frames]
 
 
-def _targets_scene(seed: int) -> Scene:
+def _targets_scene(seed: int, snr_db: float = -5.0) -> Scene:
     """The scene of the issue's targets: `random_scene` per recording (clutter 3-15 cm at
-    -12..0 dB, a second tone, floor +-6 dB), multipath at 2R -12 dB, -5 dB per sample."""
-    return random_scene(1600 + seed, snr_db=-5.0, multipath_db=-12.0)
-
-
-def _fast_scene(seed: int) -> Scene:
-    """The targets' scene at `fly --sim`'s 10 dB per sample (at -5 dB no reading without a
-    background survives at these ranges, right or wrong)."""
-    return random_scene(1600 + seed, snr_db=10.0, multipath_db=-12.0)
+    -12..0 dB, a second tone, floor +-6 dB), multipath at 2R -12 dB, -5 dB per sample (or
+    `snr_db`)."""
+    return random_scene(1600 + seed, snr_db=snr_db, multipath_db=-12.0)
 
 
 def issue_scene(seed: int) -> Scene:
@@ -149,8 +144,10 @@ def issue_scene(seed: int) -> Scene:
 
 ISSUE_BAND = (0.8, 3.8)
 #: climbs and descents at the speed where a floor within a resolution cell of the near range
-#: loses to its echo at 2R without a background (the half-range check's case)
-FAST_BAND, FAST_RATE = (0.6, 1.1), 0.65
+#: loses to its echo at 2R without a background (the half-range check's case), at `fly
+#: --sim`'s 10 dB per sample (at -5 dB no reading without a background survives there, right
+#: or wrong)
+FAST_BAND, FAST_RATE, FAST_SNR_DB = (0.6, 1.1), 0.65, 10.0
 
 
 class FixedBackground(SelfBackground):
@@ -183,12 +180,13 @@ def uncalibrated(params: RadarParams, n_frames: int, seeds: int, baseline: str) 
         [(f"still {a} m", (a, a), None, _targets_scene, 0.3) for a in HOVER_ALTITUDES] + \
         [(f"issue scene {ISSUE_BAND[0]}-{ISSUE_BAND[1]} m", ISSUE_BAND, 0.005, issue_scene,
           0.3)] + \
-        [(f"{FAST_BAND[0]}-{FAST_BAND[1]} m at {FAST_RATE} m/s, 10 dB", FAST_BAND, 0.005,
-          _fast_scene, FAST_RATE)]
+        [(f"{FAST_BAND[0]}-{FAST_BAND[1]} m at {FAST_RATE} m/s, {FAST_SNR_DB:g} dB",
+          FAST_BAND, 0.005, lambda s: _targets_scene(s, FAST_SNR_DB), FAST_RATE)]
     rows = []
     for name, band, bob, make_scene, rate in cases:
         keys = ["calibrated", "today_none", "self", "self, perfect bg", "none", "authors"]
-        if rate == FAST_RATE:       # what the half-range check changes (issue 16, 3rd stop)
+        unchecked = rate == FAST_RATE      # what the half-range check changes (issue 16)
+        if unchecked:
             keys[3:3] = ["self, no half-range check"]
         acc: dict[str, list] = {k: [] for k in keys}
         for s in range(seeds):
@@ -205,7 +203,7 @@ def uncalibrated(params: RadarParams, n_frames: int, seeds: int, baseline: str) 
                      "self": AltitudePipeline(params, background="self"),
                      "self, perfect bg": perfect,
                      "none": AltitudePipeline(params, background="none")}
-            if "self, no half-range check" in acc:
+            if unchecked:
                 pipes["self, no half-range check"] = AltitudePipeline(
                     params, PipelineConfig(half_range_check=False), background="self")
             for key, pipe in pipes.items():
