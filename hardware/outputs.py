@@ -280,13 +280,30 @@ class RecordingOutputs:
 
 
 def read_records(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
-    """The lines of a `RecordingOutputs` file (incomplete last line ignored)."""
+    """The lines of a `RecordingOutputs` file (incomplete last line ignored).
+
+    A writer killed by SIGKILL inside its `write` can leave the first part of its last
+    record: Linux copies a write into the page cache page by page and stops at a page
+    boundary when a fatal signal is pending, so the next process's line then follows the cut
+    record on the same line. Such a line (more than six fields, or a first field with two
+    points) is split at the page boundary inside it; the cut record (the dead writer's last)
+    is dropped, the one after it kept. (A cut within the first field's integer digits glues
+    into one number and is not told apart.)"""
+    page = os.sysconf("SC_PAGE_SIZE")
     out = []
-    with open(path) as fh:
-        for line in fh:
-            if not line.endswith("\n"):
+    at = 0                                           # the line's offset in the file
+    with open(path, "rb") as fh:
+        for raw in fh:
+            if not raw.endswith(b"\n"):
                 break
-            mono, pid, source, d1, d2, servo = line.strip().split(",")
+            start, at = at, at + len(raw)
+            fields = raw.decode().strip().split(",")
+            if len(fields) != 6 or fields[0].count(".") != 1:
+                cut = -start % page                  # to the next page boundary
+                fields = raw[cut:].decode().strip().split(",")
+                if not 0 < cut < len(raw) or len(fields) != 6:
+                    raise ValueError(f"{os.fspath(path)}: malformed record at byte {start}")
+            mono, pid, source, d1, d2, servo = fields
             out.append({"mono": float(mono), "pid": int(pid), "source": source,
                         "duty1": float(d1), "duty2": float(d2), "servo_deg": float(servo)})
     return out

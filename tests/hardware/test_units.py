@@ -462,3 +462,29 @@ def test_radar_background_setting(tmp_path):
     bad.write_text('[radar]\nbackground = "selff"\n')
     with pytest.raises(UserError, match="unknown background"):
         build_pipeline(load_config(bad), params)
+
+
+
+def test_read_records_splits_a_record_a_killed_writer_cut_at_a_page_boundary(tmp_path):
+    # SIGKILL inside a write stops the copy at a page boundary: the dead writer's last record
+    # is cut there and the next process's line follows it on the same line
+    from hardware.outputs import read_records
+
+    page = os.sysconf("SC_PAGE_SIZE")
+    full = "53115.696929,19126,loop,0.387511,0.387511,0.000\n"
+    dog = "53115.703074,19131,watchdog,0.000000,0.000000,90.000\n"
+    tail = ".000000,1,loop,0.000000,0.000000,0.000\n"       # a record: digits + this
+    for cut in (29, 15, 8):                          # inside d1, inside pid, inside mono
+        start = page - cut                           # where the cut record begins
+        n = start // len(full) - 1
+        prefix = full * n + "1" * (start - n * len(full) - len(tail)) + tail
+        assert len(prefix) == start
+        path = tmp_path / f"rec{cut}.csv"
+        path.write_text(prefix + full[:cut] + dog + dog)
+        recs = read_records(path)
+        assert len(recs) == n + 1 + 2                # the cut record dropped
+        assert [r["source"] for r in recs[-3:]] == ["loop", "watchdog", "watchdog"]
+        assert recs[-2]["mono"] == 53115.703074 and recs[-2]["pid"] == 19131
+    (tmp_path / "bad.csv").write_text(full + "1,2,3\n")
+    with pytest.raises(ValueError, match="malformed record at byte"):
+        read_records(tmp_path / "bad.csv")
