@@ -322,9 +322,12 @@ class AltitudePipeline:
         return (rd.real ** 2 + rd.imag ** 2).sum(axis=0)[self._shift_d]
 
     def _chirps(self, iq: np.ndarray) -> np.ndarray:
-        """The frame as the matrix products of the uncalibrated path take it: (rx, chirps,
-        samples), complex128 (a product of complex64 with complex128 misses BLAS)."""
-        return iq.astype(complex)
+        """The frame as the matrix products of the uncalibrated path take it: (chirps, rx,
+        samples), complex128 (a product of complex64 with complex128 misses BLAS), chirps
+        first so that every product over chirps or samples is one 2-d matrix product."""
+        xc = np.empty(self._xc_shape, complex)
+        xc[...] = iq.transpose(1, 0, 2)
+        return xc
 
     def _maps(self, xc: np.ndarray, *, near: bool, far: bool,
               bg: np.ndarray | None = None) -> np.ndarray:
@@ -333,24 +336,34 @@ class AltitudePipeline:
         less `bg` (rx, samples; when `far`). The same maps as the FFTs of `_power_map` to
         rounding, in two matrix products for all of them: the range DFT (Hann window, the
         padded bins kept, and the near range's coefficients N^H W x as extra columns), and
-        the Doppler DFT (Blackman window, rows in fftshift order). Between them the
-        weighted projection of the near range (`_build_near`) and the background (the
-        same in every chirp) come off the range spectra: both are linear."""
-        rx, nc, n = xc.shape
+        the Doppler DFT (Blackman window, rows in fftshift order). After them the weighted
+        projection of the near range (`_build_near`) and the background come off the
+        spectra: both are linear, and the background, the same in every chirp, is in the
+        Doppler spectrum the outer product of the Doppler DFT of ones and its range DFT."""
+        nc, rx, n = xc.shape
         k, m = self.k_keep, int(near) + int(far)
-        spec = xc.reshape(rx * nc, n) @ self._dft_rn             # (rx nc, k + K)
-        s = spec[:, :k].reshape(rx, nc, k)
-        buf = np.empty((rx, nc, m, k), complex)
+        spec = xc.reshape(nc * rx, n) @ self._dft_rn             # (nc rx, k + K)
+        ds = (self._dft_d @ spec.reshape(nc, -1)).reshape(nc * rx, -1)   # (nc rx, k + K)
+        buf = np.empty((m, nc, rx, k), complex)
         if near:
-            np.subtract(s, (spec[:, k:] @ self._near_m).reshape(rx, nc, k), out=buf[:, :, 0])
+            out = buf[0].reshape(nc * rx, k)
+            np.matmul(ds[:, k:], self._near_m, out=out)
+            np.subtract(ds[:, :k], out, out=out)
         if far:
+            out = buf[m - 1].reshape(nc * rx, k)
             if bg is None:
-                buf[:, :, m - 1] = s
+                out[...] = ds[:, :k]
             else:
-                np.subtract(s, (bg @ self._dft_rn[:, :k])[:, None], out=buf[:, :, m - 1])
-        rd = np.square(np.matmul(self._dft_d, buf.reshape(rx, nc, m * k)).view(np.float64))
-        pm = rd.sum(axis=0).reshape(nc, m, k, 2)                  # |.|^2 summed over RX
-        return (pm[..., 0] + pm[..., 1]).transpose(1, 0, 2)
+                np.multiply(self._dft_d1, bg @ self._dft_rn[:, :k], out=buf[m - 1])
+                np.subtract(ds[:, :k], out, out=out)
+        # |.|^2 summed over RX: additions of whole slices (a sum over an inner axis of a
+        # small array is several times slower)
+        v = buf.view(np.float64)
+        np.square(v, out=v)
+        pm = v[:, :, 0]
+        for r in range(1, rx):
+            pm = pm + v[:, :, r]
+        return pm[..., 0::2] + pm[..., 1::2]
 
     def process(self, iq: np.ndarray) -> Detection:
         p = self.params
@@ -375,7 +388,7 @@ class AltitudePipeline:
         # again; `radar.background`)
         floor_model = self._chirp_mean_model(fit, det) if det.valid else None
         excess = math.nan
-        xbar = self._mean_c @ xc                                       # (rx, n)
+        xbar = (self._mean_c @ xc.reshape(p.n_chirps, -1)).reshape(p.n_rx, -1)  # (rx, n)
         if bgv is not None:
             det2, fit2 = found[1]
             if fit2 is None:
@@ -610,6 +623,8 @@ class AltitudePipeline:
         self._near_m = self._near_r @ r                           # (K, k)
         c = np.arange(nc)
         self._dft_d = self.w_d[None, :] * np.exp(-2j * np.pi * np.outer(self._shift_d, c) / nc)
+        self._dft_d1 = self._dft_d.sum(axis=1)[:, None, None]     # the DFT of a constant
+        self._xc_shape = (nc, p.n_rx, p.n_samples)
 
     # -- the fit ----------------------------------------------------------------------------
 
@@ -674,7 +689,8 @@ class AltitudePipeline:
         derot = np.exp(k[:, None] * self._chirp_t)
         if not self._wd_flat:
             derot *= self.wd_fit
-        ys = (derot[:, None, None] @ xc)[:, :, 0]                  # (len(vs), rx, n)
+        nc, rx, n = xc.shape
+        ys = (derot @ xc.reshape(nc, rx * n)).reshape(len(vs), rx, n)
         sums = derot.sum(axis=1).tolist()
         for y, d, bg in zip(ys, sums, bgs):
             if bg is not None:
