@@ -1003,7 +1003,11 @@ class _ToneSearch:
         g += _RIDGE * np.trace(g, axis1=1, axis2=2).real[:, None, None] * np.eye(basis.shape[1])
         linv = np.linalg.inv(np.linalg.cholesky(g))            # G = L L^H
         self.f, self.f_start = f, float(f[0])
+        self._n, self._f_list = len(f), f.tolist()
+        self.f_coarse = f[::_COARSE_STEP]
+        self._fc_list = self.f_coarse.tolist()
         self.step = float(f[1] - f[0])
+        self._coarse_step = _COARSE_STEP * self.step
         self.half_tolerance = _FIT_OVERSAMPLE * self.step      # one padded range bin
         self.mp_max = mp_max
         q = (linv @ (basis.conj() * w))[:, -nt:]                # (F, nt, n): J = c + |q y|^2
@@ -1069,54 +1073,68 @@ class _ToneSearch:
         there (without the multipath rule where it ruled a point out; two arrays), the
         best J, and whether a wide search saw a better point at half the frequency that the
         multipath rule ruled out (the best may be the echo of a floor there)."""
-        n = len(self.f)
+        n = self._n
         i0 = int(round((f_coarse - self.f_start) / self.step))
         looked = []
-        coarse = None
+        top = 0
         if wide:
             top = -(-min(i0 + _FIT_OVERSAMPLE + 1, n) // _COARSE_STEP)
-            j, j_all, e = self._crit(self.q_coarse, 0, top, y)
-            coarse = self.f[: top * _COARSE_STEP: _COARSE_STEP], j, j_all, e
-            looked.append((coarse[0], j))
-            i0 = int(np.argmax(j)) * _COARSE_STEP
+            jc, _, ec = self._crit(self.q_coarse, 0, top, y)
+            looked.append((self.f_coarse[:top], jc))
+            i0 = int(jc.argmax()) * _COARSE_STEP
             half = _COARSE_STEP + 1
         else:
             half = _FIT_OVERSAMPLE
         for _ in range(_CLIMBS):
             lo, hi = max(i0 - half, 0), min(i0 + half + 1, n)
             j, j_all, _ = self._crit(self.q, lo, hi, y)
-            i = int(np.argmax(j))
+            i = int(j.argmax())
             # a maximum on the window's edge is no maximum: look again around it
-            if not ((i == 0 and lo > 0) or (i == len(j) - 1 and hi < n)):
+            unresolved = (i == 0 and lo > 0) or (i == hi - lo - 1 and hi < n)
+            if not unresolved:
                 break
             i0, half = lo + i, _FIT_OVERSAMPLE
         looked.append((self.f[lo:hi], j))
-        if (i == 0 and lo > 0) or (i == len(j) - 1 and hi < n):
+        if unresolved:
             looked.append((self.f[[0, -1]], np.full(2, np.inf)))    # unresolved: no sd
 
         # the best plausible point next to an implausible better one: the data would rather
         # have a floor elsewhere with a strong echo; that is no measurement of the floor
-        jl, ji, jr = (float(j[i - 1]) if i > 0 else math.nan), float(j[i]), \
-            (float(j[i + 1]) if i < len(j) - 1 else math.nan)
-        edge = (i > 0 and j_all[i - 1] > ji and not math.isfinite(jl)) or (
-            i < len(j) - 1 and j_all[i + 1] > ji and not math.isfinite(jr))
+        # (the point and its neighbours as Python floats: one conversion each)
+        a = max(i - 1, 0)
+        jw, jaw = j[a: i + 2].tolist(), j_all[a: i + 2].tolist()
+        ji = jw[i - a]
+        last = i == hi - lo - 1
+        jl = jw[0] if i > 0 else math.nan
+        jr = math.nan if last else jw[i - a + 1]
+        edge = (i > 0 and jaw[0] > ji and not math.isfinite(jl)) or (
+            not last and jaw[i - a + 1] > ji and not math.isfinite(jr))
         if edge:
             looked.append((self.f[lo:hi], np.where(np.isfinite(j), j, j_all)))
         off = _parabolic(jl, ji, jr, log=False) if math.isfinite(jl + jr) else 0.0
         fq, jq = (np.concatenate(x) for x in zip(*looked)) if len(looked) > 1 else looked[0]
-        f_best = float(self.f[lo + i]) + off * self.step
+        f_best = self._f_list[lo + i] + off * self.step
         # a floor at half the range that would explain the frame better but for the
         # multipath rule (the near range takes part of a floor within a resolution cell of it,
         # so its echo can look the stronger): the best point may be that echo, at 2R
         half = False
         # (a floor there at least as strong as `_HALF_FLOOR` re its echo: a floor at f alone
         # is also explained by noise at f/2 with the floor as its "echo", as well as by f)
-        if coarse is not None and self.multipath:
-            fc, jc, jc_all, e = coarse
-            k = np.flatnonzero((np.abs(fc - f_best / 2) <= self.half_tolerance)
-                               & ~np.isfinite(jc) & (jc_all > ji))
-            # the floor's squared amplitude re its echo's: (echo - rule) / echo / mp_max
-            half = bool(np.any(e[k, 2] - e[k, 1] > _HALF_FLOOR * self.mp_max * e[k, 2]))
+        if top and self.multipath and math.isfinite(f_best):
+            # the coarse points within half_tolerance of f_best / 2 (a run of them: the
+            # grid is regular; a point more on each side, the test decides), in Python
+            fh, tol = f_best / 2, self.half_tolerance
+            c0 = max(int((fh - tol - self.f_start) / self._coarse_step) - 1, 0)
+            c1 = min(int((fh + tol - self.f_start) / self._coarse_step) + 2, top)
+            if c0 < c1:
+                lim = _HALF_FLOOR * self.mp_max
+                for fc, jc_i, (e0, e1, e2) in zip(self._fc_list[c0:c1], jc[c0:c1].tolist(),
+                                                  ec[c0:c1].tolist()):
+                    # the floor's squared amplitude re its echo's: (echo - rule) / echo / mp_max
+                    if abs(fc - fh) <= tol and not math.isfinite(jc_i) and e0 > ji and \
+                            e2 - e1 > lim * e2:
+                        half = True
+                        break
         return f_best, (fq, jq), ji, half
 
 
