@@ -289,8 +289,10 @@ class AltitudePipeline:
         self._cut_rows = slice(int(self.cut_d[0]), int(self.cut_d[-1]) + 1) if contiguous \
             else self.cut_d
         self._n_train = len(self.train_d) * (self.k_noise + 1 - self.k_train_lo)
-        self._train_w = np.zeros(params.n_chirps)       # the training rows, as a product
-        self._train_w[self.train_d] = 1.0
+        # the CFAR's mean over the training cells of a map, as one product with its cells
+        noise_w = np.zeros((params.n_chirps, self.k_keep))
+        noise_w[self.train_d, self.k_train_lo: self.k_noise + 1] = 1.0 / self._n_train
+        self._noise_w = noise_w.ravel()
         self.self_background = SelfBackground(params, cfg.self_background) \
             if self.mode == "self" else None
         # the last frames, for the difference reading (`_difference_reading`)
@@ -412,9 +414,8 @@ class AltitudePipeline:
             elif not det.valid and det.reason in ("uncertain", "no_detection", "outside_gate"):
                 det = det2                  # neither is valid: say why with the background
         noise_x = self._last_noise * self._noise_to_x
-        c_ac = (xbar @ self._near_ac_conj).view(np.float64)
-        near_e = float(np.dot(c_ac.ravel(), c_ac.ravel())) - \
-            noise_x / p.n_chirps * (c_ac.size // 2)
+        c_ac = xbar @ self._near_ac_conj
+        near_e = float(np.vdot(c_ac, c_ac).real) - noise_x / p.n_chirps * c_ac.size
         bg.observe(iq, noise_var=noise_x, floor_model=floor_model,
                    near_excess_db=excess, near_energy=near_e, xbar=xbar)
         # the difference of a floor that hardly moved is mostly the clutter's jitter and the
@@ -466,7 +467,11 @@ class AltitudePipeline:
 
     def _velocity(self, pm: np.ndarray, kd: int, kr: int, peak: float) -> float:
         nc = self.params.n_chirps
-        dd = _parabolic(pm[(kd - 1) % nc, kr], peak, pm[(kd + 1) % nc, kr])
+        if 0 < kd < nc - 1:      # the neighbours in one conversion
+            lo, _, hi = pm[kd - 1: kd + 2, kr].tolist()
+        else:
+            lo, hi = pm[(kd - 1) % nc, kr], pm[(kd + 1) % nc, kr]
+        dd = _parabolic(lo, peak, hi)
         return (kd - nc // 2 + dd) * self.dv
 
     def _coarse_frequency(self, pm: np.ndarray, kd: int, kr: int, peak: float) -> float | None:
@@ -515,8 +520,7 @@ class AltitudePipeline:
         reading; the maps' steps taken together where they are alike."""
         p, cfg = self.params, self.config
         m = len(nears)
-        noises = ((pms[:, :, self.k_train_lo: self.k_noise + 1].sum(axis=2) @ self._train_w)
-                  / self._n_train).tolist()
+        noises = (pms.reshape(m, -1) @ self._noise_w).tolist()
         self._last_noise = noises[-1]
         self.last_map, self.last_noise = pms[-1], noises[-1]   # for display
         at = pms[:, self._cut_rows, self.k_lo: self.k_hi + 1].reshape(m, -1).argmax(
@@ -685,13 +689,13 @@ class AltitudePipeline:
         Doppler of `vs[i]`: (len(vs), rx, n), each contiguous (`_derotated` of the
         uncalibrated path), and the sums of the derotations. A background is the same in
         every chirp: less its share, the sum of the weights times it."""
-        k = np.array([-2j * np.pi * (2 * v / self._wavelength) for v in vs])
-        derot = np.exp(k[:, None] * self._chirp_t)
+        derot = np.exp(np.multiply.outer([-2j * np.pi * (2 * v / self._wavelength)
+                                          for v in vs], self._chirp_t))
         if not self._wd_flat:
             derot *= self.wd_fit
         nc, rx, n = xc.shape
         ys = (derot @ xc.reshape(nc, rx * n)).reshape(len(vs), rx, n)
-        sums = derot.sum(axis=1).tolist()
+        sums = [sum(d) for d in derot.tolist()]
         for y, d, bg in zip(ys, sums, bgs):
             if bg is not None:
                 y -= d * bg
