@@ -901,8 +901,10 @@ class AltitudePipeline:
         nf, m = len(self._tone_n), len(nears)
         d0, y0, na = lay["d"].start, lay["y"].start, b["na"]
         z, c = b["z"], b["c"]
-        k = np.array([2j * np.pi * f / p.fs for f in fs])
-        np.exp(k[:, None, None] * self._tone_n, out=z[:, :nf])            # f, 2f
+        # the tones f and 2f (its square: half the complex exponentials)
+        np.exp(np.multiply.outer([2j * np.pi * f / p.fs for f in fs], self._nn), out=z[:, 0])
+        if nf == 2:
+            np.multiply(z[:, 0], z[:, 0], out=z[:, 1])
         np.multiply(self._dn_tones, z[:, :nf], out=z[:, d0: d0 + nf])     # d/df
         z[:, y0: y0 + rx] = ys
         h = np.conjugate(z, out=b["zc"]) @ z.transpose(0, 2, 1)           # Z^H Z
@@ -911,7 +913,7 @@ class AltitudePipeline:
         rhs = b["rhs"]
         np.multiply(h[:, :na, d0: y0 + rx], b["rmask"], out=rhs[:, :, : nf + rx])
         sol = np.linalg.solve(h[:, :na, :na] * b["gmask"] + b["gadd"], rhs)
-        tr_g = np.trace(sol[:, :, nf + rx:], axis1=1, axis2=2).real.tolist()
+        tr_g = sol[:, :, nf + rx:].trace(axis1=1, axis2=2).real.tolist()
         theta = sol[:, :, nf: nf + rx]                                    # (m, K, rx)
         tf = theta[:, :nf]
         ntf = -tf
