@@ -777,7 +777,10 @@ class AltitudePipeline:
             # apart, and no N rows on the right: the same solution, tr G^-1 + K
             gmask = np.ones((m, na, na))
             gadd = np.zeros((m, na, na), complex)
-            rmask = np.ones((m, na, 1))
+            # (the derivatives' columns negated: the solve gives -P, whose product with
+            # theta_f is rd's share of A as it is)
+            rmask = np.ones((m, na, nf + rx))
+            rmask[:, :, :nf] = -1.0
             for i, (near, lay) in enumerate(zip(nears, lays)):
                 gadd[i, : lay["n_a"], : lay["n_a"]] = lay["ridge"]
                 if not near:
@@ -797,8 +800,12 @@ class AltitudePipeline:
                     (lays[0]["n"], slice(14 * rx, 16 * rx)),
                     (lays[0]["ac"], slice(14 * rx, 16 * rx))]):
                 sums[rows, cols, j] = 1.0
+            # e and y - floor negated (their energies are the same): y's rows -I, so that
+            # their coefficients are theta and theta_f as the solve gives them
+            c = np.stack([lay["c"] for lay in lays])
+            c[:, lays[0]["y"], 2 * rx:] *= -1
             self._batch[nears] = dict(
-                z=z, zc=np.empty_like(z), c=np.stack([lay["c"] for lay in lays]),
+                z=z, zc=np.empty_like(z), c=c,
                 gmask=gmask, gadd=gadd, rmask=rmask, rhs=rhs,
                 tr_pad=[0.0 if near else float(k) for near in nears],
                 r=[float(lay["ridge"][0, 0].real) for lay in lays],
@@ -908,7 +915,7 @@ class AltitudePipeline:
         np.multiply(self._dn_tones, z[:, :nf], out=z[:, d0: d0 + nf])     # d/df
         z[:, y0: y0 + rx] = ys
         h = np.conjugate(z, out=b["zc"]) @ z.transpose(0, 2, 1)           # Z^H Z
-        # [P | theta | G^-1] = G^-1 [A^H D | A^H y | I], all fits in one solve: a fit
+        # [-P | theta | G^-1] = G^-1 [-A^H D | A^H y | I], all fits in one solve: a fit
         # without the near range has it as an identity block, apart (`_build_quality`)
         rhs = b["rhs"]
         np.multiply(h[:, :na, d0: y0 + rx], b["rmask"], out=rhs[:, :, : nf + rx])
@@ -916,12 +923,13 @@ class AltitudePipeline:
         tr_g = sol[:, :, nf + rx:].trace(axis1=1, axis2=2).real.tolist()
         theta = sol[:, :, nf: nf + rx]                                    # (m, K, rx)
         tf = theta[:, :nf]
-        ntf = -tf
+        # the columns of c (`_build_quality`): rd = D theta_f - A P theta_f, the floor,
+        # -e = A theta - y and -(y - floor) (signs that leave every energy as it is)
         c[:, d0: d0 + nf, :rx] = tf
-        np.matmul(sol[:, :, :nf], ntf, out=c[:, :na, :rx])
+        np.matmul(sol[:, :, :nf], tf, out=c[:, :na, :rx])                # -P theta_f
         c[:, :nf, rx: 2 * rx] = tf
-        np.negative(theta, out=c[:, :na, 2 * rx: 3 * rx])
-        c[:, :nf, 3 * rx:] = ntf
+        c[:, :na, 2 * rx: 3 * rx] = theta
+        c[:, :nf, 3 * rx:] = tf
         hc = h @ c
         # per real column of c: sum over rows of c o Hc (all rows), |Hc|^2 (near, near-AC)
         hv, pq = hc.view(np.float64), b["pq"]
