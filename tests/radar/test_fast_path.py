@@ -127,3 +127,32 @@ def test_search_criterion_is_the_least_squares_energy(seed, near):
         ph = np.exp(2j * np.pi * search.f[lo + i] / PARAMS.fs * np.arange(PARAMS.n_samples))
         a = np.column_stack([ph, ph ** 2, fixed])
         assert j == pytest.approx(explained(a) - explained(fixed), rel=1e-6)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**31), f_bin=st.floats(1.0, 10.0), echo=st.floats(0.0, 4.0))
+def test_half_range_check_is_the_plain_rule(seed, f_bin, echo):
+    """The wide search's half-range flag (a loop over the coarse points near f/2) is the rule
+    over the whole coarse grid, as masks: a point within a padded bin of f/2 that the
+    multipath rule ruled out, better than the best, whose floor is at least _HALF_FLOOR of
+    its echo. Frames: a floor at f and an echo at 2f up to 4x as strong, and noise."""
+    from radar.pipeline import _COARSE_STEP, _FIT_OVERSAMPLE, _HALF_FLOOR, _ToneSearch
+
+    pipe = PIPES["default"]
+    search = pipe._search[True]
+    rng = np.random.default_rng(seed)
+    n, rx = PARAMS.n_samples, PARAMS.n_rx
+    tone = np.exp(2j * np.pi * f_bin * pipe.bin_hz / PARAMS.fs * np.arange(n))
+    amp = rng.normal(size=(rx, 2)) + 1j * rng.normal(size=(rx, 2))
+    y = 20 * amp[:, :1] * tone + 20 * echo * amp[:, 1:] * tone ** 2 + \
+        rng.normal(size=(rx, n)) + 1j * rng.normal(size=(rx, n))
+    yr = _ToneSearch.real_form(y[None])[0]
+    f_coarse = 2 * f_bin * pipe.bin_hz          # the map's peak may be the echo
+    f_best, _, ji, half = search.run(yr, f_coarse, wide=True)
+    i0 = int(round((f_coarse - search.f_start) / search.step))
+    top = -(-min(i0 + _FIT_OVERSAMPLE + 1, len(search.f)) // _COARSE_STEP)
+    jc, jc_all, e = search._crit(search.q_coarse, 0, top, yr)
+    fc = search.f[: top * _COARSE_STEP: _COARSE_STEP]
+    k = np.flatnonzero((np.abs(fc - f_best / 2) <= search.half_tolerance)
+                       & ~np.isfinite(jc) & (jc_all > ji))
+    assert half == bool(np.any(e[k, 2] - e[k, 1] > _HALF_FLOOR * search.mp_max * e[k, 2]))
