@@ -89,6 +89,7 @@ _CLIMBS = 4            # re-centred searches when the best point is on the windo
 _COARSE_STEP = 4       # grid points between the first looks of a wide search
 _HALF_FLOOR = 10 ** (-20 / 10)   # the half-range check's floor re its echo (power, -20 dB)
 _RIDGE = 1e-9          # relative ridge: keeps f -> 0 (where f, 2f and DC coincide) solvable
+_ONE_I = np.array([1.0, 1j])[:, None, None]    # y and i y (`_ToneSearch.real_form`)
 
 
 @dataclass(frozen=True)
@@ -327,9 +328,7 @@ class AltitudePipeline:
         """The frame as the matrix products of the uncalibrated path take it: (chirps, rx,
         samples), complex128 (a product of complex64 with complex128 misses BLAS), chirps
         first so that every product over chirps or samples is one 2-d matrix product."""
-        xc = np.empty(self._xc_shape, complex)
-        xc[...] = iq.transpose(1, 0, 2)
-        return xc
+        return iq.transpose(1, 0, 2).astype(complex, order="C")
 
     def _maps(self, xc: np.ndarray, *, near: bool, far: bool,
               bg: np.ndarray | None = None) -> np.ndarray:
@@ -628,7 +627,6 @@ class AltitudePipeline:
         c = np.arange(nc)
         self._dft_d = self.w_d[None, :] * np.exp(-2j * np.pi * np.outer(self._shift_d, c) / nc)
         self._dft_d1 = self._dft_d.sum(axis=1)[:, None, None]     # the DFT of a constant
-        self._xc_shape = (nc, p.n_rx, p.n_samples)
 
     # -- the fit ----------------------------------------------------------------------------
 
@@ -1064,10 +1062,9 @@ class _ToneSearch:
         """The frames' y (m, rx, n) as the searches take them: [conj(y) | i conj(y)] as
         reals, (m, 2n, 2 rx) each contiguous."""
         m, rx, n = ys.shape
-        y2 = np.empty((m, 2 * rx, n), complex)
-        np.conjugate(ys, out=y2[:, :rx])
-        np.multiply(y2[:, :rx], 1j, out=y2[:, rx:])
-        return np.ascontiguousarray(y2.view(np.float64).transpose(0, 2, 1))
+        y2 = np.conjugate(ys)[:, None] * _ONE_I                        # (m, 2, rx, n)
+        return np.ascontiguousarray(y2.view(np.float64).reshape(m, 2 * rx, 2 * n)
+                                    .transpose(0, 2, 1))
 
     def _crit(self, q: np.ndarray, lo: int, hi: int, y: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
