@@ -894,13 +894,12 @@ class AltitudePipeline:
                       ) -> list[_Fit]:
         """`_quality` of several fits at once (y (rx, n) each; flat weights, no DC column:
         the uncalibrated path's default), the same quantities to rounding in fewer, larger
-        steps (tests/radar/test_fast_path.py holds them equal). With W = I the near-range
-        basis N is orthonormal and its block of G = A^H A + ridge is a constant: G is
-        solved through the Schur complement S = G_TT - X G_NT of the floor tones T, X =
-        G_TN (G_NN)^-1 (a 2x2, in Python), its trace tr G^-1 = tr S^-1 + tr G_NN^-1 +
-        tr S^-1 X X^H; a fit without the near range is the same with G_NN^-1 = 0. Every
-        energy is a column sum of conj(c) o (H c) or of |H c|^2 over some rows of the Gram
-        matrix H: one product with a row selector."""
+        steps (tests/radar/test_fast_path.py holds them equal). All fits' systems G = A^H A
+        + ridge are solved in one batched solve, a fit without the near range padded with
+        an identity block apart (a closed form through the Schur complement of the tones'
+        block, the near range's block being a constant, takes more numpy calls than the one
+        solve and is slower here). Every energy is a column sum of conj(c) o (H c) or of
+        |H c|^2 over some rows of the Gram matrix H: one product with a row selector."""
         p, b = self.params, self._batch[nears]
         rx, lay = p.n_rx, self._quality_layout[nears[0]]
         nf, m = len(self._tone_n), len(nears)
@@ -962,9 +961,12 @@ class AltitudePipeline:
         the search looked at (and `f`), `s2` the noise variance the residual says."""
         # 3 sd of one parameter: the criterion drops by 9/2 sigma^2 (rect weights)
         (fq, jq), best = search
-        sel = fq[jq >= best - 4.5 * s2 * self._w2_share]
-        if len(sel):
-            return 0.5 * (max(f, float(sel.max())) - min(f, float(sel.min())) + self._fit_step)
+        sel = jq >= best - 4.5 * s2 * self._w2_share
+        # the extremes of the frequencies selected, without a copy of them (inf: none)
+        lo = float(np.minimum.reduce(fq, where=sel, initial=math.inf))
+        if lo < math.inf:
+            hi = float(np.maximum.reduce(fq, where=sel, initial=-math.inf))
+            return 0.5 * (max(f, hi) - min(f, lo) + self._fit_step)
         return 0.5 * self._fit_step
 
     def _near_excess_db(self, xbar: np.ndarray) -> float:

@@ -156,3 +156,18 @@ def test_half_range_check_is_the_plain_rule(seed, f_bin, echo):
     k = np.flatnonzero((np.abs(fc - f_best / 2) <= search.half_tolerance)
                        & ~np.isfinite(jc) & (jc_all > ji))
     assert half == bool(np.any(e[k, 2] - e[k, 1] > _HALF_FLOOR * search.mp_max * e[k, 2]))
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**31), s2=st.floats(0.0, 1e4), empty=st.booleans())
+def test_search_half_is_the_plain_selection(seed, s2, empty):
+    """`_search_half` (masked reductions) is the half width of the selected frequencies."""
+    pipe = PIPES["default"]
+    rng = np.random.default_rng(seed)
+    fq, jq = rng.uniform(0, 5e4, 40), rng.uniform(0, 1e5, 40)
+    best = 2e5 if empty else float(jq.max())
+    f = float(rng.uniform(0, 5e4))
+    sel = fq[jq >= best - 4.5 * s2 * pipe._w2_share]
+    want = 0.5 * (max(f, sel.max()) - min(f, sel.min()) + pipe._fit_step) if len(sel) else \
+        0.5 * pipe._fit_step
+    assert pipe._search_half(((fq, jq), best), f, s2) == want
