@@ -1144,7 +1144,7 @@ class _ToneSearch:
                 for fc, jc_i, (e0, e1, e2) in zip(self._fc_list[c0:c1], jc[c0:c1].tolist(),
                                                   ec[c0:c1].tolist()):
                     # the floor's squared amplitude re its echo's: (echo - rule) / echo / mp_max
-                    if abs(fc - fh) <= tol and not math.isfinite(jc_i) and e0 > ji and \
+                    if not math.isfinite(jc_i) and abs(fc - fh) <= tol and e0 > ji and \
                             e2 - e1 > lim * e2:
                         half = True
                         break
