@@ -92,6 +92,9 @@ def accuracy(params: RadarParams, n_frames: int, seed: int) -> list[dict]:
 UNCAL_SEEDS = 5
 HOVER_ALTITUDES = (0.5, 1.0, 2.0)
 BASELINE_REV = "72505af"   # the pipeline before issue 16 (the first release's)
+# its calibrated pipeline's median and p99 per frame as issue 16 quotes them (BENCHMARKS, the
+# 0.1.0 figures: "Intel Xeon dev machine", one core)
+FIRST_CALIBRATED_MS = (0.146, 0.272)
 
 
 def baseline_pipeline(rev: str):
@@ -246,11 +249,14 @@ def timing(params: RadarParams, n: int = 2000, baseline: str | None = None) -> d
     if baseline:
         old = baseline_pipeline(baseline)
         cases.insert(1, (f"today {baseline} (no calibration)", old(params).process, rec16.iq))
-        try:        # a revision with the self background: its self and calibrated rows too
-            cases[2:2] = [(f"{baseline} self (no calibration)",
-                           old(params, background="self").process, rec16.iq),
-                          (f"{baseline} calibrated", old(params, background=bg).process, rec.iq)]
-        except (TypeError, UserError):
+        # its calibrated row (every revision takes a background array): the code whose time
+        # issue 16 quoted (0.146 ms on the machine of the 0.1.0 figures), so the time of
+        # today's rows on that machine is theirs x 0.146 / this row's, in the same run
+        cases.insert(2, (f"{baseline} calibrated", old(params, background=bg).process, rec.iq))
+        try:        # a revision with the self background: its self row too
+            cases.insert(2, (f"{baseline} self (no calibration)",
+                             old(params, background="self").process, rec16.iq))
+        except (TypeError, ValueError, UserError):
             pass
     # the cases take turns, TIMING_BLOCK frames each, so that the machine's load (shared)
     # moves every case alike; each pipeline still sees its frames in order
@@ -274,6 +280,14 @@ def timing(params: RadarParams, n: int = 2000, baseline: str | None = None) -> d
         t["p99_x_calibrated"] = t["p99_ms"] / ref["p99_ms"]
         t["median_x_authors"] = t["median_ms"] / out["authors"]["median_ms"]
         t["p99_x_authors"] = t["p99_ms"] / out["authors"]["p99_ms"]
+    base = out.get(f"{baseline} calibrated")
+    if baseline == BASELINE_REV and base:
+        # the first release's calibrated pipeline took FIRST_CALIBRATED_MS on the machine of
+        # issue 16's figures: each row at that machine's speed (scaled by this run's ratio)
+        for t in out.values():
+            t["median_ms_issue_machine"] = t["median_ms"] * FIRST_CALIBRATED_MS[0] / \
+                base["median_ms"]
+            t["p99_ms_issue_machine"] = t["p99_ms"] * FIRST_CALIBRATED_MS[1] / base["p99_ms"]
     return out
 
 
@@ -330,6 +344,10 @@ def main(argv: list[str] | None = None) -> int:
               f"({t['median_x_calibrated']:.2f}x calibrated), p99 {t['p99_ms']:.3f} ms "
               f"({t['p99_x_calibrated']:.2f}x); x authors: median {t['median_x_authors']:.2f}, "
               f"p99 {t['p99_x_authors']:.2f}")
+        if "median_ms_issue_machine" in t:
+            print(f"    scaled to the machine of the first release's figures (its calibrated "
+                  f"pipeline {FIRST_CALIBRATED_MS[0]} / {FIRST_CALIBRATED_MS[1]} ms): median "
+                  f"{t['median_ms_issue_machine']:.3f} ms, p99 {t['p99_ms_issue_machine']:.3f} ms")
     if args.json:
         from nbcore.fileio import write_json
         from nbcore.provenance import provenance
