@@ -15,10 +15,28 @@
 //! NaN. In the closed loop the 1e-9 agreement with numpy is tested on the RMSAE
 //! (tests/backends/cpu).
 
-const LOG2E: f64 = std::f64::consts::LOG2_E;
-const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000); // fdlibm's ln2_hi
-const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76); // fdlibm's ln2_lo
-const MAGIC: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52: adding it rounds to an integer
+pub(crate) const LOG2E: f64 = std::f64::consts::LOG2_E;
+pub(crate) const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000); // fdlibm's ln2_hi
+pub(crate) const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76); // fdlibm's ln2_lo
+pub(crate) const MAGIC: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52: adding it rounds to an integer
+/// Where the argument is clamped (tanh is 1.0 in float64 beyond it).
+pub(crate) const CLAMP: f64 = 20.0;
+/// The Horner coefficients of `q(r) / r^2`, highest degree first: 1/13!, 1/12!, ..., 1/2!.
+/// (`crate::episode::snn512` evaluates the same ones in the same order.)
+pub(crate) const Q: [f64; 12] = [
+    1.0 / 6_227_020_800.0,
+    1.0 / 479_001_600.0,
+    1.0 / 39_916_800.0,
+    1.0 / 3_628_800.0,
+    1.0 / 362_880.0,
+    1.0 / 40_320.0,
+    1.0 / 5_040.0,
+    1.0 / 720.0,
+    1.0 / 120.0,
+    1.0 / 24.0,
+    1.0 / 6.0,
+    0.5,
+];
 
 /// The bound of [`tanh`] against libm's tanh, relative (see the module comment).
 pub const BOUND: f64 = 4.0 * f64::EPSILON;
@@ -27,24 +45,16 @@ pub const BOUND: f64 = 4.0 * f64::EPSILON;
 pub fn tanh(x: f64) -> f64 {
     let ax = x.abs();
     // NaN stays NaN (the comparison is false; `f64::min` would give 20 and so +-1).
-    let a = if ax > 20.0 { 20.0 } else { ax };
+    let a = if ax > CLAMP { CLAMP } else { ax };
     let y = a + a;
     let t = y * LOG2E + MAGIC;
     let n = t - MAGIC;
     let r = (y - n * LN2_HI) - n * LN2_LO;
     // q = r + r^2/2! + ... + r^13/13!  (Horner)
-    let mut p = 1.0 / 6_227_020_800.0;
-    p = p * r + 1.0 / 479_001_600.0;
-    p = p * r + 1.0 / 39_916_800.0;
-    p = p * r + 1.0 / 3_628_800.0;
-    p = p * r + 1.0 / 362_880.0;
-    p = p * r + 1.0 / 40_320.0;
-    p = p * r + 1.0 / 5_040.0;
-    p = p * r + 1.0 / 720.0;
-    p = p * r + 1.0 / 120.0;
-    p = p * r + 1.0 / 24.0;
-    p = p * r + 1.0 / 6.0;
-    p = p * r + 0.5;
+    let mut p = Q[0];
+    for &c in &Q[1..] {
+        p = p * r + c;
+    }
     let q = (p * r) * r + r;
     // 2^n from the low bits of t (n in 0..=58).
     let scale = f64::from_bits((t.to_bits().wrapping_add(1023)) << 52);

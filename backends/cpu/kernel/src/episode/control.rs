@@ -8,6 +8,7 @@
 //! so an invalid genome gets the same message, with its index.
 
 use super::lanes::{clip, sel, Lane};
+use super::Plant;
 use crate::error::{KernelError, Result};
 use crate::genome::{Genes, SnnGenes, Span};
 use crate::kernel::pid::Pid;
@@ -29,6 +30,18 @@ pub trait Controller<const L: usize>: Sync {
     /// No spike counts: the episodes return scores only (SPEC section 7's counters are the
     /// single-network kernel's), and counting cost a tenth of the SNN step (issue 19).
     fn step(&self, s: &mut Self::State, e: &[f64; L]) -> [f64; L];
+    /// SPEC's plain episode (no delay, no dropout) by a specialised build, where one exists
+    /// for this controller on this CPU: (RMSAE, TV) per lane, bit for bit those of the
+    /// portable loop (`spec::plain`); `None` runs the portable loop.
+    #[inline(always)]
+    fn plain_episode(
+        &self,
+        _refs: &[f64],
+        _noise: &[f64],
+        _plant: Plant,
+    ) -> Option<([f64; L], [f64; L])> {
+        None
+    }
 }
 
 pub(crate) fn at_genome(i: usize, e: KernelError) -> KernelError {
@@ -49,22 +62,22 @@ fn lane(chunk: &[f64], p: usize, l: usize) -> &[f64] {
 /// `neurons[i]` (fixed-size fields: no bounds checks in the step, which keep LLVM from
 /// vectorizing it).
 pub struct SnnLanes<F: Lane, const L: usize> {
-    edges: Vec<f64>,
-    h: usize,
-    n: usize,
-    cols: Vec<[F; L]>,
-    neurons: Vec<NeuronLanes<F, L>>,
-    u_max: F,
+    pub(super) edges: Vec<f64>,
+    pub(super) h: usize,
+    pub(super) n: usize,
+    pub(super) cols: Vec<[F; L]>,
+    pub(super) neurons: Vec<NeuronLanes<F, L>>,
+    pub(super) u_max: F,
     used: usize,
 }
 
 #[derive(Clone, Copy)]
-struct NeuronLanes<F: Lane, const L: usize> {
-    tau_v: [F; L],
-    theta: [F; L],
-    tau_t: [F; L],
-    alpha_t: [F; L],
-    w_out: [F; L],
+pub(super) struct NeuronLanes<F: Lane, const L: usize> {
+    pub(super) tau_v: [F; L],
+    pub(super) theta: [F; L],
+    pub(super) tau_t: [F; L],
+    pub(super) alpha_t: [F; L],
+    pub(super) w_out: [F; L],
 }
 
 pub struct SnnState<F: Lane, const L: usize> {
@@ -232,6 +245,16 @@ impl<F: Lane, const L: usize> Controller<L> for SnnLanes<F, L> {
             u[l] = (self.u_max * acc[l].snn_tanh()).wide();
         }
         u
+    }
+
+    #[inline(always)]
+    fn plain_episode(
+        &self,
+        refs: &[f64],
+        noise: &[f64],
+        plant: Plant,
+    ) -> Option<([f64; L], [f64; L])> {
+        super::snn512::plain(self, refs, noise, plant)
     }
 }
 

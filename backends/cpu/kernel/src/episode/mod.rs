@@ -24,6 +24,7 @@ pub mod baseline;
 pub mod control;
 pub mod flight;
 pub mod lanes;
+mod snn512;
 pub mod spec;
 
 use crate::error::{invalid, Result};

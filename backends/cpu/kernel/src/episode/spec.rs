@@ -103,9 +103,25 @@ impl<const L: usize> LaneEpisodes<L> for Ctx<'_> {
 
 /// A SPEC episode without delay or dropout (`extras` empty): the measured altitude is this
 /// step's, so the loop keeps only the last two altitudes and commands (the hot path of
-/// evolution). Per lane the same operations as [`episode`] and as `super::baseline`.
+/// evolution). Per lane the same operations as [`episode`] and as `super::baseline`; the
+/// controller's specialised build of it where it has one (`super::snn512`), else
+/// [`plain_portable`].
 #[inline(always)]
 fn plain<C: Controller<L>, const L: usize>(
+    c: &C,
+    refs: &[f64],
+    noise: &[f64],
+    pl: Plant,
+) -> ([f64; L], [f64; L]) {
+    match c.plain_episode(refs, noise, pl) {
+        Some(out) => out,
+        None => plain_portable(c, refs, noise, pl),
+    }
+}
+
+/// [`plain`] in portable lane loops (the reference of the specialised builds' tests).
+#[inline(always)]
+pub(super) fn plain_portable<C: Controller<L>, const L: usize>(
     c: &C,
     refs: &[f64],
     noise: &[f64],

@@ -1,0 +1,400 @@
+//! SPEC's plain episode (section 5, no delay, no dropout) for a float64 SNN group of
+//! [`WIDE`] lanes in explicit AVX-512F intrinsics: the evolution's hot path.
+//!
+//! Why it exists (issue 19): the portable lane loops (`control.rs`, `spec.rs`) run at a
+//! quarter of the machine's arithmetic rate; LLVM kept their accumulators and state in memory
+//! between neurons and steps. Here the group is `R` = 4 registers of 8 lanes; the encoder's
+//! masks `b_m <= e` are computed once per step and register, edge-major (one `__mmask8` live),
+//! each neuron's column picked by a masked move; spikes are compare masks, the reset and the
+//! trace's `alpha_t * z` masked moves; the readout's tanh is `crate::tanh`'s operations on whole
+//! registers. Every lane does the portable path's float64 operations in its order (separate
+//! multiplies and adds, no FMA), so the scores are the same bits (tested below against
+//! `spec::plain_portable` and `SnnLanes::step`, NaN, infinities and edge-equal errors
+//! included). Other CPUs, other hidden widths and float32 groups take the portable path.
+
+use super::control::SnnLanes;
+use super::lanes::WIDE;
+use super::Plant;
+
+/// 8-lane registers per group.
+#[cfg(target_arch = "x86_64")]
+const R: usize = WIDE / 8;
+
+/// The hidden widths with a specialised build (the paper's SNN has 5 neurons).
+#[cfg(target_arch = "x86_64")]
+const H: usize = 5;
+
+/// [`Controller::plain_episode`](super::control::Controller::plain_episode) of an SNN group:
+/// `Some` for a float64 group of [`WIDE`] lanes with [`H`] hidden neurons on a CPU with
+/// AVX-512F.
+#[inline(always)]
+pub(super) fn plain<F: super::lanes::Lane, const L: usize>(
+    c: &SnnLanes<F, L>,
+    refs: &[f64],
+    noise: &[f64],
+    pl: Plant,
+) -> Option<([f64; L], [f64; L])> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let c = (c as &dyn std::any::Any).downcast_ref::<SnnLanes<f64, WIDE>>()?;
+        if c.h != H || !std::is_x86_feature_detected!("avx512f") {
+            return None;
+        }
+        // SAFETY: the CPU has AVX-512F (checked above), the only requirement of `x86::plain`.
+        let (rms, tv) = unsafe { x86::plain::<H>(c, refs, noise, pl) };
+        // L == WIDE: the downcast succeeded.
+        Some((
+            std::array::from_fn(|l| rms[l]),
+            std::array::from_fn(|l| tv[l]),
+        ))
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = (c, refs, noise, pl);
+        None
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    use super::{SnnLanes, R, WIDE};
+    use crate::episode::{rmsae, Plant};
+    use crate::tanh::{CLAMP, LN2_HI, LN2_LO, LOG2E, MAGIC, Q};
+    use std::arch::x86_64::*;
+
+    /// One neuron's parameters, per register.
+    #[derive(Clone, Copy)]
+    pub(super) struct Neuron {
+        tau_v: [__m512d; R],
+        theta: [__m512d; R],
+        tau_t: [__m512d; R],
+        alpha_t: [__m512d; R],
+        w_out: [__m512d; R],
+    }
+
+    /// A group's parameters in registers' layout: `cols[j][i][r]` is column j of neuron i
+    /// (edge-major: the step reads them in that order).
+    pub(super) struct Packed<const H: usize> {
+        edges: Vec<f64>,
+        cols: Vec<[[__m512d; R]; H]>,
+        neurons: [Neuron; H],
+        u_max: __m512d,
+    }
+
+    /// The state: `v[i][r]`, `x[i][r]`.
+    pub(super) type State<const H: usize> = ([[__m512d; R]; H], [[__m512d; R]; H]);
+
+    /// # Safety
+    /// The CPU must have AVX-512F.
+    #[target_feature(enable = "avx512f")]
+    unsafe fn reg(a: &[f64; WIDE], r: usize) -> __m512d {
+        // SAFETY: lanes 8r..8r+8 of a WIDE array, r < R.
+        _mm512_loadu_pd(a[8 * r..8 * r + 8].as_ptr())
+    }
+
+    impl<const H: usize> Packed<H> {
+        /// # Safety
+        /// The CPU must have AVX-512F; `c.h == H`.
+        #[target_feature(enable = "avx512f")]
+        pub(super) unsafe fn new(c: &SnnLanes<f64, WIDE>) -> Self {
+            let z = [_mm512_setzero_pd(); R];
+            let mut cols = vec![[z; H]; c.n];
+            for (j, col) in cols.iter_mut().enumerate() {
+                for (i, ci) in col.iter_mut().enumerate() {
+                    for (r, cr) in ci.iter_mut().enumerate() {
+                        *cr = reg(&c.cols[i * c.n + j], r);
+                    }
+                }
+            }
+            let zero = Neuron {
+                tau_v: z,
+                theta: z,
+                tau_t: z,
+                alpha_t: z,
+                w_out: z,
+            };
+            let mut neurons = [zero; H];
+            for (nr, src) in neurons.iter_mut().zip(&c.neurons) {
+                for r in 0..R {
+                    nr.tau_v[r] = reg(&src.tau_v, r);
+                    nr.theta[r] = reg(&src.theta, r);
+                    nr.tau_t[r] = reg(&src.tau_t, r);
+                    nr.alpha_t[r] = reg(&src.alpha_t, r);
+                    nr.w_out[r] = reg(&src.w_out, r);
+                }
+            }
+            Packed {
+                edges: c.edges.clone(),
+                cols,
+                neurons,
+                u_max: _mm512_set1_pd(c.u_max),
+            }
+        }
+    }
+
+    /// `crate::tanh::tanh` on 8 lanes: its operations, in its order.
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512F.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    unsafe fn tanh(x: __m512d) -> __m512d {
+        let ax = _mm512_abs_pd(x);
+        // CLAMP < ax ? CLAMP : ax (vminpd's operand order): NaN stays NaN, as there.
+        let a = _mm512_min_pd(_mm512_set1_pd(CLAMP), ax);
+        let y = _mm512_add_pd(a, a);
+        let magic = _mm512_set1_pd(MAGIC);
+        let t = _mm512_add_pd(_mm512_mul_pd(y, _mm512_set1_pd(LOG2E)), magic);
+        let n = _mm512_sub_pd(t, magic);
+        let r = _mm512_sub_pd(
+            _mm512_sub_pd(y, _mm512_mul_pd(n, _mm512_set1_pd(LN2_HI))),
+            _mm512_mul_pd(n, _mm512_set1_pd(LN2_LO)),
+        );
+        let mut p = _mm512_set1_pd(Q[0]);
+        for &c in &Q[1..] {
+            p = _mm512_add_pd(_mm512_mul_pd(p, r), _mm512_set1_pd(c));
+        }
+        let q = _mm512_add_pd(_mm512_mul_pd(_mm512_mul_pd(p, r), r), r);
+        let bits = _mm512_add_epi64(_mm512_castpd_si512(t), _mm512_set1_epi64(1023));
+        let scale = _mm512_castsi512_pd(_mm512_slli_epi64::<52>(bits));
+        let m = _mm512_add_pd(
+            _mm512_mul_pd(q, scale),
+            _mm512_sub_pd(scale, _mm512_set1_pd(1.0)),
+        );
+        let th = _mm512_div_pd(m, _mm512_add_pd(m, _mm512_set1_pd(2.0)));
+        let sign = _mm512_set1_epi64(i64::MIN);
+        _mm512_castsi512_pd(_mm512_or_epi64(
+            _mm512_andnot_epi64(sign, _mm512_castpd_si512(th)),
+            _mm512_and_epi64(sign, _mm512_castpd_si512(x)),
+        ))
+    }
+
+    /// `SnnLanes::step` on the errors `e` (per register): the commands u.
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512F.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    pub(super) unsafe fn step<const H: usize>(
+        p: &Packed<H>,
+        s: &mut State<H>,
+        e: &[__m512d; R],
+    ) -> [__m512d; R] {
+        let (v, x) = s;
+        let zero = _mm512_setzero_pd();
+        let mut u = [zero; R];
+        for r in 0..R {
+            // The encoder (SPEC section 1), edge-major: one mask per edge and register,
+            // applied to every neuron's column (the last edge b_m <= e picks column m + 1).
+            let mut inp = [zero; H];
+            for i in 0..H {
+                inp[i] = p.cols[0][i][r];
+            }
+            for (&b, col) in p.edges.iter().zip(&p.cols[1..]) {
+                let k = _mm512_cmp_pd_mask::<_CMP_LE_OQ>(_mm512_set1_pd(b), e[r]);
+                for i in 0..H {
+                    inp[i] = _mm512_mask_mov_pd(inp[i], k, col[i][r]);
+                }
+            }
+            // -0.0 + p = p: the readout's sum starts from its first term.
+            let mut acc = _mm512_set1_pd(-0.0);
+            for i in 0..H {
+                let nr = &p.neurons[i];
+                let vv = _mm512_add_pd(_mm512_mul_pd(nr.tau_v[r], v[i][r]), inp[i]);
+                let z = _mm512_cmp_pd_mask::<_CMP_GE_OQ>(vv, nr.theta[r]);
+                v[i][r] = _mm512_mask_mov_pd(vv, z, zero);
+                // tau_t * X + alpha_t * z, with alpha_t * 0 = +0.0.
+                let spike = _mm512_maskz_mov_pd(z, nr.alpha_t[r]);
+                x[i][r] = _mm512_add_pd(_mm512_mul_pd(nr.tau_t[r], x[i][r]), spike);
+                acc = _mm512_add_pd(acc, _mm512_mul_pd(nr.w_out[r], x[i][r]));
+            }
+            u[r] = acc;
+        }
+        for ur in u.iter_mut() {
+            *ur = _mm512_mul_pd(p.u_max, tanh(*ur));
+        }
+        u
+    }
+
+    /// The zero state.
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512F.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn state<const H: usize>() -> State<H> {
+        let z = [[_mm512_setzero_pd(); R]; H];
+        (z, z)
+    }
+
+    /// `spec::plain_portable` for this group: (RMSAE, TV) per lane.
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512F; `c.h == H`.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn plain<const H: usize>(
+        c: &SnnLanes<f64, WIDE>,
+        refs: &[f64],
+        noise: &[f64],
+        pl: Plant,
+    ) -> ([f64; WIDE], [f64; WIDE]) {
+        let p = Packed::<H>::new(c);
+        let mut s = state::<H>();
+        let zero = _mm512_setzero_pd();
+        let (mut h, mut h_prev, mut u_prev) = ([zero; R], [zero; R], [zero; R]);
+        let (mut sq, mut tv) = ([zero; R], [zero; R]);
+        let mut diverged: [__mmask8; R] = [0; R];
+        let inf = _mm512_set1_pd(f64::INFINITY);
+        // -d1 * h - d2 * h_prev + n1 * u + n2 * u_prev, left to right (`Plant::step`).
+        let (d1, d2) = (_mm512_set1_pd(-pl.d1), _mm512_set1_pd(pl.d2));
+        let (n1, n2) = (_mm512_set1_pd(pl.n1), _mm512_set1_pd(pl.n2));
+        for (&rk, &nk) in refs.iter().zip(noise) {
+            let (rv, nv) = (_mm512_set1_pd(rk), _mm512_set1_pd(nk));
+            let mut err = [zero; R];
+            for q in 0..R {
+                let finite = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(_mm512_abs_pd(h[q]), inf);
+                diverged[q] |= !finite;
+                err[q] = _mm512_maskz_sub_pd(!diverged[q], rv, _mm512_add_pd(h[q], nv));
+            }
+            let u = step::<H>(&p, &mut s, &err);
+            for q in 0..R {
+                let d = _mm512_sub_pd(rv, h[q]);
+                sq[q] = _mm512_add_pd(sq[q], _mm512_mul_pd(d, d));
+                tv[q] = _mm512_add_pd(tv[q], _mm512_abs_pd(_mm512_sub_pd(u[q], u_prev[q])));
+                let next = _mm512_add_pd(
+                    _mm512_add_pd(
+                        _mm512_sub_pd(_mm512_mul_pd(d1, h[q]), _mm512_mul_pd(d2, h_prev[q])),
+                        _mm512_mul_pd(n1, u[q]),
+                    ),
+                    _mm512_mul_pd(n2, u_prev[q]),
+                );
+                h_prev[q] = h[q];
+                h[q] = next;
+                u_prev[q] = u[q];
+            }
+        }
+        let (mut rms, mut tvs) = ([0.0; WIDE], [0.0; WIDE]);
+        for q in 0..R {
+            // SAFETY: lanes 8q..8q+8 of WIDE arrays, q < R.
+            _mm512_storeu_pd(rms[8 * q..8 * q + 8].as_mut_ptr(), sq[q]);
+            _mm512_storeu_pd(tvs[8 * q..8 * q + 8].as_mut_ptr(), tv[q]);
+        }
+        for v in rms.iter_mut() {
+            *v = rmsae(*v, refs.len());
+        }
+        (rms, tvs)
+    }
+}
+
+#[cfg(all(test, target_arch = "x86_64"))]
+mod tests {
+    use super::super::control::Controller;
+    use super::super::spec::plain_portable;
+    use super::super::testkit::{genomes, paper_snn, EDGES};
+    use super::*;
+    use crate::genome::Genes;
+    use std::arch::x86_64::*;
+
+    fn group(seed: u64) -> SnnLanes<f64, WIDE> {
+        let layout = paper_snn();
+        let Genes::Snn { edges, h, genes } = &layout.genes else {
+            panic!("an SNN layout")
+        };
+        let g = genomes(WIDE, seed);
+        SnnLanes::new(edges, *h, genes, layout.size, &g, layout.u_max, 0).unwrap()
+    }
+
+    /// Errors that probe the encoder and the masks: every edge exactly, its neighbours,
+    /// NaN, the infinities, signed zeros, subnormals, huge values, and uniform draws.
+    fn errors(s: &mut u64) -> [f64; WIDE] {
+        let mut e = [0.0; WIDE];
+        for v in e.iter_mut() {
+            *s = crate::noise::mix64(*s);
+            let b = EDGES[(*s % 9) as usize];
+            *v = match (*s >> 8) % 12 {
+                0 => b,
+                1 => f64::from_bits(b.to_bits() + 1),
+                2 => f64::from_bits(b.to_bits().wrapping_sub(1)),
+                3 => f64::NAN,
+                4 => f64::INFINITY,
+                5 => f64::NEG_INFINITY,
+                6 => -0.0,
+                7 => f64::from_bits(*s >> 13), // tiny and subnormal up to ~1e-300
+                8 => 1e300 * (((*s >> 20) % 3) as f64 - 1.0),
+                _ => ((*s >> 11) as f64 / 9_007_199_254_740_992.0 - 0.5) * 2.0,
+            };
+        }
+        e
+    }
+
+    #[test]
+    fn the_avx512_step_is_the_portable_step_bit_for_bit() {
+        if !std::is_x86_feature_detected!("avx512f") {
+            eprintln!("no AVX-512F here: nothing to compare");
+            return;
+        }
+        for seed in 0..4 {
+            let c = group(seed);
+            let mut st = c.state();
+            // SAFETY: AVX-512F checked above; c.h == H (the paper layout).
+            let p = unsafe { x86::Packed::<H>::new(&c) };
+            let mut s = unsafe { x86::state::<H>() };
+            let mut rng = seed;
+            for k in 0..400 {
+                let e = errors(&mut rng);
+                let want = c.step(&mut st, &e);
+                let mut er = [unsafe { _mm512_setzero_pd() }; R];
+                for (r, v) in er.iter_mut().enumerate() {
+                    // SAFETY: AVX-512F checked; lanes 8r..8r+8 of a WIDE array.
+                    *v = unsafe { _mm512_loadu_pd(e[8 * r..].as_ptr()) };
+                }
+                // SAFETY: AVX-512F checked above.
+                let u = unsafe { x86::step::<H>(&p, &mut s, &er) };
+                let mut got = [0.0; WIDE];
+                for r in 0..R {
+                    // SAFETY: AVX-512F checked; lanes 8r..8r+8 of a WIDE array.
+                    unsafe { _mm512_storeu_pd(got[8 * r..].as_mut_ptr(), u[r]) };
+                }
+                for l in 0..WIDE {
+                    assert_eq!(got[l].to_bits(), want[l].to_bits(), "seed {seed} step {k} lane {l}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_avx512_episode_is_the_portable_episode_bit_for_bit() {
+        if !std::is_x86_feature_detected!("avx512f") {
+            eprintln!("no AVX-512F here: nothing to compare");
+            return;
+        }
+        let refs: Vec<f64> = (0..600).map(|k| ((k / 60) % 4) as f64 * 0.7).collect();
+        let mut noise = vec![0.0; 600];
+        crate::noise::episode_noise(3, 0, 0.1, &mut noise);
+        let plants = [
+            Plant {
+                d1: -1.942617,
+                d2: 0.943260,
+                n1: -0.014989,
+                n2: 0.020243,
+            },
+            // unstable: altitudes diverge to inf and NaN within the episode
+            Plant {
+                d1: -2.5,
+                d2: 0.9,
+                n1: 0.3,
+                n2: 0.2,
+            },
+        ];
+        for seed in 0..3 {
+            let c = group(seed + 10);
+            for pl in plants {
+                let got = plain(&c, &refs, &noise, pl).expect("the AVX-512 build");
+                let want = plain_portable(&c, &refs, &noise, pl);
+                for l in 0..WIDE {
+                    assert_eq!(got.0[l].to_bits(), want.0[l].to_bits(), "rmsae lane {l}");
+                    assert_eq!(got.1[l].to_bits(), want.1[l].to_bits(), "tv lane {l}");
+                }
+            }
+        }
+    }
+}
