@@ -50,7 +50,6 @@ fn ceiling() -> f64 {
 }
 
 fn main() {
-    if let Ok(m) = std::env::var("FTZ") { #[allow(deprecated)] unsafe { std::arch::x86_64::_mm_setcsr(std::arch::x86_64::_mm_getcsr() | m.parse::<u32>().unwrap()); } }
     let parallel = std::env::args().nth(1).map(|a| a != "1").unwrap_or(true);
     let n: usize = std::env::args()
         .nth(2)

@@ -138,7 +138,7 @@ mod x86 {
     /// The CPU must have AVX-512F.
     #[target_feature(enable = "avx512f")]
     #[inline]
-    unsafe fn tanh(x: __m512d) -> __m512d {
+    pub(super) unsafe fn tanh(x: __m512d) -> __m512d {
         let ax = _mm512_abs_pd(x);
         // CLAMP < ax ? CLAMP : ax (vminpd's operand order): NaN stays NaN, as there.
         let a = _mm512_min_pd(_mm512_set1_pd(CLAMP), ax);
@@ -327,6 +327,34 @@ mod tests {
     }
 
     #[test]
+    fn the_avx512_tanh_is_crate_tanh_bit_for_bit() {
+        if !std::is_x86_feature_detected!("avx512f") {
+            eprintln!("no AVX-512F here: nothing to compare");
+            return;
+        }
+        let special = [f64::NAN, -f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 0.0, -0.0];
+        let near_clamp = (-4i64..=4).flat_map(|d| {
+            let c = crate::tanh::CLAMP;
+            [f64::from_bits((c.to_bits() as i64 + d) as u64), -c]
+        });
+        let xs: Vec<f64> = crate::tanh::tests::whole_range()
+            .chain(special)
+            .chain(near_clamp)
+            .chain((0..20_000).map(|k| (k as f64 - 10_000.0) * 0.002_3))
+            .collect();
+        for chunk in xs.chunks(8) {
+            let mut a = [0.0; 8];
+            a[..chunk.len()].copy_from_slice(chunk);
+            let mut got = [0.0; 8];
+            // SAFETY: AVX-512F checked above; 8-lane arrays.
+            unsafe { _mm512_storeu_pd(got.as_mut_ptr(), x86::tanh(_mm512_loadu_pd(a.as_ptr()))) };
+            for (x, g) in a.iter().zip(got) {
+                assert_eq!(g.to_bits(), crate::tanh::tanh(*x).to_bits(), "tanh({x:e})");
+            }
+        }
+    }
+
+    #[test]
     fn the_avx512_step_is_the_portable_step_bit_for_bit() {
         if !std::is_x86_feature_detected!("avx512f") {
             eprintln!("no AVX-512F here: nothing to compare");
@@ -385,6 +413,7 @@ mod tests {
                 n2: 0.2,
             },
         ];
+        let mut diverged = 0;
         for seed in 0..3 {
             let c = group(seed + 10);
             for pl in plants {
@@ -393,8 +422,10 @@ mod tests {
                 for l in 0..WIDE {
                     assert_eq!(got.0[l].to_bits(), want.0[l].to_bits(), "rmsae lane {l}");
                     assert_eq!(got.1[l].to_bits(), want.1[l].to_bits(), "tv lane {l}");
+                    diverged += got.0[l].is_infinite() as usize;
                 }
             }
         }
+        assert!(diverged > 0, "the unstable plant must exercise the divergence rule");
     }
 }
