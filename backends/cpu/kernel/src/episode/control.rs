@@ -6,6 +6,11 @@
 //! group built from fewer than `L` genomes repeats the last one in the missing lanes (their
 //! results are dropped). Every genome is validated by the single-network kernel's constructor,
 //! so an invalid genome gets the same message, with its index.
+//!
+//! `Controller::plain_episode` lets a controller run SPEC's plain episode in a specialised
+//! build: the float64 SNN of the paper's width does on AVX-512F (`super::snn512`: 1.34x one
+//! thread, 1.15x both cores, bit for bit this module's step; issue 19), every other group the
+//! portable loop of `spec.rs` on the step below.
 
 use super::lanes::{clip, sel, Lane};
 use super::Plant;

@@ -6,6 +6,11 @@
 //! mask instead of a branch. Written as plain loops over `0..L`, the bodies vectorize when
 //! compiled inside [`dispatch`]'s AVX-512 or AVX2 builds (the same operations, wider
 //! registers); a lane's result never depends on its neighbours or on the build.
+//!
+//! One path is written in explicit intrinsics instead: SPEC's plain episode of a float64 SNN
+//! group on AVX-512F (`super::snn512`, issue 19), because LLVM kept these loops' accumulators
+//! and state in memory between neurons and steps; the same operations, the same bits, and
+//! these portable loops remain the fallback (AVX2, generic, other shapes) and its reference.
 
 use core::ops::{Add, Div, Mul, Neg, Sub};
 

@@ -11,6 +11,15 @@
 //! multiplies and adds, no FMA), so the scores are the same bits (tested below against
 //! `spec::plain_portable` and `SnnLanes::step`, NaN, infinities and edge-equal errors
 //! included). Other CPUs, other hidden widths and float32 groups take the portable path.
+//!
+//! The measured reason for its `unsafe` (the intrinsics need AVX-512F, checked at run time):
+//! `target/release/examples/throughput 1|2 500` of this build against that of commit 0a51217,
+//! alternately, three rounds, load 1.9-2.8, the lanes against the baseline evaluator in the
+//! same process: one thread 3.34x -> 4.46x (**1.34x**), both cores 3.60x -> 4.13x (1.15x).
+//! What is left is mostly not instructions: with the CPU's flush-to-zero and
+//! denormals-are-zero set (not the reference's arithmetic: an experiment only) the same
+//! binary ran 1.25x faster; the traces of silent neurons decay through the subnormals, and
+//! each operation on them takes a microcode assist (BENCHMARKS.md, issue 19, "Fourth stop").
 
 use super::control::SnnLanes;
 use super::lanes::WIDE;
@@ -332,7 +341,14 @@ mod tests {
             eprintln!("no AVX-512F here: nothing to compare");
             return;
         }
-        let special = [f64::NAN, -f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 0.0, -0.0];
+        let special = [
+            f64::NAN,
+            -f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            0.0,
+            -0.0,
+        ];
         let near_clamp = (-4i64..=4).flat_map(|d| {
             let c = crate::tanh::CLAMP;
             [f64::from_bits((c.to_bits() as i64 + d) as u64), -c]
@@ -363,13 +379,14 @@ mod tests {
         for seed in 0..4 {
             let c = group(seed);
             let mut st = c.state();
-            // SAFETY: AVX-512F checked above; c.h == H (the paper layout).
+            // SAFETY (both): AVX-512F checked above; c.h == H (the paper layout).
             let p = unsafe { x86::Packed::<H>::new(&c) };
             let mut s = unsafe { x86::state::<H>() };
             let mut rng = seed;
             for k in 0..400 {
                 let e = errors(&mut rng);
                 let want = c.step(&mut st, &e);
+                // SAFETY: AVX-512F checked above.
                 let mut er = [unsafe { _mm512_setzero_pd() }; R];
                 for (r, v) in er.iter_mut().enumerate() {
                     // SAFETY: AVX-512F checked; lanes 8r..8r+8 of a WIDE array.
@@ -383,7 +400,11 @@ mod tests {
                     unsafe { _mm512_storeu_pd(got[8 * r..].as_mut_ptr(), u[r]) };
                 }
                 for l in 0..WIDE {
-                    assert_eq!(got[l].to_bits(), want[l].to_bits(), "seed {seed} step {k} lane {l}");
+                    assert_eq!(
+                        got[l].to_bits(),
+                        want[l].to_bits(),
+                        "seed {seed} step {k} lane {l}"
+                    );
                 }
             }
         }
@@ -426,6 +447,9 @@ mod tests {
                 }
             }
         }
-        assert!(diverged > 0, "the unstable plant must exercise the divergence rule");
+        assert!(
+            diverged > 0,
+            "the unstable plant must exercise the divergence rule"
+        );
     }
 }
