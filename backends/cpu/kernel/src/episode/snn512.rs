@@ -18,7 +18,7 @@
 //! same process: one thread 3.34x -> 4.46x (**1.34x**), both cores 3.60x -> 4.13x (1.15x).
 //! What is left is mostly not instructions: with the CPU's flush-to-zero and
 //! denormals-are-zero set (not the reference's arithmetic: an experiment only) the same
-//! binary ran 1.25x faster; the traces of silent neurons decay through the subnormals, and
+//! binary ran 1.3x faster; the traces of silent neurons decay through the subnormals, and
 //! each operation on them takes a microcode assist (BENCHMARKS.md, issue 19, "Fourth stop").
 
 use super::control::SnnLanes;
