@@ -23,7 +23,7 @@ pub fn evaluate_population(
     parallel: bool,
 ) -> Result<Vec<f64>> {
     let p = layout.size;
-    if genomes.is_empty() || genomes.len() % p != 0 {
+    if genomes.is_empty() || !genomes.len().is_multiple_of(p) {
         return invalid(format!(
             "genomes: expected (N, {p}) for this layout, got {} numbers",
             genomes.len()

@@ -228,7 +228,7 @@ fn unpack<const L: usize>(out: &[f64], n: usize, r: usize) -> flight::Scores {
 
 /// `genomes` must be (N, p) row-major with N >= 1.
 pub(crate) fn check_genomes(genomes: &[f64], p: usize) -> Result<usize> {
-    if genomes.is_empty() || genomes.len() % p != 0 {
+    if genomes.is_empty() || !genomes.len().is_multiple_of(p) {
         return invalid(format!(
             "genomes: expected (N, {p}) for this layout, got {} numbers",
             genomes.len()

@@ -68,7 +68,7 @@ impl<F: Real> Snn<F> {
     pub fn new(p: &SnnParams) -> Result<Self> {
         let enc = PositionEncoder::new(p.edges)?;
         let n = enc.n_out();
-        if p.w_in.len() % n != 0 || p.w_in.is_empty() {
+        if !p.w_in.len().is_multiple_of(n) || p.w_in.is_empty() {
             return invalid(format!(
                 "weights: expected H x {n} values, got {}",
                 p.w_in.len()
