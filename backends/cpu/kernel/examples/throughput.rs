@@ -1,7 +1,8 @@
 //! Closed-loop throughput of the population evaluator (paper SNN, N genomes x 750 steps):
 //! `cargo run --release --example throughput [threads] [genomes]` prints today's lane path
-//! (`episode::evaluate_population`) beside the kept baseline (`episode::baseline`), in one
-//! process; bench/kernel.py is the full benchmark.
+//! (`episode::evaluate_population`) beside the kept baseline (`episode::baseline`), and the
+//! paper's ANN 1-3-2-1 on the same episode (issue 19: its lanes at least as fast per step as
+//! the SNN's), interleaved in one process; bench/kernel.py is the full benchmark.
 
 use neuroblimp_kernel::episode::lanes::{dispatch, Work};
 use neuroblimp_kernel::episode::{baseline, evaluate_population, Episodes, Plant};
@@ -94,19 +95,36 @@ fn main() {
         ("w_out", 5),
     ]);
     let pop = GenomeLayout::new("snn", 80, &fields, &edges, &[5], 3.3, 0.2).unwrap();
+    // The paper's ANN (1-3-2-1: W1, b1, W2, b2, W3, b3), genes uniform on [-5, 5).
+    let ann_fields = contiguous(&[
+        ("W1", 3),
+        ("b1", 3),
+        ("W2", 6),
+        ("b2", 2),
+        ("W3", 2),
+        ("b3", 1),
+    ]);
+    let ann = GenomeLayout::new("ann", 17, &ann_fields, &[], &[3, 2], 3.3, 0.2).unwrap();
+    let ga: Vec<f64> = (0..n * 17)
+        .map(|_| {
+            s = mix64(s);
+            (s >> 11) as f64 / 9_007_199_254_740_992.0 * 10.0 - 5.0
+        })
+        .collect();
     let a = evaluate_population(&pop, &g, plant, &ep, parallel).unwrap();
     let b = baseline::evaluate_population(&pop, &g, plant, &ep, parallel).unwrap();
     assert_eq!(a, b, "the lane path differs from the baseline");
     let reps = (40_000 / n).max(3);
-    let mut best = [f64::INFINITY; 2];
+    // SNN lanes, SNN baseline, ANN lanes
+    let mut best = [f64::INFINITY; 3];
     for _ in 0..5 {
         for (k, b) in best.iter_mut().enumerate() {
             let t = Instant::now();
             for _ in 0..reps {
-                std::hint::black_box(if k == 0 {
-                    evaluate_population(&pop, &g, plant, &ep, parallel).unwrap()
-                } else {
-                    baseline::evaluate_population(&pop, &g, plant, &ep, parallel).unwrap()
+                std::hint::black_box(match k {
+                    0 => evaluate_population(&pop, &g, plant, &ep, parallel).unwrap(),
+                    1 => baseline::evaluate_population(&pop, &g, plant, &ep, parallel).unwrap(),
+                    _ => evaluate_population(&ann, &ga, plant, &ep, parallel).unwrap(),
                 });
             }
             *b = b.min(t.elapsed().as_secs_f64());
@@ -126,5 +144,10 @@ fn main() {
         rate(best[0]),
         rate(best[1]),
         best[1] / best[0]
+    );
+    println!(
+        "ann lanes {:.1} M network steps/s (x{:.2} the SNN lanes' per step)",
+        rate(best[2]),
+        best[0] / best[2]
     );
 }
