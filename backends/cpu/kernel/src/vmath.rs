@@ -57,7 +57,7 @@ pub fn tanh(x: f64) -> f64 {
     th.copysign(x)
 }
 
-const TINY: f64 = 3.725_290_298_461_914e-9; // 2^-28
+pub(crate) const TINY: f64 = 3.725_290_298_461_914e-9; // 2^-28
 
 /// `tanh(x)` in float32 (f32 lanes): the same construction with single-precision constants,
 /// `q(r)` to degree 8 (truncation below 2^-29 relative on |r| <= ln2 / 2).

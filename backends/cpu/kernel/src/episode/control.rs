@@ -387,10 +387,10 @@ fn affine<F: Lane, const L: usize>(row: &[[F; L]], b: &[F; L], x: &[[F; L]]) -> 
 /// Parameters of `L` ANNs (SPEC section 3): per layer its W (row-major) then b.
 pub struct AnnLanes<F: Lane, const L: usize> {
     /// (m, n, offset of W in `p`) per layer; b follows W.
-    layers: Vec<(usize, usize, usize)>,
-    p: Vec<[F; L]>,
+    pub(super) layers: Vec<(usize, usize, usize)>,
+    pub(super) p: Vec<[F; L]>,
     width: usize,
-    u_max: F,
+    pub(super) u_max: F,
     used: usize,
 }
 
@@ -500,6 +500,16 @@ impl<F: Lane, const L: usize> Controller<L> for AnnLanes<F, L> {
             u[l] = clip(a[l], self.u_max).wide();
         }
         u
+    }
+
+    #[inline(always)]
+    fn plain_episode(
+        &self,
+        refs: &[f64],
+        noise: &[f64],
+        plant: Plant,
+    ) -> Option<([f64; L], [f64; L])> {
+        super::ann512::plain(self, refs, noise, plant)
     }
 }
 

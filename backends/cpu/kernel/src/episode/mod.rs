@@ -20,6 +20,7 @@
 //! lane's result does not depend on its neighbours, on the grouping or on the thread count. Groups are spread over cores with rayon (unless the
 //! process is a fork of the one that started the pool: then it runs on the calling thread).
 
+mod ann512;
 pub mod baseline;
 pub mod control;
 pub mod flight;

@@ -27,7 +27,7 @@ use super::Plant;
 
 /// 8-lane registers per group.
 #[cfg(target_arch = "x86_64")]
-const R: usize = WIDE / 8;
+pub(super) const R: usize = WIDE / 8;
 
 /// The hidden widths with a specialised build (the paper's SNN has 5 neurons).
 #[cfg(target_arch = "x86_64")]
@@ -65,7 +65,7 @@ pub(super) fn plain<F: super::lanes::Lane, const L: usize>(
 }
 
 #[cfg(target_arch = "x86_64")]
-mod x86 {
+pub(super) mod x86 {
     use super::{SnnLanes, R, WIDE};
     use crate::episode::{rmsae, Plant};
     use crate::tanh::{CLAMP, LN2_HI, LN2_LO, LOG2E, MAGIC, Q};
@@ -96,7 +96,7 @@ mod x86 {
     /// # Safety
     /// The CPU must have AVX-512F.
     #[target_feature(enable = "avx512f")]
-    unsafe fn reg(a: &[f64; WIDE], r: usize) -> __m512d {
+    pub(in crate::episode) unsafe fn reg(a: &[f64; WIDE], r: usize) -> __m512d {
         // SAFETY: lanes 8r..8r+8 of a WIDE array, r < R.
         _mm512_loadu_pd(a[8 * r..8 * r + 8].as_ptr())
     }
@@ -248,6 +248,23 @@ mod x86 {
     ) -> ([f64; WIDE], [f64; WIDE]) {
         let p = Packed::<H>::new(c);
         let mut s = state::<H>();
+        // SAFETY: AVX-512F (this function's requirement); the closure inherits the feature.
+        episode(refs, noise, pl, |e| unsafe { step::<H>(&p, &mut s, e) })
+    }
+
+    /// `spec::plain_portable`'s loop around a controller's step on registers (this SNN's,
+    /// `super::super::ann512`'s ANN): (RMSAE, TV) per lane.
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512F.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    pub(in crate::episode) unsafe fn episode(
+        refs: &[f64],
+        noise: &[f64],
+        pl: Plant,
+        mut step: impl FnMut(&[__m512d; R]) -> [__m512d; R],
+    ) -> ([f64; WIDE], [f64; WIDE]) {
         let zero = _mm512_setzero_pd();
         let (mut h, mut h_prev, mut u_prev) = ([zero; R], [zero; R], [zero; R]);
         let (mut sq, mut tv) = ([zero; R], [zero; R]);
@@ -264,7 +281,7 @@ mod x86 {
                 diverged[q] |= !finite;
                 err[q] = _mm512_maskz_sub_pd(!diverged[q], rv, _mm512_add_pd(h[q], nv));
             }
-            let u = step::<H>(&p, &mut s, &err);
+            let u = step(&err);
             for q in 0..R {
                 let d = _mm512_sub_pd(rv, h[q]);
                 sq[q] = _mm512_add_pd(sq[q], _mm512_mul_pd(d, d));
