@@ -1,0 +1,408 @@
+//! SPEC's plain episode (section 5, no delay, no dropout) for a float64 ANN group of the
+//! paper's shape (1-3-2-1) and [`WIDE`] lanes in explicit AVX-512F intrinsics (issue 19: the
+//! ANN lanes at least as fast per step as the SNN's, `super::snn512`).
+//!
+//! The group is `R` = 4 registers of 8 lanes, its 17 parameters per register; the step has no
+//! state (an ANN is memoryless), so the episode keeps only the plant's in registers (the loop
+//! of `snn512::x86::episode`). Every lane does the portable path's float64 operations in its
+//! order: the affine sums as separate multiplies and adds left to right, then the bias
+//! (`control::affine`); the hidden layers' tanh is `crate::vmath::tanh`'s operations on whole
+//! registers, fused where it fuses (`mul_add` is one `vfmadd`); the output `np.clip` as max
+//! then min. So the scores are the same bits (tested below against `spec::plain_portable`
+//! and `AnnLanes::step`, NaN, infinities and huge errors included). Other CPUs, other shapes
+//! and float32 groups take the portable path.
+//!
+//! The measured reason for its `unsafe` (the intrinsics need AVX-512F, checked at run time):
+//! BENCHMARKS.md, issue 19, "Fifth stop".
+
+use super::control::AnnLanes;
+use super::lanes::WIDE;
+use super::Plant;
+
+/// The specialised shape: (m, n, offset of W) per layer, as `AnnLanes` lays out 1-3-2-1.
+#[cfg(target_arch = "x86_64")]
+const SHAPE: [(usize, usize, usize); 3] = [(3, 1, 0), (2, 3, 6), (1, 2, 14)];
+
+/// [`Controller::plain_episode`](super::control::Controller::plain_episode) of an ANN group:
+/// `Some` for a float64 1-3-2-1 group of [`WIDE`] lanes on a CPU with AVX-512F.
+#[inline(always)]
+pub(super) fn plain<F: super::lanes::Lane, const L: usize>(
+    c: &AnnLanes<F, L>,
+    refs: &[f64],
+    noise: &[f64],
+    pl: Plant,
+) -> Option<([f64; L], [f64; L])> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let c = (c as &dyn std::any::Any).downcast_ref::<AnnLanes<f64, WIDE>>()?;
+        if c.layers != SHAPE || !std::is_x86_feature_detected!("avx512f") {
+            return None;
+        }
+        // SAFETY: the CPU has AVX-512F (checked above), the only requirement of `x86::plain`;
+        // the shape is the one it reads (checked above).
+        let (rms, tv) = unsafe { x86::plain(c, refs, noise, pl) };
+        // L == WIDE: the downcast succeeded.
+        Some((
+            std::array::from_fn(|l| rms[l]),
+            std::array::from_fn(|l| tv[l]),
+        ))
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = (c, refs, noise, pl);
+        None
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    use super::{AnnLanes, WIDE};
+    use crate::episode::snn512::x86::{episode, reg};
+    use crate::episode::snn512::R;
+    use crate::episode::Plant;
+    use crate::tanh::{CLAMP, LN2_HI, LN2_LO, LOG2E, MAGIC, Q};
+    use crate::vmath::TINY;
+    use std::arch::x86_64::*;
+
+    /// Genes of a 1-3-2-1 ANN: W1, b1, W2 (row-major), b2, W3, b3.
+    pub(super) const P: usize = 17;
+
+    /// A group's parameters in registers' layout: `w[k][r]` is parameter k of register r,
+    /// and the clip's bounds (`-u_max` negated as `clip` does: the sign flipped).
+    pub(super) struct Packed {
+        w: [[__m512d; R]; P],
+        lo: __m512d,
+        u_max: __m512d,
+    }
+
+    impl Packed {
+        /// # Safety
+        /// The CPU must have AVX-512F; `c` is 1-3-2-1 (`c.p.len() == P`).
+        #[target_feature(enable = "avx512f")]
+        pub(super) unsafe fn new(c: &AnnLanes<f64, WIDE>) -> Self {
+            let mut w = [[_mm512_setzero_pd(); R]; P];
+            for (wk, src) in w.iter_mut().zip(&c.p) {
+                for (r, v) in wk.iter_mut().enumerate() {
+                    *v = reg(src, r);
+                }
+            }
+            Packed {
+                w,
+                lo: _mm512_set1_pd(-c.u_max),
+                u_max: _mm512_set1_pd(c.u_max),
+            }
+        }
+    }
+
+    /// `crate::vmath::tanh` on 8 lanes: its operations, in its order, `mul_add` as FMA.
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512F.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    pub(super) unsafe fn tanh(x: __m512d) -> __m512d {
+        let ax = _mm512_abs_pd(x);
+        // CLAMP < ax ? CLAMP : ax (vminpd's operand order): NaN stays NaN, as there.
+        let a = _mm512_min_pd(_mm512_set1_pd(CLAMP), ax);
+        let y = _mm512_add_pd(a, a);
+        let magic = _mm512_set1_pd(MAGIC);
+        let t = _mm512_fmadd_pd(y, _mm512_set1_pd(LOG2E), magic);
+        let n = _mm512_sub_pd(t, magic);
+        // (-n).mul_add(c, z) = -(n c) + z in one rounding: vfnmadd.
+        let r = _mm512_fnmadd_pd(
+            n,
+            _mm512_set1_pd(LN2_LO),
+            _mm512_fnmadd_pd(n, _mm512_set1_pd(LN2_HI), y),
+        );
+        let mut p = _mm512_set1_pd(Q[0]);
+        for &c in &Q[1..] {
+            p = _mm512_fmadd_pd(p, r, _mm512_set1_pd(c));
+        }
+        let q = _mm512_fmadd_pd(_mm512_mul_pd(p, r), r, r);
+        let bits = _mm512_add_epi64(_mm512_castpd_si512(t), _mm512_set1_epi64(1023));
+        let scale = _mm512_castsi512_pd(_mm512_slli_epi64::<52>(bits));
+        let m = _mm512_fmadd_pd(q, scale, _mm512_sub_pd(scale, _mm512_set1_pd(1.0)));
+        let th = _mm512_div_pd(m, _mm512_add_pd(m, _mm512_set1_pd(2.0)));
+        let tiny = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(ax, _mm512_set1_pd(TINY));
+        let th = _mm512_mask_mov_pd(th, tiny, ax);
+        let sign = _mm512_set1_epi64(i64::MIN);
+        _mm512_castsi512_pd(_mm512_or_epi64(
+            _mm512_andnot_epi64(sign, _mm512_castpd_si512(th)),
+            _mm512_and_epi64(sign, _mm512_castpd_si512(x)),
+        ))
+    }
+
+    /// `control::affine`: `(sum_j w[j] x[j]) + b`, left to right, unfused.
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512F.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    unsafe fn affine<const N: usize>(
+        w: &[[__m512d; R]],
+        b: &[__m512d; R],
+        x: &[[__m512d; R]; N],
+    ) -> [__m512d; R] {
+        let mut acc = [_mm512_setzero_pd(); R];
+        for r in 0..R {
+            acc[r] = _mm512_mul_pd(w[0][r], x[0][r]);
+        }
+        for j in 1..N {
+            for r in 0..R {
+                acc[r] = _mm512_add_pd(acc[r], _mm512_mul_pd(w[j][r], x[j][r]));
+            }
+        }
+        for r in 0..R {
+            acc[r] = _mm512_add_pd(acc[r], b[r]);
+        }
+        acc
+    }
+
+    /// `AnnLanes::step` on the errors `e` (per register): the commands u.
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512F.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    pub(super) unsafe fn step(p: &Packed, e: &[__m512d; R]) -> [__m512d; R] {
+        let w = &p.w;
+        let x0 = [*e];
+        let mut x1 = [[_mm512_setzero_pd(); R]; 3];
+        for (i, xi) in x1.iter_mut().enumerate() {
+            *xi = affine::<1>(&w[i..i + 1], &w[3 + i], &x0);
+            for v in xi.iter_mut() {
+                *v = tanh(*v);
+            }
+        }
+        let mut x2 = [[_mm512_setzero_pd(); R]; 2];
+        for (i, xi) in x2.iter_mut().enumerate() {
+            *xi = affine::<3>(&w[6 + 3 * i..9 + 3 * i], &w[12 + i], &x1);
+            for v in xi.iter_mut() {
+                *v = tanh(*v);
+            }
+        }
+        let mut u = affine::<2>(&w[14..16], &w[16], &x2);
+        for v in u.iter_mut() {
+            // np.clip: lo > y ? lo : y, then u_max < . ? u_max : . (NaN passes through).
+            *v = _mm512_min_pd(p.u_max, _mm512_max_pd(p.lo, *v));
+        }
+        u
+    }
+
+    /// `spec::plain_portable` for this group: (RMSAE, TV) per lane.
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512F; `c` is 1-3-2-1.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn plain(
+        c: &AnnLanes<f64, WIDE>,
+        refs: &[f64],
+        noise: &[f64],
+        pl: Plant,
+    ) -> ([f64; WIDE], [f64; WIDE]) {
+        let p = Packed::new(c);
+        // SAFETY: AVX-512F (this function's requirement); the closure inherits the feature.
+        episode(refs, noise, pl, |e| unsafe { step(&p, e) })
+    }
+}
+
+#[cfg(all(test, target_arch = "x86_64"))]
+mod tests {
+    use super::super::control::Controller;
+    use super::super::snn512::R;
+    use super::super::spec::plain_portable;
+    use super::*;
+    use crate::genome::{contiguous, Genes, GenomeLayout};
+    use std::arch::x86_64::*;
+
+    /// A group of the paper's ANN, genes uniform on [-5, 5) (the search domain) from `seed`;
+    /// every fourth lane with huge weights (its tanh saturated, its u clipped).
+    fn group(seed: u64) -> AnnLanes<f64, WIDE> {
+        let f = contiguous(&[
+            ("W1", 3),
+            ("b1", 3),
+            ("W2", 6),
+            ("b2", 2),
+            ("W3", 2),
+            ("b3", 1),
+        ]);
+        let layout = GenomeLayout::new("ann", 17, &f, &[], &[3, 2], 3.3, 0.2).unwrap();
+        let Genes::Ann { widths, layers } = &layout.genes else {
+            panic!("an ANN layout")
+        };
+        let mut s = seed;
+        let g: Vec<f64> = (0..WIDE * 17)
+            .map(|k| {
+                s = crate::noise::mix64(s);
+                let u = (s >> 11) as f64 / 9_007_199_254_740_992.0 * 10.0 - 5.0;
+                if (k / 17) % 4 == 3 {
+                    u * 1e6
+                } else {
+                    u
+                }
+            })
+            .collect();
+        AnnLanes::new(widths, layers, 17, &g, 3.3, 0).unwrap()
+    }
+
+    /// Errors: NaN, the infinities, signed zeros, subnormals, tiny (below vmath's 2^-28
+    /// cut-off), huge values, and uniform draws.
+    fn errors(s: &mut u64) -> [f64; WIDE] {
+        let mut e = [0.0; WIDE];
+        for v in e.iter_mut() {
+            *s = crate::noise::mix64(*s);
+            *v = match (*s >> 8) % 10 {
+                0 => f64::NAN,
+                1 => f64::INFINITY,
+                2 => f64::NEG_INFINITY,
+                3 => -0.0,
+                4 => f64::from_bits(*s >> 13), // tiny and subnormal up to ~1e-300
+                5 => 1e300 * (((*s >> 20) % 3) as f64 - 1.0),
+                6 => ((*s >> 11) as f64 / 9_007_199_254_740_992.0 - 0.5) * 1e-8,
+                _ => ((*s >> 11) as f64 / 9_007_199_254_740_992.0 - 0.5) * 8.0,
+            };
+        }
+        e
+    }
+
+    #[test]
+    fn the_avx512_tanh_is_vmath_tanh_bit_for_bit() {
+        if !std::is_x86_feature_detected!("avx512f") {
+            eprintln!("no AVX-512F here: nothing to compare");
+            return;
+        }
+        let special = [
+            f64::NAN,
+            -f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            0.0,
+            -0.0,
+        ];
+        let near =
+            |c: f64| (-4i64..=4).map(move |d| f64::from_bits((c.to_bits() as i64 + d) as u64));
+        let xs: Vec<f64> = crate::tanh::tests::whole_range()
+            .chain(special)
+            .chain(near(crate::tanh::CLAMP))
+            .chain(near(crate::vmath::TINY))
+            .chain((0..20_000).map(|k| (k as f64 - 10_000.0) * 0.002_3))
+            .collect();
+        for chunk in xs.chunks(8) {
+            let mut a = [0.0; 8];
+            a[..chunk.len()].copy_from_slice(chunk);
+            let mut got = [0.0; 8];
+            // SAFETY: AVX-512F checked above; 8-lane arrays.
+            unsafe { _mm512_storeu_pd(got.as_mut_ptr(), x86::tanh(_mm512_loadu_pd(a.as_ptr()))) };
+            for (x, g) in a.iter().zip(got) {
+                let want = crate::vmath::tanh(*x);
+                assert_eq!(g.to_bits(), want.to_bits(), "tanh({x:e})");
+            }
+        }
+    }
+
+    #[test]
+    fn the_avx512_step_is_the_portable_step_bit_for_bit() {
+        if !std::is_x86_feature_detected!("avx512f") {
+            eprintln!("no AVX-512F here: nothing to compare");
+            return;
+        }
+        for seed in 0..4 {
+            let c = group(seed);
+            let mut st = c.state();
+            // SAFETY: AVX-512F checked above; c is 1-3-2-1.
+            let p = unsafe { x86::Packed::new(&c) };
+            let mut rng = seed;
+            for k in 0..400 {
+                let e = errors(&mut rng);
+                let want = c.step(&mut st, &e);
+                // SAFETY: AVX-512F checked above.
+                let mut er = [unsafe { _mm512_setzero_pd() }; R];
+                for (r, v) in er.iter_mut().enumerate() {
+                    // SAFETY: AVX-512F checked; lanes 8r..8r+8 of a WIDE array.
+                    *v = unsafe { _mm512_loadu_pd(e[8 * r..].as_ptr()) };
+                }
+                // SAFETY: AVX-512F checked above.
+                let u = unsafe { x86::step(&p, &er) };
+                let mut got = [0.0; WIDE];
+                for r in 0..R {
+                    // SAFETY: AVX-512F checked; lanes 8r..8r+8 of a WIDE array.
+                    unsafe { _mm512_storeu_pd(got[8 * r..].as_mut_ptr(), u[r]) };
+                }
+                for l in 0..WIDE {
+                    assert_eq!(
+                        got[l].to_bits(),
+                        want[l].to_bits(),
+                        "seed {seed} step {k} lane {l}: e = {:e}",
+                        e[l]
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_avx512_episode_is_the_portable_episode_bit_for_bit() {
+        if !std::is_x86_feature_detected!("avx512f") {
+            eprintln!("no AVX-512F here: nothing to compare");
+            return;
+        }
+        let refs: Vec<f64> = (0..600).map(|k| ((k / 60) % 4) as f64 * 0.7).collect();
+        let mut noise = vec![0.0; 600];
+        crate::noise::episode_noise(3, 0, 0.1, &mut noise);
+        let plants = [
+            Plant {
+                d1: -1.942617,
+                d2: 0.943260,
+                n1: -0.014989,
+                n2: 0.020243,
+            },
+            // unstable: altitudes diverge to inf and NaN within the episode
+            Plant {
+                d1: -2.5,
+                d2: 0.9,
+                n1: 0.3,
+                n2: 0.2,
+            },
+        ];
+        let mut diverged = 0;
+        for seed in 0..3 {
+            let c = group(seed + 10);
+            for pl in plants {
+                let got = plain(&c, &refs, &noise, pl).expect("the AVX-512 build");
+                let want = plain_portable(&c, &refs, &noise, pl);
+                for l in 0..WIDE {
+                    assert_eq!(got.0[l].to_bits(), want.0[l].to_bits(), "rmsae lane {l}");
+                    assert_eq!(got.1[l].to_bits(), want.1[l].to_bits(), "tv lane {l}");
+                    diverged += got.0[l].is_infinite() as usize;
+                }
+            }
+        }
+        assert!(
+            diverged > 0,
+            "the unstable plant must exercise the divergence rule"
+        );
+    }
+
+    #[test]
+    fn other_shapes_take_the_portable_path() {
+        let f = contiguous(&[("W1", 4), ("b1", 4), ("W2", 4), ("b2", 1)]);
+        let layout = GenomeLayout::new("ann", 13, &f, &[], &[4], 3.3, 0.2).unwrap();
+        let Genes::Ann { widths, layers } = &layout.genes else {
+            panic!("an ANN layout")
+        };
+        let g = vec![0.5; 13];
+        let c = AnnLanes::<f64, WIDE>::new(widths, layers, 13, &g, 3.3, 0).unwrap();
+        assert!(plain(
+            &c,
+            &[0.0; 4],
+            &[0.0; 4],
+            Plant {
+                d1: 0.0,
+                d2: 0.0,
+                n1: 0.0,
+                n2: 0.0
+            }
+        )
+        .is_none());
+    }
+}
