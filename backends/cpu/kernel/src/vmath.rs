@@ -25,7 +25,7 @@ const MAGIC: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52: adding it rounds to a
 ///
 /// `tanh(|x|) = m / (m + 2)` with `m = expm1(2|x|) = 2^n q(r) + (2^n - 1)`, `n = round(2|x| /
 /// ln 2)`, `r = 2|x| - n ln 2` in two parts (|r| <= ln2 / 2), `q(r) = exp(r) - 1` by its Taylor
-/// series to degree 13 (truncation below 2^-56 relative). Tiny |x| < 2^-28 returns x (tanh x =
+/// series to degree 13 (truncation below 2^-56 relative), evaluated by Estrin's scheme. Tiny |x| < 2^-28 returns x (tanh x =
 /// x - x^3/3 rounds to x there).
 #[inline(always)]
 pub fn tanh(x: f64) -> f64 {
@@ -36,19 +36,23 @@ pub fn tanh(x: f64) -> f64 {
     let t = y.mul_add(LOG2E, MAGIC);
     let n = t - MAGIC;
     let r = (-n).mul_add(LN2_LO, (-n).mul_add(LN2_HI, y));
-    let mut p: f64 = 1.0 / 6_227_020_800.0;
-    p = p.mul_add(r, 1.0 / 479_001_600.0);
-    p = p.mul_add(r, 1.0 / 39_916_800.0);
-    p = p.mul_add(r, 1.0 / 3_628_800.0);
-    p = p.mul_add(r, 1.0 / 362_880.0);
-    p = p.mul_add(r, 1.0 / 40_320.0);
-    p = p.mul_add(r, 1.0 / 5_040.0);
-    p = p.mul_add(r, 1.0 / 720.0);
-    p = p.mul_add(r, 1.0 / 120.0);
-    p = p.mul_add(r, 1.0 / 24.0);
-    p = p.mul_add(r, 1.0 / 6.0);
-    p = p.mul_add(r, 0.5);
-    let q = (p * r).mul_add(r, r);
+    // q = r + r^2 (1/2! + r/3! + ... + r^11/13!), the bracket by Estrin's scheme (pairs, then
+    // powers r^2, r^4, r^8): 5 dependent steps instead of Horner's 12 (the step's latency is
+    // the ANN episode's bound; issue 19), every step one `mul_add`.
+    let (r2, c) = (r * r, &TANH_C);
+    let r4 = r2 * r2;
+    let e0 = c[1].mul_add(r, c[0]);
+    let e1 = c[3].mul_add(r, c[2]);
+    let e2 = c[5].mul_add(r, c[4]);
+    let e3 = c[7].mul_add(r, c[6]);
+    let e4 = c[9].mul_add(r, c[8]);
+    let e5 = c[11].mul_add(r, c[10]);
+    let f0 = e1.mul_add(r2, e0);
+    let f1 = e3.mul_add(r2, e2);
+    let f2 = e5.mul_add(r2, e4);
+    let g0 = f1.mul_add(r4, f0);
+    let p = f2.mul_add(r4 * r4, g0);
+    let q = p.mul_add(r2, r);
     // 2^n from the low bits of t (n in 0..=58).
     let scale = f64::from_bits((t.to_bits().wrapping_add(1023)) << 52);
     let m = q.mul_add(scale, scale - 1.0);
@@ -56,6 +60,22 @@ pub fn tanh(x: f64) -> f64 {
     let th = if ax < TINY { ax } else { th };
     th.copysign(x)
 }
+
+/// The coefficients of `(exp(r) - 1 - r) / r^2` by ascending power: 1/2!, 1/3!, ..., 1/13!.
+pub(crate) const TANH_C: [f64; 12] = [
+    0.5,
+    1.0 / 6.0,
+    1.0 / 24.0,
+    1.0 / 120.0,
+    1.0 / 720.0,
+    1.0 / 5_040.0,
+    1.0 / 40_320.0,
+    1.0 / 362_880.0,
+    1.0 / 3_628_800.0,
+    1.0 / 39_916_800.0,
+    1.0 / 479_001_600.0,
+    1.0 / 6_227_020_800.0,
+];
 
 pub(crate) const TINY: f64 = 3.725_290_298_461_914e-9; // 2^-28
 

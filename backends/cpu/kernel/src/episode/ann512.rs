@@ -60,8 +60,8 @@ mod x86 {
     use crate::episode::snn512::x86::{episode, reg};
     use crate::episode::snn512::R;
     use crate::episode::Plant;
-    use crate::tanh::{CLAMP, LN2_HI, LN2_LO, LOG2E, MAGIC, Q};
-    use crate::vmath::TINY;
+    use crate::tanh::{CLAMP, LN2_HI, LN2_LO, LOG2E, MAGIC};
+    use crate::vmath::{TANH_C, TINY};
     use std::arch::x86_64::*;
 
     /// Genes of a 1-3-2-1 ANN: W1, b1, W2 (row-major), b2, W3, b3.
@@ -114,11 +114,17 @@ mod x86 {
             _mm512_set1_pd(LN2_LO),
             _mm512_fnmadd_pd(n, _mm512_set1_pd(LN2_HI), y),
         );
-        let mut p = _mm512_set1_pd(Q[0]);
-        for &c in &Q[1..] {
-            p = _mm512_fmadd_pd(p, r, _mm512_set1_pd(c));
-        }
-        let q = _mm512_fmadd_pd(_mm512_mul_pd(p, r), r, r);
+        // Estrin's scheme, as there.
+        let c = |k: usize| _mm512_set1_pd(TANH_C[k]);
+        let r2 = _mm512_mul_pd(r, r);
+        let r4 = _mm512_mul_pd(r2, r2);
+        let e: [__m512d; 6] = std::array::from_fn(|k| _mm512_fmadd_pd(c(2 * k + 1), r, c(2 * k)));
+        let f0 = _mm512_fmadd_pd(e[1], r2, e[0]);
+        let f1 = _mm512_fmadd_pd(e[3], r2, e[2]);
+        let f2 = _mm512_fmadd_pd(e[5], r2, e[4]);
+        let g0 = _mm512_fmadd_pd(f1, r4, f0);
+        let p = _mm512_fmadd_pd(f2, _mm512_mul_pd(r4, r4), g0);
+        let q = _mm512_fmadd_pd(p, r2, r);
         let bits = _mm512_add_epi64(_mm512_castpd_si512(t), _mm512_set1_epi64(1023));
         let scale = _mm512_castsi512_pd(_mm512_slli_epi64::<52>(bits));
         let m = _mm512_fmadd_pd(q, scale, _mm512_sub_pd(scale, _mm512_set1_pd(1.0)));
