@@ -9,8 +9,9 @@
 //!
 //! `Controller::plain_episode` lets a controller run SPEC's plain episode in a specialised
 //! build: the float64 SNN of the paper's width does on AVX-512F (`super::snn512`: 1.34x one
-//! thread, 1.15x both cores, bit for bit this module's step; issue 19), every other group the
-//! portable loop of `spec.rs` on the step below.
+//! thread, 1.15x both cores, bit for bit this module's step; issue 19), and so does the
+//! float64 ANN of the paper's shape 1-3-2-1 (`super::ann512`); every other group the portable
+//! loop of `spec.rs` on the step below.
 
 use super::lanes::{clip, sel, Lane};
 use super::Plant;

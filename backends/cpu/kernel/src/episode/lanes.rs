@@ -7,10 +7,11 @@
 //! compiled inside [`dispatch`]'s AVX-512 or AVX2 builds (the same operations, wider
 //! registers); a lane's result never depends on its neighbours or on the build.
 //!
-//! One path is written in explicit intrinsics instead: SPEC's plain episode of a float64 SNN
-//! group on AVX-512F (`super::snn512`, issue 19), because LLVM kept these loops' accumulators
-//! and state in memory between neurons and steps; the same operations, the same bits, and
-//! these portable loops remain the fallback (AVX2, generic, other shapes) and its reference.
+//! Two paths are written in explicit intrinsics instead: SPEC's plain episode of a float64
+//! SNN group (`super::snn512`) and of a float64 1-3-2-1 ANN group (`super::ann512`) on
+//! AVX-512F (issue 19), because LLVM kept these loops' accumulators and state in memory
+//! between neurons and steps; the same operations, the same bits, and these portable loops
+//! remain the fallback (AVX2, generic, other shapes) and their reference.
 
 use core::ops::{Add, Div, Mul, Neg, Sub};
 
