@@ -13,7 +13,10 @@
 //! and float32 groups take the portable path.
 //!
 //! The measured reason for its `unsafe` (the intrinsics need AVX-512F, checked at run time):
-//! BENCHMARKS.md, issue 19, "Fifth stop".
+//! `target/release/examples/throughput 1|2 500`, the ANN lanes against the SNN lanes in the
+//! same process, load 2.2-3.2: one thread 0.76x -> 1.04x, both cores 0.83x -> 1.11x (with
+//! Estrin's tanh then 1.10-1.16x and 1.18-1.26x; BENCHMARKS.md, issue 19, "Fifth stop"). The
+//! episode is bound by the step's latency: one register after another ran slower.
 
 use super::control::AnnLanes;
 use super::lanes::WIDE;
