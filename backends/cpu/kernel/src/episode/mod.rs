@@ -256,7 +256,51 @@ pub fn evaluate_population(
 
 #[cfg(test)]
 pub(crate) mod testkit {
+    use super::control::Controller;
+    use super::lanes::WIDE;
+    use super::Plant;
     use crate::genome::{contiguous, GenomeLayout};
+
+    /// A specialised plain episode (`Controller::plain_episode`'s builds).
+    pub type Plain<C> = fn(&C, &[f64], &[f64], Plant) -> Option<([f64; WIDE], [f64; WIDE])>;
+
+    /// `plain` equals `spec::plain_portable` bit for bit for every group, on the paper's
+    /// plant and on an unstable one (whose altitudes must diverge to inf and NaN somewhere).
+    pub fn assert_plain_is_portable<C: Controller<WIDE>>(groups: &[C], plain: Plain<C>) {
+        let refs: Vec<f64> = (0..600).map(|k| ((k / 60) % 4) as f64 * 0.7).collect();
+        let mut noise = vec![0.0; 600];
+        crate::noise::episode_noise(3, 0, 0.1, &mut noise);
+        let plants = [
+            Plant {
+                d1: -1.942617,
+                d2: 0.943260,
+                n1: -0.014989,
+                n2: 0.020243,
+            },
+            Plant {
+                d1: -2.5,
+                d2: 0.9,
+                n1: 0.3,
+                n2: 0.2,
+            },
+        ];
+        let mut diverged = 0;
+        for c in groups {
+            for pl in plants {
+                let got = plain(c, &refs, &noise, pl).expect("the specialised build");
+                let want = super::spec::plain_portable(c, &refs, &noise, pl);
+                for l in 0..WIDE {
+                    assert_eq!(got.0[l].to_bits(), want.0[l].to_bits(), "rmsae lane {l}");
+                    assert_eq!(got.1[l].to_bits(), want.1[l].to_bits(), "tv lane {l}");
+                    diverged += got.0[l].is_infinite() as usize;
+                }
+            }
+        }
+        assert!(
+            diverged > 0,
+            "the unstable plant must exercise the divergence rule"
+        );
+    }
 
     pub const EDGES: [f64; 9] = [-0.4, -0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3, 0.4];
 

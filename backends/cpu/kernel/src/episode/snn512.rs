@@ -314,8 +314,7 @@ pub(super) mod x86 {
 #[cfg(all(test, target_arch = "x86_64"))]
 mod tests {
     use super::super::control::Controller;
-    use super::super::spec::plain_portable;
-    use super::super::testkit::{genomes, paper_snn, EDGES};
+    use super::super::testkit::{assert_plain_is_portable, genomes, paper_snn, EDGES};
     use super::*;
     use crate::genome::Genes;
     use std::arch::x86_64::*;
@@ -433,40 +432,7 @@ mod tests {
             eprintln!("no AVX-512F here: nothing to compare");
             return;
         }
-        let refs: Vec<f64> = (0..600).map(|k| ((k / 60) % 4) as f64 * 0.7).collect();
-        let mut noise = vec![0.0; 600];
-        crate::noise::episode_noise(3, 0, 0.1, &mut noise);
-        let plants = [
-            Plant {
-                d1: -1.942617,
-                d2: 0.943260,
-                n1: -0.014989,
-                n2: 0.020243,
-            },
-            // unstable: altitudes diverge to inf and NaN within the episode
-            Plant {
-                d1: -2.5,
-                d2: 0.9,
-                n1: 0.3,
-                n2: 0.2,
-            },
-        ];
-        let mut diverged = 0;
-        for seed in 0..3 {
-            let c = group(seed + 10);
-            for pl in plants {
-                let got = plain(&c, &refs, &noise, pl).expect("the AVX-512 build");
-                let want = plain_portable(&c, &refs, &noise, pl);
-                for l in 0..WIDE {
-                    assert_eq!(got.0[l].to_bits(), want.0[l].to_bits(), "rmsae lane {l}");
-                    assert_eq!(got.1[l].to_bits(), want.1[l].to_bits(), "tv lane {l}");
-                    diverged += got.0[l].is_infinite() as usize;
-                }
-            }
-        }
-        assert!(
-            diverged > 0,
-            "the unstable plant must exercise the divergence rule"
-        );
+        let groups: Vec<_> = (0..3).map(|seed| group(seed + 10)).collect();
+        assert_plain_is_portable(&groups, plain);
     }
 }
