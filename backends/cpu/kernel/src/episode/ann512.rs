@@ -219,7 +219,7 @@ mod x86 {
 mod tests {
     use super::super::control::Controller;
     use super::super::snn512::R;
-    use super::super::testkit::assert_plain_is_portable;
+    use super::super::testkit::{assert_plain_is_portable, assert_tanh512};
     use super::*;
     use crate::genome::{contiguous, Genes, GenomeLayout};
     use std::arch::x86_64::*;
@@ -280,33 +280,8 @@ mod tests {
             eprintln!("no AVX-512F here: nothing to compare");
             return;
         }
-        let special = [
-            f64::NAN,
-            -f64::NAN,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            0.0,
-            -0.0,
-        ];
-        let near =
-            |c: f64| (-4i64..=4).map(move |d| f64::from_bits((c.to_bits() as i64 + d) as u64));
-        let xs: Vec<f64> = crate::tanh::tests::whole_range()
-            .chain(special)
-            .chain(near(crate::tanh::CLAMP))
-            .chain(near(crate::vmath::TINY))
-            .chain((0..20_000).map(|k| (k as f64 - 10_000.0) * 0.002_3))
-            .collect();
-        for chunk in xs.chunks(8) {
-            let mut a = [0.0; 8];
-            a[..chunk.len()].copy_from_slice(chunk);
-            let mut got = [0.0; 8];
-            // SAFETY: AVX-512F checked above; 8-lane arrays.
-            unsafe { _mm512_storeu_pd(got.as_mut_ptr(), x86::tanh(_mm512_loadu_pd(a.as_ptr()))) };
-            for (x, g) in a.iter().zip(got) {
-                let want = crate::vmath::tanh(*x);
-                assert_eq!(g.to_bits(), want.to_bits(), "tanh({x:e})");
-            }
-        }
+        let near = [crate::tanh::CLAMP, crate::vmath::TINY];
+        assert_tanh512(x86::tanh, crate::vmath::tanh, &near);
     }
 
     #[test]

@@ -261,6 +261,46 @@ pub(crate) mod testkit {
     use super::Plant;
     use crate::genome::{contiguous, GenomeLayout};
 
+    /// `f` (8 lanes, AVX-512F) equals `want` bit for bit over the whole range, the special
+    /// values, 4 steps either side of each of `near`, and densely on [-23, 23].
+    #[cfg(target_arch = "x86_64")]
+    pub fn assert_tanh512(
+        f: unsafe fn(std::arch::x86_64::__m512d) -> std::arch::x86_64::__m512d,
+        want: fn(f64) -> f64,
+        near: &[f64],
+    ) {
+        use std::arch::x86_64::*;
+        let special = [
+            f64::NAN,
+            -f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            0.0,
+            -0.0,
+        ];
+        let close = near.iter().flat_map(|&c| {
+            (-4i64..=4).flat_map(move |d| {
+                let x = f64::from_bits((c.to_bits() as i64 + d) as u64);
+                [x, -x]
+            })
+        });
+        let xs: Vec<f64> = crate::tanh::tests::whole_range()
+            .chain(special)
+            .chain(close)
+            .chain((0..20_000).map(|k| (k as f64 - 10_000.0) * 0.002_3))
+            .collect();
+        for chunk in xs.chunks(8) {
+            let mut a = [0.0; 8];
+            a[..chunk.len()].copy_from_slice(chunk);
+            let mut got = [0.0; 8];
+            // SAFETY: the callers check AVX-512F; 8-lane arrays.
+            unsafe { _mm512_storeu_pd(got.as_mut_ptr(), f(_mm512_loadu_pd(a.as_ptr()))) };
+            for (x, g) in a.iter().zip(got) {
+                assert_eq!(g.to_bits(), want(*x).to_bits(), "tanh({x:e})");
+            }
+        }
+    }
+
     /// A specialised plain episode (`Controller::plain_episode`'s builds).
     pub type Plain<C> = fn(&C, &[f64], &[f64], Plant) -> Option<([f64; WIDE], [f64; WIDE])>;
 

@@ -314,7 +314,9 @@ pub(super) mod x86 {
 #[cfg(all(test, target_arch = "x86_64"))]
 mod tests {
     use super::super::control::Controller;
-    use super::super::testkit::{assert_plain_is_portable, genomes, paper_snn, EDGES};
+    use super::super::testkit::{
+        assert_plain_is_portable, assert_tanh512, genomes, paper_snn, EDGES,
+    };
     use super::*;
     use crate::genome::Genes;
     use std::arch::x86_64::*;
@@ -357,33 +359,7 @@ mod tests {
             eprintln!("no AVX-512F here: nothing to compare");
             return;
         }
-        let special = [
-            f64::NAN,
-            -f64::NAN,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            0.0,
-            -0.0,
-        ];
-        let near_clamp = (-4i64..=4).flat_map(|d| {
-            let c = crate::tanh::CLAMP;
-            [f64::from_bits((c.to_bits() as i64 + d) as u64), -c]
-        });
-        let xs: Vec<f64> = crate::tanh::tests::whole_range()
-            .chain(special)
-            .chain(near_clamp)
-            .chain((0..20_000).map(|k| (k as f64 - 10_000.0) * 0.002_3))
-            .collect();
-        for chunk in xs.chunks(8) {
-            let mut a = [0.0; 8];
-            a[..chunk.len()].copy_from_slice(chunk);
-            let mut got = [0.0; 8];
-            // SAFETY: AVX-512F checked above; 8-lane arrays.
-            unsafe { _mm512_storeu_pd(got.as_mut_ptr(), x86::tanh(_mm512_loadu_pd(a.as_ptr()))) };
-            for (x, g) in a.iter().zip(got) {
-                assert_eq!(g.to_bits(), crate::tanh::tanh(*x).to_bits(), "tanh({x:e})");
-            }
-        }
+        assert_tanh512(x86::tanh, crate::tanh::tanh, &[crate::tanh::CLAMP]);
     }
 
     #[test]
