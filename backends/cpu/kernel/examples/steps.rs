@@ -8,10 +8,8 @@
 
 use neuroblimp_kernel::episode::flight::{self, Flight, FlightModel};
 use neuroblimp_kernel::episode::{baseline, evaluate_population, spec, Episodes, Plant, Precision};
-use neuroblimp_kernel::genome::{contiguous, GenomeLayout};
+use neuroblimp_kernel::genome::{paper_ann, paper_snn, PAPER_EDGES};
 use neuroblimp_kernel::{Kernel, SnnParams};
-
-const EDGES: [f64; 9] = [-0.4, -0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3, 0.4];
 
 fn genome(seed: u64) -> Vec<f64> {
     let mut s = seed;
@@ -38,7 +36,7 @@ fn main() {
     if what == "kernel" {
         let g = genome(1);
         let p = SnnParams {
-            edges: &EDGES,
+            edges: &PAPER_EDGES,
             w_in: &g[..50],
             theta: &g[50..55],
             tau_v: &g[55..60],
@@ -70,16 +68,7 @@ fn main() {
             n1: 0.01,
             n2: 0.01,
         };
-        let fields = contiguous(&[
-            ("w_in", 50),
-            ("theta", 5),
-            ("tau_v", 5),
-            ("alpha_v", 5),
-            ("tau_t", 5),
-            ("alpha_t", 5),
-            ("w_out", 5),
-        ]);
-        let pop = GenomeLayout::new("snn", 80, &fields, &EDGES, &[5], 3.3, 0.2).unwrap();
+        let pop = paper_snn();
         if what == "flight" {
             let m = FlightModel::flat_radar(n, 1);
             let fl = Flight {
@@ -92,16 +81,7 @@ fn main() {
             let r = flight::evaluate(&pop, &g, &fl, false).unwrap();
             println!("{}", r.rmsae.iter().sum::<f64>());
         } else if what == "ann" || what == "ann-baseline" {
-            // the ANN layout of `snnir.genome.layout("ann")`: 1-3-2-1
-            let f = contiguous(&[
-                ("W1", 3),
-                ("b1", 3),
-                ("W2", 6),
-                ("b2", 2),
-                ("W3", 2),
-                ("b3", 1),
-            ]);
-            let ann = GenomeLayout::new("ann", 17, &f, &[], &[3, 2], 3.3, 0.2).unwrap();
+            let ann = paper_ann();
             let g: Vec<f64> = g.chunks(80).flat_map(|c| c[..17].to_vec()).collect();
             let g: Vec<f64> = g.iter().map(|v| v * 0.3).collect();
             let r = if what == "ann" {

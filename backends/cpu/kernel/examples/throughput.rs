@@ -6,7 +6,7 @@
 
 use neuroblimp_kernel::episode::lanes::{dispatch, Work};
 use neuroblimp_kernel::episode::{baseline, evaluate_population, Episodes, Plant};
-use neuroblimp_kernel::genome::{contiguous, GenomeLayout};
+use neuroblimp_kernel::genome::{paper_ann, paper_snn};
 use neuroblimp_kernel::noise::mix64;
 use std::time::Instant;
 
@@ -56,7 +56,6 @@ fn main() {
         .nth(2)
         .and_then(|a| a.parse().ok())
         .unwrap_or(500);
-    let edges = [-0.4, -0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3, 0.4];
     let mut s = 1u64;
     let mut g = Vec::new();
     for _ in 0..n {
@@ -85,26 +84,9 @@ fn main() {
         n1: -0.014989,
         n2: 0.020243,
     };
-    let fields = contiguous(&[
-        ("w_in", 50),
-        ("theta", 5),
-        ("tau_v", 5),
-        ("alpha_v", 5),
-        ("tau_t", 5),
-        ("alpha_t", 5),
-        ("w_out", 5),
-    ]);
-    let pop = GenomeLayout::new("snn", 80, &fields, &edges, &[5], 3.3, 0.2).unwrap();
-    // The paper's ANN (1-3-2-1: W1, b1, W2, b2, W3, b3), genes uniform on [-5, 5).
-    let ann_fields = contiguous(&[
-        ("W1", 3),
-        ("b1", 3),
-        ("W2", 6),
-        ("b2", 2),
-        ("W3", 2),
-        ("b3", 1),
-    ]);
-    let ann = GenomeLayout::new("ann", 17, &ann_fields, &[], &[3, 2], 3.3, 0.2).unwrap();
+    let pop = paper_snn();
+    // The paper's ANN, genes uniform on [-5, 5).
+    let ann = paper_ann();
     let ga: Vec<f64> = (0..n * 17)
         .map(|_| {
             s = mix64(s);

@@ -79,6 +79,38 @@ pub fn contiguous<'n>(fields: &[(&'n str, usize)]) -> Vec<(&'n str, Span)> {
         .collect()
 }
 
+/// The paper's encoder edges: 10 position-coded input columns over [-0.4, 0.4].
+pub const PAPER_EDGES: [f64; 9] = [-0.4, -0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3, 0.4];
+
+/// The paper's SNN (10-5-1), as `snnir.genome.layout("snn").native()` gives it: the network
+/// of the examples and the tests.
+pub fn paper_snn() -> GenomeLayout<'static> {
+    let f = contiguous(&[
+        ("w_in", 50),
+        ("theta", 5),
+        ("tau_v", 5),
+        ("alpha_v", 5),
+        ("tau_t", 5),
+        ("alpha_t", 5),
+        ("w_out", 5),
+    ]);
+    GenomeLayout::new("snn", 80, &f, &PAPER_EDGES, &[5], 3.3, 0.2).expect("the paper's SNN")
+}
+
+/// The paper's ANN (1-3-2-1: W1, b1, W2, b2, W3, b3), as `snnir.genome.layout("ann").native()`
+/// gives it.
+pub fn paper_ann() -> GenomeLayout<'static> {
+    let f = contiguous(&[
+        ("W1", 3),
+        ("b1", 3),
+        ("W2", 6),
+        ("b2", 2),
+        ("W3", 2),
+        ("b3", 1),
+    ]);
+    GenomeLayout::new("ann", 17, &f, &[], &[3, 2], 3.3, 0.2).expect("the paper's ANN")
+}
+
 impl<'a> GenomeLayout<'a> {
     /// A layout from `snnir.genome.Layout.native()`'s parts; every span is checked against
     /// `size` and against the shape `edges` and `hidden` imply.

@@ -219,7 +219,7 @@ mod x86 {
 mod tests {
     use super::super::control::Controller;
     use super::super::snn512::R;
-    use super::super::testkit::{assert_plain_is_portable, assert_tanh512};
+    use super::super::testkit::{assert_plain_is_portable, assert_tanh512, paper_ann};
     use super::*;
     use crate::genome::{contiguous, Genes, GenomeLayout};
     use std::arch::x86_64::*;
@@ -227,15 +227,7 @@ mod tests {
     /// A group of the paper's ANN, genes uniform on [-5, 5) (the search domain) from `seed`;
     /// every fourth lane with huge weights (its tanh saturated, its u clipped).
     fn group(seed: u64) -> AnnLanes<f64, WIDE> {
-        let f = contiguous(&[
-            ("W1", 3),
-            ("b1", 3),
-            ("W2", 6),
-            ("b2", 2),
-            ("W3", 2),
-            ("b3", 1),
-        ]);
-        let layout = GenomeLayout::new("ann", 17, &f, &[], &[3, 2], 3.3, 0.2).unwrap();
+        let layout = paper_ann();
         let Genes::Ann { widths, layers } = &layout.genes else {
             panic!("an ANN layout")
         };

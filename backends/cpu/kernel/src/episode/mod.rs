@@ -259,7 +259,6 @@ pub(crate) mod testkit {
     use super::control::Controller;
     use super::lanes::WIDE;
     use super::Plant;
-    use crate::genome::{contiguous, GenomeLayout};
 
     /// `f` (8 lanes, AVX-512F) equals `want` bit for bit over the whole range, the special
     /// values, 4 steps either side of each of `near`, and densely on [-23, 23].
@@ -342,21 +341,7 @@ pub(crate) mod testkit {
         );
     }
 
-    pub const EDGES: [f64; 9] = [-0.4, -0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3, 0.4];
-
-    /// The paper's 10-5-1 layout, as `snnir.genome.layout("snn").native()` gives it.
-    pub fn paper_snn() -> GenomeLayout<'static> {
-        let f = contiguous(&[
-            ("w_in", 50),
-            ("theta", 5),
-            ("tau_v", 5),
-            ("alpha_v", 5),
-            ("tau_t", 5),
-            ("alpha_t", 5),
-            ("w_out", 5),
-        ]);
-        GenomeLayout::new("snn", 80, &f, &EDGES, &[5], 3.3, 0.2).unwrap()
-    }
+    pub use crate::genome::{paper_ann, paper_snn, PAPER_EDGES as EDGES};
 
     /// `n` genomes drawn in the SPEC domains from `seed`.
     pub fn genomes(n: usize, seed: u64) -> Vec<f64> {

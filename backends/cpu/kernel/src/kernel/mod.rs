@@ -543,8 +543,7 @@ pub fn check_errors(errors: &[f64]) -> Result<()> {
 mod tests {
     use super::*;
     use crate::counters::NAMES;
-
-    const EDGES: [f64; 9] = [-0.4, -0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3, 0.4];
+    use crate::genome::PAPER_EDGES as EDGES;
 
     fn paper_like() -> Kernel {
         let w: Vec<f64> = (0..50)
