@@ -60,10 +60,10 @@ pub(super) fn plain<F: super::lanes::Lane, const L: usize>(
 #[cfg(target_arch = "x86_64")]
 mod x86 {
     use super::{AnnLanes, WIDE};
-    use crate::episode::snn512::x86::{episode, reg};
+    use crate::episode::snn512::x86::{copysign, doubled, episode, pow2, reg};
     use crate::episode::snn512::R;
     use crate::episode::Plant;
-    use crate::tanh::{CLAMP, LN2_HI, LN2_LO, LOG2E, MAGIC};
+    use crate::tanh::{LN2_HI, LN2_LO, LOG2E, MAGIC};
     use crate::vmath::{TANH_C, TINY};
     use std::arch::x86_64::*;
 
@@ -104,10 +104,7 @@ mod x86 {
     #[target_feature(enable = "avx512f")]
     #[inline]
     pub(super) unsafe fn tanh(x: __m512d) -> __m512d {
-        let ax = _mm512_abs_pd(x);
-        // CLAMP < ax ? CLAMP : ax (vminpd's operand order): NaN stays NaN, as there.
-        let a = _mm512_min_pd(_mm512_set1_pd(CLAMP), ax);
-        let y = _mm512_add_pd(a, a);
+        let (ax, y) = doubled(x);
         let magic = _mm512_set1_pd(MAGIC);
         let t = _mm512_fmadd_pd(y, _mm512_set1_pd(LOG2E), magic);
         let n = _mm512_sub_pd(t, magic);
@@ -128,17 +125,12 @@ mod x86 {
         let g0 = _mm512_fmadd_pd(f1, r4, f0);
         let p = _mm512_fmadd_pd(f2, _mm512_mul_pd(r4, r4), g0);
         let q = _mm512_fmadd_pd(p, r2, r);
-        let bits = _mm512_add_epi64(_mm512_castpd_si512(t), _mm512_set1_epi64(1023));
-        let scale = _mm512_castsi512_pd(_mm512_slli_epi64::<52>(bits));
+        let scale = pow2(t);
         let m = _mm512_fmadd_pd(q, scale, _mm512_sub_pd(scale, _mm512_set1_pd(1.0)));
         let th = _mm512_div_pd(m, _mm512_add_pd(m, _mm512_set1_pd(2.0)));
         let tiny = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(ax, _mm512_set1_pd(TINY));
         let th = _mm512_mask_mov_pd(th, tiny, ax);
-        let sign = _mm512_set1_epi64(i64::MIN);
-        _mm512_castsi512_pd(_mm512_or_epi64(
-            _mm512_andnot_epi64(sign, _mm512_castpd_si512(th)),
-            _mm512_and_epi64(sign, _mm512_castpd_si512(x)),
-        ))
+        copysign(th, x)
     }
 
     /// `control::affine`: `(sum_j w[j] x[j]) + b`, left to right, unfused.

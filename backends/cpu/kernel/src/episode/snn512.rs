@@ -101,6 +101,44 @@ pub(super) mod x86 {
         _mm512_loadu_pd(a[8 * r..8 * r + 8].as_ptr())
     }
 
+    /// The two tanh's first steps (`crate::tanh`, `crate::vmath`): |x| and 2 min(|x|, CLAMP)
+    /// (CLAMP < |x| ? CLAMP : |x|, vminpd's operand order: NaN stays NaN, as there).
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512F.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    pub(in crate::episode) unsafe fn doubled(x: __m512d) -> (__m512d, __m512d) {
+        let ax = _mm512_abs_pd(x);
+        let a = _mm512_min_pd(_mm512_set1_pd(CLAMP), ax);
+        (ax, _mm512_add_pd(a, a))
+    }
+
+    /// Their scale 2^n, from the low bits of `t = y log2(e) + MAGIC`.
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512F.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    pub(in crate::episode) unsafe fn pow2(t: __m512d) -> __m512d {
+        let bits = _mm512_add_epi64(_mm512_castpd_si512(t), _mm512_set1_epi64(1023));
+        _mm512_castsi512_pd(_mm512_slli_epi64::<52>(bits))
+    }
+
+    /// `th.copysign(x)`: the magnitude of `th`, the sign of `x`.
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512F.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    pub(in crate::episode) unsafe fn copysign(th: __m512d, x: __m512d) -> __m512d {
+        let sign = _mm512_set1_epi64(i64::MIN);
+        _mm512_castsi512_pd(_mm512_or_epi64(
+            _mm512_andnot_epi64(sign, _mm512_castpd_si512(th)),
+            _mm512_and_epi64(sign, _mm512_castpd_si512(x)),
+        ))
+    }
+
     impl<const H: usize> Packed<H> {
         /// # Safety
         /// The CPU must have AVX-512F; `c.h == H`.
@@ -148,10 +186,7 @@ pub(super) mod x86 {
     #[target_feature(enable = "avx512f")]
     #[inline]
     pub(super) unsafe fn tanh(x: __m512d) -> __m512d {
-        let ax = _mm512_abs_pd(x);
-        // CLAMP < ax ? CLAMP : ax (vminpd's operand order): NaN stays NaN, as there.
-        let a = _mm512_min_pd(_mm512_set1_pd(CLAMP), ax);
-        let y = _mm512_add_pd(a, a);
+        let (_, y) = doubled(x);
         let magic = _mm512_set1_pd(MAGIC);
         let t = _mm512_add_pd(_mm512_mul_pd(y, _mm512_set1_pd(LOG2E)), magic);
         let n = _mm512_sub_pd(t, magic);
@@ -164,18 +199,13 @@ pub(super) mod x86 {
             p = _mm512_add_pd(_mm512_mul_pd(p, r), _mm512_set1_pd(c));
         }
         let q = _mm512_add_pd(_mm512_mul_pd(_mm512_mul_pd(p, r), r), r);
-        let bits = _mm512_add_epi64(_mm512_castpd_si512(t), _mm512_set1_epi64(1023));
-        let scale = _mm512_castsi512_pd(_mm512_slli_epi64::<52>(bits));
+        let scale = pow2(t);
         let m = _mm512_add_pd(
             _mm512_mul_pd(q, scale),
             _mm512_sub_pd(scale, _mm512_set1_pd(1.0)),
         );
         let th = _mm512_div_pd(m, _mm512_add_pd(m, _mm512_set1_pd(2.0)));
-        let sign = _mm512_set1_epi64(i64::MIN);
-        _mm512_castsi512_pd(_mm512_or_epi64(
-            _mm512_andnot_epi64(sign, _mm512_castpd_si512(th)),
-            _mm512_and_epi64(sign, _mm512_castpd_si512(x)),
-        ))
+        copysign(th, x)
     }
 
     /// `SnnLanes::step` on the errors `e` (per register): the commands u.
