@@ -24,6 +24,7 @@ mod ann512;
 pub mod baseline;
 pub mod control;
 pub mod flight;
+mod grid512;
 pub mod lanes;
 mod snn512;
 pub mod spec;

@@ -16,10 +16,14 @@
 //! `target/release/examples/throughput 1|2 500` of this build against that of commit 0a51217,
 //! alternately, three rounds, load 1.9-2.8, the lanes against the baseline evaluator in the
 //! same process: one thread 3.34x -> 4.46x (**1.34x**), both cores 3.60x -> 4.13x (1.15x).
-//! What is left is mostly not instructions: with the CPU's flush-to-zero and
-//! denormals-are-zero set (not the reference's arithmetic: an experiment only) the same
-//! binary ran 1.3x faster; the traces of silent neurons decay through the subnormals, and
-//! each operation on them takes a microcode assist (BENCHMARKS.md, issue 19, "Fourth stop").
+//! The traces of silent neurons decay through the subnormals on their way to zero, and every
+//! operation with a subnormal operand or result takes a microcode assist (about 180 normal
+//! operations' time here: `examples/parts512`). A register with such a trace, or one a step
+//! away (`grid512::low`, from each lane's decay and readout weight), takes the careful step:
+//! those traces and the register's readout sum scaled by 2^600 (`grid512`), the same float64
+//! results with no subnormal operation. Measured with `examples/parts512` (flush-to-zero on
+//! this thread against IEEE arithmetic: 1.2-1.3x before, 1.04-1.06x after) and BENCHMARKS.md
+//! (issue 19, "Sixth stop").
 
 use super::control::SnnLanes;
 use super::lanes::WIDE;
@@ -67,6 +71,7 @@ pub(super) fn plain<F: super::lanes::Lane, const L: usize>(
 #[cfg(target_arch = "x86_64")]
 pub(super) mod x86 {
     use super::{SnnLanes, R, WIDE};
+    use crate::episode::grid512::x86::{from_scaled, grid_mul, low, low_bound, to_scaled};
     use crate::episode::{rmsae, Plant};
     use crate::tanh::{CLAMP, LN2_HI, LN2_LO, LOG2E, MAGIC, Q};
     use std::arch::x86_64::*;
@@ -88,6 +93,13 @@ pub(super) mod x86 {
         cols: Vec<[[__m512d; R]; H]>,
         neurons: [Neuron; H],
         u_max: __m512d,
+        /// `alpha_t 2^K`: the spike's share of a scaled trace (`grid512`).
+        alpha_scaled: [[__m512d; R]; H],
+        /// Per lane, where a trace is low (`grid512::low_bound`).
+        low_bound: [[__m512i; R]; H],
+        /// Whether the group's parameters are within `grid512`'s bounds, so that a register
+        /// with a low trace may take the careful step.
+        pub(super) careful: bool,
     }
 
     /// The state: `v[i][r]`, `x[i][r]`.
@@ -170,13 +182,57 @@ pub(super) mod x86 {
                     nr.w_out[r] = reg(&src.w_out, r);
                 }
             }
+            let scale = _mm512_set1_pd(SCALE);
+            let alpha_scaled = neurons.map(|nr| nr.alpha_t.map(|a| _mm512_mul_pd(a, scale)));
+            let mut low_bounds = [[_mm512_setzero_si512(); R]; H];
+            for (b, src) in low_bounds.iter_mut().zip(&c.neurons) {
+                let lanes: [i64; WIDE] =
+                    std::array::from_fn(|l| low_bound(src.tau_t[l], src.w_out[l]));
+                for (r, br) in b.iter_mut().enumerate() {
+                    // SAFETY: lanes 8r..8r+8 of a WIDE array, r < R.
+                    *br = _mm512_loadu_si512(lanes[8 * r..].as_ptr().cast());
+                }
+            }
             Packed {
                 edges: c.edges.clone(),
                 cols,
                 neurons,
                 u_max: _mm512_set1_pd(c.u_max),
+                alpha_scaled,
+                low_bound: low_bounds,
+                careful: careful_bounds(c),
             }
         }
+    }
+
+    /// 2^K, `grid512`'s scale.
+    const SCALE: f64 = 4.149_515_568_880_993e180; // 2^600
+
+    /// `grid512`'s bounds for every lane's trace parameters: decays 0 or 2^-50 <= |tau_t| <=
+    /// 1, spikes |alpha_t| <= 2^100 (so traces stay below 2^423 for 2^300 steps), readout
+    /// weights 0 or 2^-50 <= |w_out| <= 2^100; all finite.
+    fn careful_bounds(c: &SnnLanes<f64, WIDE>) -> bool {
+        let (lo, hi) = (2f64.powi(-50), 2f64.powi(100));
+        let gain = |w: f64, top: f64| w == 0.0 || (lo..=top).contains(&w.abs());
+        c.neurons.iter().all(|nr| {
+            (0..WIDE).all(|l| {
+                gain(nr.tau_t[l], 1.0) && nr.alpha_t[l].abs() <= hi && gain(nr.w_out[l], hi)
+            })
+        })
+    }
+
+    /// A neuron's membrane on register `r` (SPEC section 2): `v = tau_v v + input`, the spike
+    /// mask `v >= theta`, and the reset.
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512F.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    unsafe fn membrane(nr: &Neuron, r: usize, v: &mut __m512d, inp: __m512d) -> __mmask8 {
+        let vv = _mm512_add_pd(_mm512_mul_pd(nr.tau_v[r], *v), inp);
+        let z = _mm512_cmp_pd_mask::<_CMP_GE_OQ>(vv, nr.theta[r]);
+        *v = _mm512_mask_mov_pd(vv, z, _mm512_setzero_pd());
+        z
     }
 
     /// `crate::tanh::tanh` on 8 lanes: its operations, in its order.
@@ -237,11 +293,35 @@ pub(super) mod x86 {
             }
             // -0.0 + p = p: the readout's sum starts from its first term.
             let mut acc = _mm512_set1_pd(-0.0);
+            let lows: [__mmask8; H] = std::array::from_fn(|i| low(x[i][r], p.low_bound[i][r]));
+            if p.careful && lows.iter().any(|&m| m != 0) {
+                // A trace near the subnormals: that trace, and the readout's sum, scaled by
+                // 2^K (`grid512`): the same float64 results without a subnormal operation.
+                let scale = _mm512_set1_pd(SCALE);
+                for i in 0..H {
+                    let nr = &p.neurons[i];
+                    let z = membrane(nr, r, &mut v[i][r], inp[i]);
+                    let term = if lows[i] != 0 {
+                        let spike = _mm512_maskz_mov_pd(z, p.alpha_scaled[i][r]);
+                        let xs = _mm512_add_pd(grid_mul(nr.tau_t[r], to_scaled(x[i][r])), spike);
+                        x[i][r] = from_scaled(xs);
+                        grid_mul(nr.w_out[r], xs)
+                    } else {
+                        // No low lane: its product is normal, and scales exactly.
+                        let spike = _mm512_maskz_mov_pd(z, nr.alpha_t[r]);
+                        x[i][r] = _mm512_add_pd(_mm512_mul_pd(nr.tau_t[r], x[i][r]), spike);
+                        _mm512_mul_pd(_mm512_mul_pd(nr.w_out[r], x[i][r]), scale)
+                    };
+                    acc = _mm512_add_pd(acc, term);
+                }
+                u[r] = from_scaled(acc);
+                #[cfg(test)]
+                super::tests::CAREFUL.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                continue;
+            }
             for i in 0..H {
                 let nr = &p.neurons[i];
-                let vv = _mm512_add_pd(_mm512_mul_pd(nr.tau_v[r], v[i][r]), inp[i]);
-                let z = _mm512_cmp_pd_mask::<_CMP_GE_OQ>(vv, nr.theta[r]);
-                v[i][r] = _mm512_mask_mov_pd(vv, z, zero);
+                let z = membrane(nr, r, &mut v[i][r], inp[i]);
                 // tau_t * X + alpha_t * z, with alpha_t * 0 = +0.0.
                 let spike = _mm512_maskz_mov_pd(z, nr.alpha_t[r]);
                 x[i][r] = _mm512_add_pd(_mm512_mul_pd(nr.tau_t[r], x[i][r]), spike);
@@ -351,13 +431,55 @@ mod tests {
     use crate::genome::Genes;
     use std::arch::x86_64::*;
 
+    /// Register-steps that took the careful (scaled) branch.
+    pub(super) static CAREFUL: std::sync::atomic::AtomicUsize =
+        std::sync::atomic::AtomicUsize::new(0);
+
     fn group(seed: u64) -> SnnLanes<f64, WIDE> {
+        lanes_of(genomes(WIDE, seed))
+    }
+
+    fn lanes_of(g: Vec<f64>) -> SnnLanes<f64, WIDE> {
         let layout = paper_snn();
         let Genes::Snn { edges, h, genes } = &layout.genes else {
             panic!("an SNN layout")
         };
-        let g = genomes(WIDE, seed);
         SnnLanes::new(edges, *h, genes, layout.size, &g, layout.u_max, 0).unwrap()
+    }
+
+    /// A group whose traces decay into the subnormals within a few hundred steps, and whose
+    /// readout terms get there too: fast decays, tiny and subnormal spikes, tiny and huge
+    /// weights, at and beside `grid512`'s bounds (`wild`: beyond them, in one lane).
+    fn subnormal_group(seed: u64, wild: bool) -> SnnLanes<f64, WIDE> {
+        let mut g = genomes(WIDE, seed);
+        let mut s = seed ^ 0x5eed;
+        let mut pick = |xs: &[f64]| {
+            s = crate::noise::mix64(s);
+            xs[(s % xs.len() as u64) as usize] * if s >> 63 == 1 { -1.0 } else { 1.0 }
+        };
+        let tiny = 2f64.powi(-50);
+        for lane in g.chunks_mut(80) {
+            for k in 0..5 {
+                lane[50 + k] = pick(&[0.01, 0.2, 1.0]).abs(); // theta: spikes now and then
+                lane[65 + k] = pick(&[0.0, tiny, 1e-9, 1e-3, 0.05, 0.2, 0.5, 1.0]).abs();
+                lane[70 + k] = pick(&[
+                    0.0,
+                    5e-324,
+                    3e-310,
+                    1e-300,
+                    2f64.powi(-1000),
+                    1.0,
+                    2f64.powi(100),
+                ])
+                .abs();
+                lane[75 + k] = pick(&[0.0, tiny, 1e-3, 5.0, 2f64.powi(100)]);
+            }
+        }
+        if wild {
+            g[65] = 1e-300; // a decay below 2^-50
+            g[70] = 2f64.powi(200); // a spike above 2^100
+        }
+        lanes_of(g)
     }
 
     /// Errors that probe the encoder and the masks: every edge exactly, its neighbours,
@@ -440,5 +562,69 @@ mod tests {
         }
         let groups: Vec<_> = (0..3).map(|seed| group(seed + 10)).collect();
         assert_plain_is_portable(&groups, plain);
+    }
+
+    #[test]
+    fn traces_through_the_subnormals_are_the_portable_ones_bit_for_bit() {
+        if !std::is_x86_feature_detected!("avx512f") {
+            eprintln!("no AVX-512F here: nothing to compare");
+            return;
+        }
+        use std::sync::atomic::Ordering::Relaxed;
+        let groups: Vec<_> = (0..6).map(|seed| subnormal_group(seed, false)).collect();
+        let before = CAREFUL.load(Relaxed);
+        assert_plain_is_portable(&groups, plain);
+        assert!(
+            CAREFUL.load(Relaxed) > before,
+            "the careful branch must have run"
+        );
+        // Beyond grid512's bounds the group keeps the plain step (and the same bits).
+        // SAFETY: AVX-512F checked above; c.h == H.
+        let wild = subnormal_group(99, true);
+        assert!(!unsafe { x86::Packed::<H>::new(&wild) }.careful);
+        assert_plain_is_portable(&[wild], plain);
+    }
+
+    #[test]
+    fn the_careful_step_is_the_portable_step_bit_for_bit() {
+        if !std::is_x86_feature_detected!("avx512f") {
+            eprintln!("no AVX-512F here: nothing to compare");
+            return;
+        }
+        use std::sync::atomic::Ordering::Relaxed;
+        let before = CAREFUL.load(Relaxed);
+        for seed in 0..4 {
+            let c = subnormal_group(seed + 20, false);
+            let mut st = c.state();
+            // SAFETY (both): AVX-512F checked above; c.h == H (the paper layout).
+            let p = unsafe { x86::Packed::<H>::new(&c) };
+            assert!(p.careful);
+            let mut s = unsafe { x86::state::<H>() };
+            let mut rng = seed;
+            for k in 0..600 {
+                let e = errors(&mut rng);
+                let want = c.step(&mut st, &e);
+                // SAFETY: AVX-512F checked above; lanes 8r..8r+8 of WIDE arrays.
+                let er: [__m512d; R] =
+                    std::array::from_fn(|r| unsafe { _mm512_loadu_pd(e[8 * r..].as_ptr()) });
+                let u = unsafe { x86::step::<H>(&p, &mut s, &er) };
+                let mut got = [0.0; WIDE];
+                for r in 0..R {
+                    // SAFETY: AVX-512F checked; lanes 8r..8r+8 of a WIDE array.
+                    unsafe { _mm512_storeu_pd(got[8 * r..].as_mut_ptr(), u[r]) };
+                }
+                for l in 0..WIDE {
+                    assert_eq!(
+                        got[l].to_bits(),
+                        want[l].to_bits(),
+                        "seed {seed} step {k} lane {l}"
+                    );
+                }
+            }
+        }
+        assert!(
+            CAREFUL.load(Relaxed) > before,
+            "the careful branch must have run"
+        );
     }
 }

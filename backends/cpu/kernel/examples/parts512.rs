@@ -1,0 +1,203 @@
+//! Where the AVX-512 SNN episode's time goes (issue 19): callgrind has no AVX-512, and this
+//! machine (a VM) has no hardware counters, so the step is timed whole and its parts are
+//! timed alone, in this build and on this thread:
+//!
+//! - the whole episode (`episode::evaluate_population`, paper SNN, N random domain genomes x
+//!   750 steps, one thread), in IEEE arithmetic and again with the CPU's flush-to-zero and
+//!   denormals-are-zero bits set on this thread (not the reference's arithmetic: it prints
+//!   whether the scores changed), which removes the cost of subnormal operands and results
+//!   (what `episode::grid512`'s careful step leaves of it);
+//! - the encoder alone (9 compares and 45 masked moves per register, as `episode::snn512`);
+//! - one multiply and add per register on normal values and on subnormal ones.
+//!
+//! `cargo run --release --example parts512 [genomes]`; every figure is the best of 7.
+//! On a CPU without AVX-512F it says so and stops.
+
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    use neuroblimp_kernel::episode::{evaluate_population, Episodes, Plant};
+    use neuroblimp_kernel::genome::paper_snn;
+    use neuroblimp_kernel::noise::mix64;
+    use std::arch::x86_64::*;
+    use std::hint::black_box;
+    use std::time::Instant;
+
+    const R: usize = 4; // registers per 32-lane group
+    const H: usize = 5; // hidden neurons
+    const EDGES: usize = 9;
+
+    fn best_of(mut f: impl FnMut()) -> f64 {
+        let mut best = f64::INFINITY;
+        for _ in 0..7 {
+            let t = Instant::now();
+            f();
+            best = best.min(t.elapsed().as_secs_f64());
+        }
+        best
+    }
+
+    /// `steps` encoder steps of one group: per register the 9 masks `b <= e`, each applied
+    /// to the 5 neurons' columns by masked moves from memory; the inputs feed `e` back so
+    /// that no step can be skipped.
+    #[target_feature(enable = "avx512f")]
+    unsafe fn encoder(cols: &[[[__m512d; R]; H]], edges: &[f64; EDGES], steps: usize) -> f64 {
+        let mut e = [-0.3, -0.1, 0.2, 0.5].map(|v| _mm512_set1_pd(v));
+        for _ in 0..steps {
+            for r in 0..R {
+                let mut inp = [_mm512_setzero_pd(); H];
+                for i in 0..H {
+                    inp[i] = cols[0][i][r];
+                }
+                for (&b, col) in edges.iter().zip(&cols[1..]) {
+                    let k = _mm512_cmp_pd_mask::<_CMP_LE_OQ>(_mm512_set1_pd(b), e[r]);
+                    for i in 0..H {
+                        inp[i] = _mm512_mask_mov_pd(inp[i], k, col[i][r]);
+                    }
+                }
+                let mut s = inp[0];
+                for v in &inp[1..] {
+                    s = _mm512_add_pd(s, *v);
+                }
+                e[r] = _mm512_mul_pd(s, _mm512_set1_pd(-0.999));
+            }
+        }
+        sum(&e)
+    }
+
+    /// `steps` rounds of `x = a x; s = s + w x` on 20 registers starting at `x0` (a trace's
+    /// decay and its readout term): with `x0` subnormal every operation has a subnormal
+    /// operand or result.
+    #[target_feature(enable = "avx512f")]
+    unsafe fn decay(x0: f64, steps: usize) -> f64 {
+        let mut x = [_mm512_set1_pd(x0); 20];
+        let (a, w) = (_mm512_set1_pd(0.999_999_9), _mm512_set1_pd(0.5));
+        let mut s = [_mm512_setzero_pd(); 20];
+        for _ in 0..steps {
+            for (v, sv) in x.iter_mut().zip(s.iter_mut()) {
+                *v = _mm512_mul_pd(a, *v);
+                *sv = _mm512_add_pd(*sv, _mm512_mul_pd(w, *v));
+            }
+        }
+        sum(&s)
+    }
+
+    #[target_feature(enable = "avx512f")]
+    unsafe fn sum(v: &[__m512d]) -> f64 {
+        v.iter().map(|r| _mm512_reduce_add_pd(*r)).sum()
+    }
+
+    /// Sets (or restores) MXCSR's flush-to-zero and denormals-are-zero bits on this thread.
+    #[allow(deprecated)] // _mm_getcsr/_mm_setcsr: the only way to reach MXCSR from Rust
+    fn ftz(on: bool) {
+        // SAFETY: SSE is baseline on x86_64; only this thread's rounding controls change, and
+        // they are restored before anything else runs on it.
+        unsafe {
+            let m = _mm_getcsr();
+            _mm_setcsr(if on { m | 0x8040 } else { m & !0x8040 });
+        }
+    }
+
+    pub fn main() {
+        if !std::arch::is_x86_feature_detected!("avx512f") {
+            println!("this CPU has no AVX-512F: nothing to time");
+            return;
+        }
+        let n: usize = std::env::args()
+            .nth(1)
+            .and_then(|a| a.parse().ok())
+            .unwrap_or(500);
+        let mut s = 1u64;
+        let mut g = Vec::with_capacity(n * 80);
+        for _ in 0..n * 80 {
+            s = mix64(s);
+            let k = g.len() % 80;
+            let u = (s >> 11) as f64 / 9_007_199_254_740_992.0;
+            g.push(match k {
+                50..=54 => 0.001 + u,
+                55..=59 | 65..=69 => u,
+                60..=64 | 70..=74 => 2.0 * u,
+                _ => 10.0 * u - 5.0,
+            });
+        }
+        let refs: Vec<f64> = (0..750).map(|k| ((k / 75) % 3) as f64).collect();
+        let ep = Episodes {
+            refs: &refs,
+            n_episodes: 1,
+            n_steps: 750,
+            noise_std: 0.05,
+            seed: 1,
+        };
+        let plant = Plant {
+            d1: -1.942617,
+            d2: 0.943260,
+            n1: -0.014989,
+            n2: 0.020243,
+        };
+        let pop = paper_snn();
+        let run = || evaluate_population(&pop, &g, plant, &ep, false).unwrap();
+        let ieee = run();
+        let groups = n.div_ceil(32) as f64;
+        let group_steps = groups * 750.0;
+        let t_ieee = best_of(|| {
+            black_box(run());
+        });
+        ftz(true);
+        let flushed = run();
+        let t_ftz = best_of(|| {
+            black_box(run());
+        });
+        ftz(false);
+        let per = |t: f64, k: f64| t / k * 1e9;
+        let whole = per(t_ieee, group_steps);
+        println!(
+            "episode, one thread: {:.0} ns per group step (32 lanes; {:.1} M network steps/s)",
+            whole,
+            (n * 750) as f64 / t_ieee / 1e6
+        );
+        println!(
+            "  with flush-to-zero: {:.0} ns ({:.2}x; scores {})",
+            per(t_ftz, group_steps),
+            t_ieee / t_ftz,
+            if flushed == ieee {
+                "the same"
+            } else {
+                "changed"
+            }
+        );
+        let steps = 200_000;
+        let z = unsafe { _mm512_set1_pd(0.01) };
+        let cols = vec![[[z; R]; H]; EDGES + 1];
+        let edges: [f64; EDGES] = std::array::from_fn(|k| -0.4 + 0.1 * k as f64);
+        let t_enc = best_of(|| {
+            // SAFETY: AVX-512F checked above.
+            black_box(unsafe { encoder(&cols, &edges, steps) });
+        });
+        let enc = per(t_enc, steps as f64);
+        println!(
+            "  the encoder alone: {enc:.0} ns ({:.0} % of the step)",
+            enc / whole * 100.0
+        );
+        let ops = (steps * 20 * 3) as f64;
+        let t_norm = best_of(|| {
+            // SAFETY: AVX-512F checked above.
+            black_box(unsafe { decay(black_box(1.0), black_box(steps / 10)) });
+        });
+        let t_sub = best_of(|| {
+            // SAFETY: AVX-512F checked above.
+            black_box(unsafe { decay(black_box(1e-310), black_box(steps / 10)) });
+        });
+        println!(
+            "  a register operation on normal values {:.2} ns, with subnormal lanes {:.1} ns ({:.0}x)",
+            per(t_norm, ops / 10.0),
+            per(t_sub, ops / 10.0),
+            t_sub / t_norm
+        );
+    }
+}
+
+fn main() {
+    #[cfg(target_arch = "x86_64")]
+    x86::main();
+    #[cfg(not(target_arch = "x86_64"))]
+    println!("not an x86_64 CPU: nothing to time");
+}
