@@ -102,28 +102,29 @@ pub(super) mod x86 {
 
     /// The bound of [`low`] for a trace of decay `tau` and readout weight `w`: a trace of
     /// at least 2^-1021 / min(|tau|, |tau w|) has a normal decay and a normal next product
-    /// (0 for a decay of 0: its trace is never low). In [`low`]'s form: the bits doubled,
-    /// less one.
+    /// (0 for a decay of 0: its trace is never low). In [`low`]'s form: the bits less one.
     pub(in crate::episode) fn low_bound(tau: f64, w: f64) -> i64 {
         if tau == 0.0 {
             return 0; // nothing is below it
         }
         let m = tau.abs().min((tau * w).abs());
         let b = f64::MIN_POSITIVE * 2.0 / if m == 0.0 { tau.abs() } else { m };
-        ((b.to_bits() << 1) - 1) as i64
+        (b.to_bits() - 1) as i64
     }
 
-    /// The lanes of `x` that are low: `0 < |x| <` the lane's bound (from [`low_bound`]),
-    /// by integer operations (no float operation on a subnormal `x`).
+    /// The lanes of `x` that are low: `+0 < x <` the lane's bound (from [`low_bound`]), by
+    /// one integer subtraction and compare (no float operation on a subnormal `x`). Traces
+    /// are never negative (decays in [0, 1], spikes >= 0): a negative `x` is not low, and
+    /// would only take the plain step (the same bits, slower).
     ///
     /// # Safety
     /// The CPU must have AVX-512F.
     #[target_feature(enable = "avx512f")]
     #[inline]
     pub(in crate::episode) unsafe fn low(x: __m512d, bound: __m512i) -> __mmask8 {
-        // |x| doubled (the sign shifted out) less one: zero wraps to the largest value.
-        let a2 = _mm512_slli_epi64::<1>(_mm512_castpd_si512(x));
-        _mm512_cmplt_epu64_mask(_mm512_sub_epi64(a2, _mm512_set1_epi64(1)), bound)
+        // bits - 1: +0 wraps to the largest value, -0 and negatives are above 2^63 - 1.
+        let b = _mm512_sub_epi64(_mm512_castpd_si512(x), _mm512_set1_epi64(1));
+        _mm512_cmplt_epu64_mask(b, bound)
     }
 }
 
@@ -220,7 +221,7 @@ mod tests {
             return;
         }
         let b = f64::MIN_POSITIVE * 2.0 / 0.25; // tau 0.5, w 0.5
-        assert_eq!(low_bound(0.5, 0.5), ((b.to_bits() << 1) as i64) - 1);
+        assert_eq!(low_bound(0.5, 0.5), b.to_bits() as i64 - 1);
         let below = f64::from_bits(b.to_bits() - 1);
         for (v, want) in [
             (0.0, false),
@@ -228,9 +229,10 @@ mod tests {
             (b, false),
             (-b, false),
             (below, true),
-            (-below, true),
+            (-below, false),
             (f64::from_bits(1), true),
-            (-f64::MIN_POSITIVE, true),
+            (f64::MIN_POSITIVE, true),
+            (-f64::MIN_POSITIVE, false),
             (1.0, false),
             (f64::INFINITY, false),
         ] {
