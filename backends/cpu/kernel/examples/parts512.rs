@@ -16,8 +16,7 @@
 #[cfg(target_arch = "x86_64")]
 mod x86 {
     use neuroblimp_kernel::episode::{evaluate_population, Episodes, Plant};
-    use neuroblimp_kernel::genome::paper_snn;
-    use neuroblimp_kernel::noise::mix64;
+    use neuroblimp_kernel::genome::{paper_snn, paper_snn_genomes};
     use std::arch::x86_64::*;
     use std::hint::black_box;
     use std::time::Instant;
@@ -106,19 +105,8 @@ mod x86 {
             .nth(1)
             .and_then(|a| a.parse().ok())
             .unwrap_or(500);
-        let mut s = 1u64;
-        let mut g = Vec::with_capacity(n * 80);
-        for _ in 0..n * 80 {
-            s = mix64(s);
-            let k = g.len() % 80;
-            let u = (s >> 11) as f64 / 9_007_199_254_740_992.0;
-            g.push(match k {
-                50..=54 => 0.001 + u,
-                55..=59 | 65..=69 => u,
-                60..=64 | 70..=74 => 2.0 * u,
-                _ => 10.0 * u - 5.0,
-            });
-        }
+        // The population of `examples/throughput`.
+        let g = paper_snn_genomes(n, 1);
         let refs: Vec<f64> = (0..750).map(|k| ((k / 75) % 3) as f64).collect();
         let ep = Episodes {
             refs: &refs,
@@ -127,12 +115,7 @@ mod x86 {
             noise_std: 0.05,
             seed: 1,
         };
-        let plant = Plant {
-            d1: -1.942617,
-            d2: 0.943260,
-            n1: -0.014989,
-            n2: 0.020243,
-        };
+        let plant = Plant::PAPER;
         let pop = paper_snn();
         let run = || evaluate_population(&pop, &g, plant, &ep, false).unwrap();
         let ieee = run();

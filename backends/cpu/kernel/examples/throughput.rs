@@ -78,12 +78,7 @@ fn main() {
         noise_std: 0.05,
         seed: 1,
     };
-    let plant = Plant {
-        d1: -1.942617,
-        d2: 0.943260,
-        n1: -0.014989,
-        n2: 0.020243,
-    };
+    let plant = Plant::PAPER;
     let pop = paper_snn();
     // The paper's ANN, genes uniform on [-5, 5).
     let ann = paper_ann();

@@ -97,6 +97,27 @@ pub fn paper_snn() -> GenomeLayout<'static> {
     GenomeLayout::new("snn", 80, &f, &PAPER_EDGES, &[5], 3.3, 0.2).expect("the paper's SNN")
 }
 
+/// `n` genomes of [`paper_snn`] drawn uniformly in the SPEC domains from `seed` (the
+/// examples' and the tests' populations): weights on [-5, 5), thresholds on [0.001, 1.001),
+/// `tau_v` and `tau_t` on [0, 1), `alpha_v` and `alpha_t` on [0, 2).
+pub fn paper_snn_genomes(n: usize, seed: u64) -> Vec<f64> {
+    let mut s = seed;
+    let mut out = Vec::with_capacity(n * 80);
+    for _ in 0..n {
+        for k in 0..80 {
+            s = crate::noise::mix64(s);
+            let u = (s >> 11) as f64 / 9_007_199_254_740_992.0;
+            out.push(match k {
+                50..=54 => 0.001 + u,
+                55..=59 | 65..=69 => u,
+                60..=64 | 70..=74 => 2.0 * u,
+                _ => u * 10.0 - 5.0,
+            });
+        }
+    }
+    out
+}
+
 /// The paper's ANN (1-3-2-1: W1, b1, W2, b2, W3, b3), as `snnir.genome.layout("ann").native()`
 /// gives it.
 pub fn paper_ann() -> GenomeLayout<'static> {

@@ -46,6 +46,15 @@ pub struct Plant {
 }
 
 impl Plant {
+    /// The paper's identified blimp at 5 Hz, rounded as `bench/kernel.py` gives it (the
+    /// examples' and the tests' plant; `blimp/model.py`, `blimp/README.md`).
+    pub const PAPER: Plant = Plant {
+        d1: -1.942617,
+        d2: 0.943260,
+        n1: -0.014989,
+        n2: 0.020243,
+    };
+
     #[inline(always)]
     pub(crate) fn step(&self, h: f64, h_prev: f64, u: f64, u_prev: f64) -> f64 {
         -self.d1 * h - self.d2 * h_prev + self.n1 * u + self.n2 * u_prev
@@ -311,12 +320,7 @@ pub(crate) mod testkit {
         let mut noise = vec![0.0; 600];
         crate::noise::episode_noise(3, 0, 0.1, &mut noise);
         let plants = [
-            Plant {
-                d1: -1.942617,
-                d2: 0.943260,
-                n1: -0.014989,
-                n2: 0.020243,
-            },
+            Plant::PAPER,
             Plant {
                 d1: -2.5,
                 d2: 0.9,
@@ -344,23 +348,5 @@ pub(crate) mod testkit {
 
     pub use crate::genome::{paper_ann, paper_snn, PAPER_EDGES as EDGES};
 
-    /// `n` genomes drawn in the SPEC domains from `seed`.
-    pub fn genomes(n: usize, seed: u64) -> Vec<f64> {
-        let mut s = seed;
-        let mut out = Vec::new();
-        for _ in 0..n {
-            for k in 0..80 {
-                s = crate::noise::mix64(s);
-                let u = (s >> 11) as f64 / 9_007_199_254_740_992.0;
-                out.push(match k {
-                    0..=49 => u * 10.0 - 5.0,
-                    50..=54 => 0.001 + u,
-                    55..=59 | 65..=69 => u,
-                    60..=64 | 70..=74 => 2.0 * u,
-                    _ => u * 10.0 - 5.0,
-                });
-            }
-        }
-        out
-    }
+    pub use crate::genome::paper_snn_genomes as genomes;
 }

@@ -514,6 +514,36 @@ mod tests {
         assert_tanh512(x86::tanh, crate::tanh::tanh, &[crate::tanh::CLAMP]);
     }
 
+    /// `x86::step` equals `SnnLanes::step` bit for bit for `steps` steps of `errors` (the
+    /// commands and, through them, the state).
+    fn assert_step_is_portable(c: &SnnLanes<f64, WIDE>, seed: u64, steps: usize) {
+        let mut st = c.state();
+        // SAFETY (both): the callers check AVX-512F; c.h == H (the paper layout).
+        let p = unsafe { x86::Packed::<H>::new(c) };
+        let mut s = unsafe { x86::state::<H>() };
+        let mut rng = seed;
+        for k in 0..steps {
+            let e = errors(&mut rng);
+            let want = c.step(&mut st, &e);
+            // SAFETY: AVX-512F checked by the callers; lanes 8r..8r+8 of WIDE arrays.
+            let er: [__m512d; R] =
+                std::array::from_fn(|r| unsafe { _mm512_loadu_pd(e[8 * r..].as_ptr()) });
+            let u = unsafe { x86::step::<H>(&p, &mut s, &er) };
+            let mut got = [0.0; WIDE];
+            for r in 0..R {
+                // SAFETY: as above.
+                unsafe { _mm512_storeu_pd(got[8 * r..].as_mut_ptr(), u[r]) };
+            }
+            for l in 0..WIDE {
+                assert_eq!(
+                    got[l].to_bits(),
+                    want[l].to_bits(),
+                    "seed {seed} step {k} lane {l}"
+                );
+            }
+        }
+    }
+
     #[test]
     fn the_avx512_step_is_the_portable_step_bit_for_bit() {
         if !std::is_x86_feature_detected!("avx512f") {
@@ -521,36 +551,7 @@ mod tests {
             return;
         }
         for seed in 0..4 {
-            let c = group(seed);
-            let mut st = c.state();
-            // SAFETY (both): AVX-512F checked above; c.h == H (the paper layout).
-            let p = unsafe { x86::Packed::<H>::new(&c) };
-            let mut s = unsafe { x86::state::<H>() };
-            let mut rng = seed;
-            for k in 0..400 {
-                let e = errors(&mut rng);
-                let want = c.step(&mut st, &e);
-                // SAFETY: AVX-512F checked above.
-                let mut er = [unsafe { _mm512_setzero_pd() }; R];
-                for (r, v) in er.iter_mut().enumerate() {
-                    // SAFETY: AVX-512F checked; lanes 8r..8r+8 of a WIDE array.
-                    *v = unsafe { _mm512_loadu_pd(e[8 * r..].as_ptr()) };
-                }
-                // SAFETY: AVX-512F checked above.
-                let u = unsafe { x86::step::<H>(&p, &mut s, &er) };
-                let mut got = [0.0; WIDE];
-                for r in 0..R {
-                    // SAFETY: AVX-512F checked; lanes 8r..8r+8 of a WIDE array.
-                    unsafe { _mm512_storeu_pd(got[8 * r..].as_mut_ptr(), u[r]) };
-                }
-                for l in 0..WIDE {
-                    assert_eq!(
-                        got[l].to_bits(),
-                        want[l].to_bits(),
-                        "seed {seed} step {k} lane {l}"
-                    );
-                }
-            }
+            assert_step_is_portable(&group(seed), seed, 400);
         }
     }
 
@@ -595,32 +596,9 @@ mod tests {
         let before = CAREFUL.load(Relaxed);
         for seed in 0..4 {
             let c = subnormal_group(seed + 20, false);
-            let mut st = c.state();
-            // SAFETY (both): AVX-512F checked above; c.h == H (the paper layout).
-            let p = unsafe { x86::Packed::<H>::new(&c) };
-            assert!(p.careful);
-            let mut s = unsafe { x86::state::<H>() };
-            let mut rng = seed;
-            for k in 0..600 {
-                let e = errors(&mut rng);
-                let want = c.step(&mut st, &e);
-                // SAFETY: AVX-512F checked above; lanes 8r..8r+8 of WIDE arrays.
-                let er: [__m512d; R] =
-                    std::array::from_fn(|r| unsafe { _mm512_loadu_pd(e[8 * r..].as_ptr()) });
-                let u = unsafe { x86::step::<H>(&p, &mut s, &er) };
-                let mut got = [0.0; WIDE];
-                for r in 0..R {
-                    // SAFETY: AVX-512F checked; lanes 8r..8r+8 of a WIDE array.
-                    unsafe { _mm512_storeu_pd(got[8 * r..].as_mut_ptr(), u[r]) };
-                }
-                for l in 0..WIDE {
-                    assert_eq!(
-                        got[l].to_bits(),
-                        want[l].to_bits(),
-                        "seed {seed} step {k} lane {l}"
-                    );
-                }
-            }
+            // SAFETY: AVX-512F checked above; c.h == H.
+            assert!(unsafe { x86::Packed::<H>::new(&c) }.careful);
+            assert_step_is_portable(&c, seed, 600);
         }
         assert!(
             CAREFUL.load(Relaxed) > before,

@@ -226,12 +226,7 @@ mod tests {
         let refs: Vec<f64> = (0..400)
             .map(|k| 0.5 + ((k / 40) % 4) as f64 * 0.6)
             .collect();
-        let plant = Plant {
-            d1: -1.942617,
-            d2: 0.943260,
-            n1: -0.014989,
-            n2: 0.020243,
-        };
+        let plant = Plant::PAPER;
         (refs, plant)
     }
 
