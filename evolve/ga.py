@@ -77,6 +77,16 @@ def distinct_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return order, pos[rep]
 
 
+def distinct_labels(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`distinct_rows` for rows known by labels (`labels[N]` integers, equal where the rows
+    are): (first, inverse), the first of each label in order of first appearance."""
+    _, first, inverse = np.unique(labels, return_index=True, return_inverse=True)
+    order = np.argsort(first)
+    rank = np.empty(order.size, dtype=np.intp)
+    rank[order] = np.arange(order.size)
+    return first[order], rank[inverse.reshape(-1)]
+
+
 @dataclass
 class PopState:
     """Everything about one population between two generations (plain arrays and dicts)."""
@@ -102,6 +112,7 @@ class _Live:
     log: list[dict[str, Any]]
     genomes: np.ndarray
     fitness: np.ndarray
+    labels: np.ndarray | None = None    # equal where genomes are bitwise equal (`advance`)
 
     @classmethod
     def resume(cls, st: PopState, tb: Any) -> _Live:
@@ -120,6 +131,36 @@ class _Live:
         return PopState(self.state.index, max(gen, self.state.generation), self.genomes,
                         self.fitness, hg, hf, self.rng.bit_generator.state,
                         list(self.log))     # records are never changed once written
+
+
+class _Labels:
+    """Labels of the genomes of an `advance`: equal only for bitwise-equal genomes."""
+
+    def __init__(self, work: list[_Live]) -> None:
+        if not work:
+            self.next = 0
+            return
+        _, inverse = distinct_rows(np.ascontiguousarray(
+            np.concatenate([w.genomes for w in work]), dtype=np.float64))
+        i = 0
+        for w in work:
+            w.labels = inverse[i:i + w.genomes.shape[0]]
+            i += w.genomes.shape[0]
+        self.next = int(inverse.max(initial=-1)) + 1
+
+    def fresh(self, k: int) -> np.ndarray:
+        """k labels no genome has had."""
+        out = np.arange(self.next, self.next + k, dtype=np.intp)
+        self.next += k
+        return out
+
+
+def _same_shape(active: list[_Live]) -> list[list[_Live]]:
+    """`active` in batches of populations of one shape (one batch in a run), in order."""
+    batches: dict[tuple[int, ...], list[_Live]] = {}
+    for w in active:
+        batches.setdefault(w.genomes.shape, []).append(w)
+    return list(batches.values())
 
 
 @dataclass
@@ -276,36 +317,89 @@ class Evolver:
                 ) -> list[PopState]:
         """Run `states` in lockstep up to generation `until` (inclusive); new states.
 
-        `on_generation(gen, records)` gets the logbook records of each generation."""
+        `on_generation(gen, records)` gets the logbook records of each generation.
+
+        The populations of the same shape breed together: each draws from its own generator
+        (tournaments, then mutation), and the numpy work of selection, mutation and
+        statistics runs once for all of them (`toolbox.select_tournaments`,
+        `mutate_populations`, `statistics_rows`: the operators of one population, the same
+        bits). Every genome carries a label, equal for bitwise-equal genomes: exact labels at
+        the start (`distinct_rows`), then an offspring equal to its parent keeps the
+        parent's label and any other gets a new one; the evaluator scores each label once
+        (what `evaluate_many` does by hashing every row, without the hashing: an offspring
+        that is not its parent's copy is almost surely new, and at worst scored twice,
+        to the same fitness, by a deterministic evaluator)."""
         from evolve.toolbox import hof_update
 
         tb = self.toolbox
         work = [_Live.resume(st, tb) for st in states]
+        labels = _Labels(work)
         gen = min(st.generation for st in states) + 1
         while gen <= until:
             active = [w for w in work if w.state.generation < gen]
-            offspring = []
-            for w in active:
-                genomes = w.genomes
-                if gen > 0:
-                    genomes, _ = tb.mutate(genomes[tb.select(w.fitness, w.rng)], w.rng)
-                offspring.append(genomes)
-            scores = self.evaluate_many(offspring, gen)
-            records = []
-            for w, genomes, fitness in zip(active, offspring, scores):
-                hof_update(w.hof, genomes, fitness)
-                with np.errstate(invalid="ignore", over="ignore"):   # +inf (diverged) scores
-                    rec = tb.statistics(fitness)
-                rec = {"gen": gen, "pop": w.state.index, "nevals": int(fitness.shape[0]),
-                       **rec, "hof": w.hof.fitness[0],
-                       "diverged": int(np.count_nonzero(np.isinf(fitness)))}
-                w.log.append(rec)
-                w.genomes, w.fitness = genomes, fitness
-                records.append(rec)
+            batches = _same_shape(active)
+            bred = [self._breed(batch, gen, labels) for batch in batches]
+            scores = self._evaluate_labelled(bred, gen)
+            recs: dict[int, dict[str, Any]] = {}
+            with np.errstate(invalid="ignore", over="ignore"):    # +inf (diverged) scores
+                for batch, (genomes, lab), fitness in zip(batches, bred, scores):
+                    stats = tb.statistics_many(fitness)
+                    diverged = np.count_nonzero(np.isinf(fitness), axis=1).tolist()
+                    for i, w in enumerate(batch):
+                        hof_update(w.hof, genomes[i], fitness[i])
+                        rec = {"gen": gen, "pop": w.state.index,
+                               "nevals": int(fitness.shape[1]), **stats[i],
+                               "hof": w.hof.fitness[0], "diverged": diverged[i]}
+                        w.log.append(rec)
+                        w.genomes, w.fitness, w.labels = genomes[i], fitness[i], lab[i]
+                        recs[id(w)] = rec
+            records = [recs[id(w)] for w in active]
             if on_generation is not None:
                 on_generation(gen, records)
             gen += 1
         return [w.snapshot(until, self.layout.size) for w in work]
+
+    def _breed(self, batch: list[_Live], gen: int, labels: _Labels
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """Generation `gen`'s offspring of populations of one shape: (genomes (m, N, P),
+        labels (m, N)); generation 0's are the populations as they are."""
+        if gen <= 0:
+            return (np.stack([w.genomes for w in batch]),
+                    np.stack([w.labels for w in batch]))   # type: ignore[misc]
+        tb = self.toolbox
+        m, (n, p) = len(batch), batch[0].genomes.shape
+        rngs = [w.rng for w in batch]
+        win = tb.select_many(np.stack([w.fitness for w in batch]), rngs)
+        parents = np.concatenate([w.genomes for w in batch])[win].reshape(m, -1, p)
+        out, _ = tb.mutate_many(parents, rngs)
+        # bitwise: a mutation may give back its parent (clamped at a bound), and 0.0 is
+        # not -0.0
+        changed = (out.view(np.uint64) != parents.view(np.uint64)).any(axis=2).reshape(-1)
+        lab = np.concatenate([w.labels for w in batch])[win]   # type: ignore[misc]
+        new = np.flatnonzero(changed)
+        lab[new] = labels.fresh(new.size)
+        return out, lab.reshape(m, -1)
+
+    def _evaluate_labelled(self, bred: list[tuple[np.ndarray, np.ndarray]], gen: int
+                           ) -> list[np.ndarray]:
+        """Fitness (m, N) of every batch's offspring on generation `gen`'s episode: one
+        evaluator call over the first genome of each label."""
+        if not bred:
+            return []
+        if len(bred) == 1:
+            g, lab = bred[0]
+            stacked, flat = g.reshape(-1, g.shape[-1]), lab.reshape(-1)
+        else:
+            stacked = np.concatenate([g.reshape(-1, g.shape[-1]) for g, _ in bred])
+            flat = np.concatenate([lab.reshape(-1) for _, lab in bred])
+        first, inverse = distinct_labels(flat)
+        f = self.evaluate(np.ascontiguousarray(stacked[first], dtype=np.float64), gen)[inverse]
+        out, i = [], 0
+        for g, _ in bred:
+            size = g.shape[0] * g.shape[1]
+            out.append(f[i:i + size].reshape(g.shape[0], g.shape[1]))
+            i += size
+        return out
 
     # ------------------------------------------------------------------ final
 

@@ -436,14 +436,13 @@ def _plot(path: Path, res: Result, cfg: EvolveConfig) -> None:
     from nbcore.errors import require
 
     require("matplotlib", "sim")
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    # a Figure without pyplot (no figure manager, nothing to close): the same Agg drawing
+    from matplotlib.figure import Figure
 
     from nbcore.fileio import savefig
 
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig = Figure(figsize=(7, 4))
+    ax = fig.add_subplot()
     gen = np.array([r["gen"] for r in res.logbook])
     pop = np.array([r["pop"] for r in res.logbook])
     lo = np.array([r["min"] for r in res.logbook], dtype=np.float64)
@@ -462,8 +461,33 @@ def _plot(path: Path, res: Result, cfg: EvolveConfig) -> None:
                  y=1.0)
     ax.legend(fontsize=7, ncol=2, loc="upper right")
     fig.subplots_adjust(left=0.1, right=0.97, top=0.91, bottom=0.12)
-    savefig(fig, path, dpi=110)
-    plt.close(fig)
+    _ticks_in_view(ax)
+    # zlib level 1: the same pixels, a few per cent more bytes, a third of the encoding time
+    savefig(fig, path, dpi=110, pil_kwargs={"compress_level": 1})
+
+
+def _ticks_in_view(ax: Any) -> None:
+    """Fix each axis' ticks to the locations its own locators give inside the view (the
+    same ticks drawn, the same pixels): matplotlib builds a tick object, five artists, for
+    every location a locator returns, also those outside the view that it does not draw (a
+    log axis' minor locator returns whole decades of them), which was most of the figure's
+    time. Call it once the limits and the axes' size are final."""
+    from matplotlib.ticker import FixedLocator
+
+    for axis in (ax.xaxis, ax.yaxis):
+        axis.set_major_locator(FixedLocator(_drawn(axis, axis.get_majorticklocs())))
+        axis.set_minor_locator(FixedLocator(_drawn(axis, axis.get_minorticklocs())))
+
+
+def _drawn(axis: Any, locs: Any) -> list[float]:
+    """The locations of `locs` that matplotlib draws on `axis`: inside the view interval,
+    in the axis' scale, within 1e-10 of its length (`Axis._update_ticks`' test)."""
+    to_scale = axis.get_transform().transform
+    a, b = sorted(to_scale(np.sort(np.asarray(axis.get_view_interval(), dtype=np.float64))))
+    tol = (b - a) * 1e-10
+    locs = np.asarray(locs, dtype=np.float64)
+    at = to_scale(locs)
+    return [float(v) for v in locs[(a - tol <= at) & (at <= b + tol)]]
 
 
 def _write_sweep(out_dir: Path, config: EvolveConfig, results: list[Result]) -> None:

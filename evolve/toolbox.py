@@ -62,6 +62,53 @@ def mutate_uniform(genomes: np.ndarray, rng: np.random.Generator, low: np.ndarra
     return out, ind & mask.any(axis=1)
 
 
+def select_tournaments(fitness: np.ndarray, rngs: list[np.random.Generator], k: int,
+                       tournsize: int) -> np.ndarray:
+    """`select_tournament(fitness[i], rngs[i], k, tournsize)` for every row i of
+    `fitness[m, n]`, as indices into the flattened populations (row i's winner j is
+    `i * n + j`): each generator draws its own aspirants, then one gather and one argmin
+    pick the winners of all m * k tournaments (the same winners, the same generator states)."""
+    m, n = fitness.shape
+    aspirants = np.stack([rng.integers(0, n, size=(k, tournsize)) for rng in rngs])
+    if m > 1:
+        aspirants += (np.arange(m) * n)[:, None, None]
+    aspirants = aspirants.reshape(m * k, tournsize)
+    best = np.argmin(fitness.reshape(-1)[aspirants], axis=1)
+    return aspirants[np.arange(m * k), best]
+
+
+def mutate_populations(genomes: np.ndarray, rngs: list[np.random.Generator], low: np.ndarray,
+                       high: np.ndarray, half_width: np.ndarray, p_individual: float,
+                       p_gene: float) -> tuple[np.ndarray, np.ndarray]:
+    """`mutate_uniform(genomes[i], rngs[i], ...)` for every population i of `genomes[m, n, P]`:
+    the mutated copies (m, n, P) and the masks of the mutated individuals (m, n).
+
+    Each generator fills its own row of one buffer with its N + 2 N P doubles (the numbers
+    `rng.random(N + 2 N P)` gives, in that order); then the comparisons, the arithmetic and
+    the clamp run once for all m populations and only on the individuals drawn for
+    mutation (the others are copies): the same operations on the same doubles as
+    `mutate_uniform`, hence the same bits, in far fewer numpy calls and elements."""
+    m, n, p = genomes.shape
+    u = np.empty((m, n + 2 * n * p))
+    for i, rng in enumerate(rngs):
+        rng.random(out=u[i])
+    pop, row = np.nonzero(u[:, :n] < p_individual)
+    gene = u[:, n:n + n * p].reshape(m, n, p)[pop, row] < p_gene
+    d = u[:, n + n * p:].reshape(m, n, p)[pop, row]   # their deltas: -1 + 2 u, times m
+    d *= 2.0
+    d += -1.0
+    d *= half_width
+    g = genomes[pop, row]
+    d += g
+    np.maximum(d, low, out=d)
+    np.minimum(d, high, out=d)
+    out = genomes.copy()
+    out[pop, row] = np.where(gene, d, g)
+    mutated = np.zeros((m, n), dtype=bool)
+    mutated[pop, row] = gene.any(axis=1)
+    return out, mutated
+
+
 def build_toolbox(config: Any, layout: Any) -> Any:
     """The toolbox of a run: `init`, `select`, `mutate`, `hall_of_fame`, `statistics`
     (evaluation is the engine's, see `evolve.ga`; the logbook is a list of dicts)."""
@@ -74,8 +121,14 @@ def build_toolbox(config: Any, layout: Any) -> Any:
     tb.register("select", select_tournament, k=config.population, tournsize=config.tournament)
     tb.register("mutate", mutate_uniform, low=low, high=high, half_width=half,
                 p_individual=config.p_individual, p_gene=config.p_gene)
+    # the same operators over several populations at once (each with its own generator)
+    tb.register("select_many", select_tournaments, k=config.population,
+                tournsize=config.tournament)
+    tb.register("mutate_many", mutate_populations, low=low, high=high, half_width=half,
+                p_individual=config.p_individual, p_gene=config.p_gene)
     tb.register("hall_of_fame", HallOfFame, config.hof_size)
     tb.register("statistics", statistics)
+    tb.register("statistics_many", statistics_rows)
     return tb
 
 
@@ -90,6 +143,21 @@ def statistics(fitness: np.ndarray) -> dict[str, float]:
     np.multiply(x, x, out=x)
     return {"min": float(np.minimum.reduce(f)), "mean": float(mean),
             "std": float(np.sqrt(np.add.reduce(x) / n)), "max": float(np.maximum.reduce(f))}
+
+
+def statistics_rows(fitness: np.ndarray) -> list[dict[str, float]]:
+    """`statistics(fitness[i])` for every row i of `fitness[m, n]`: the same reductions, each
+    along its contiguous row (numpy sums a row pairwise as it sums a vector), in one call
+    each for all rows."""
+    f = np.ascontiguousarray(fitness, dtype=np.float64)
+    n = f.shape[1]
+    mean = np.add.reduce(f, axis=1) / n
+    x = f - mean[:, None]
+    np.multiply(x, x, out=x)
+    std = np.sqrt(np.add.reduce(x, axis=1) / n)
+    return [{"min": a, "mean": b, "std": c, "max": d} for a, b, c, d in
+            zip(np.minimum.reduce(f, axis=1).tolist(), mean.tolist(), std.tolist(),
+                np.maximum.reduce(f, axis=1).tolist())]
 
 
 class HallOfFame:
