@@ -16,6 +16,7 @@ import hashlib
 import io
 import json
 import math
+import operator
 from pathlib import Path
 from typing import Any
 
@@ -56,6 +57,32 @@ def logbook_json(records: list[dict[str, Any]]) -> str:
     return text
 
 
+class LogbookText:
+    """The logbooks' text (`logbook_json`) kept from one checkpoint of a run to its next, so
+    that each checkpoint encodes only the records added since: the text of a logbook is
+    the text of its records joined by ", ", and a kept text is used only for a logbook that
+    still begins with the very record objects it was made of (`evolve.ga` never changes a
+    record once written). Owned by the run that saves (nothing global)."""
+
+    def __init__(self) -> None:
+        self._kept: dict[int, tuple[list[dict[str, Any]], str]] = {}
+
+    def encode(self, index: int, records: list[dict[str, Any]]) -> str:
+        """`logbook_json(records)` of population `index`."""
+        kept = self._kept.get(index)
+        if kept is not None and len(kept[0]) <= len(records) and all(
+                map(operator.is_, kept[0], records)):
+            done, text = kept
+            rest = records[len(done):]
+            if rest:
+                more = logbook_json(rest)[1:-1]
+                text = f"{text}, {more}" if text else more
+        else:
+            text = logbook_json(records)[1:-1]
+        self._kept[index] = (list(records), text)
+        return f"[{text}]"
+
+
 def _dec_record(rec: dict[str, Any]) -> dict[str, Any]:
     return {k: (float(v) if v in ("inf", "-inf", "nan") else v) for k, v in rec.items()}
 
@@ -69,8 +96,9 @@ def exists(run_dir: str | Path) -> bool:
 
 
 def save(run_dir: str | Path, generation: int, settings: dict[str, Any],
-         states: list[PopState]) -> Path:
-    """Write the checkpoint of `states` (all at `generation`) atomically."""
+         states: list[PopState], logbooks: LogbookText | None = None) -> Path:
+    """Write the checkpoint of `states` (all at `generation`) atomically; `logbooks`: the
+    text kept from the run's previous checkpoint (the same file, less encoding)."""
     from nbcore.fileio import write_bytes, write_text
     from nbcore.provenance import provenance
 
@@ -97,9 +125,10 @@ def save(run_dir: str | Path, generation: int, settings: dict[str, Any],
         "settings": settings}, allow_nan=False)
     # the document json.dumps would give with "populations" (their logbooks: the bulk of it)
     # between settings and provenance, the logbooks encoded by json's C encoder in one call
+    text = (logbooks or LogbookText()).encode
     pops = ", ".join(json.dumps({"index": s.index, "generation": s.generation,
                                  "rng_state": s.rng_state}, allow_nan=False)[:-1]
-                     + ', "logbook": ' + logbook_json(s.logbook) + "}" for s in states)
+                     + ', "logbook": ' + text(s.index, s.logbook) + "}" for s in states)
     tail = json.dumps({"provenance": provenance(seed=settings.get("seed"))}, allow_nan=False)
     write_text(folder / INDEX, f"{head[:-1]}, \"populations\": [{pops}], {tail[1:]}\n")
     for old in folder.glob("state-*.npz"):

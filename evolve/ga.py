@@ -334,12 +334,24 @@ class Evolver:
         tb = self.toolbox
         work = [_Live.resume(st, tb) for st in states]
         labels = _Labels(work)
+        # each batch's populations stacked as the last generation left them (its offspring
+        # arrays, whose rows the populations' genomes are), and its mutation's buffer
+        stacked: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        buffers: dict[tuple[int, ...], np.ndarray] = {}
         gen = min(st.generation for st in states) + 1
         while gen <= until:
             active = [w for w in work if w.state.generation < gen]
             batches = _same_shape(active)
-            bred = [self._breed(batch, gen, labels) for batch in batches]
+            bred = []
+            for batch in batches:
+                key = tuple(id(w) for w in batch)
+                if key not in stacked:
+                    stacked[key] = (np.stack([w.genomes for w in batch]),
+                                    np.stack([w.fitness for w in batch]),
+                                    np.stack([w.labels for w in batch]))  # type: ignore[misc]
+                bred.append(self._breed(batch, gen, labels, *stacked[key], buffers))
             scores = self._evaluate_labelled(bred, gen)
+            stacked = {}
             recs: dict[int, dict[str, Any]] = {}
             with np.errstate(invalid="ignore", over="ignore"):    # +inf (diverged) scores
                 for batch, (genomes, lab), fitness in zip(batches, bred, scores):
@@ -353,32 +365,39 @@ class Evolver:
                         w.log.append(rec)
                         w.genomes, w.fitness, w.labels = genomes[i], fitness[i], lab[i]
                         recs[id(w)] = rec
+                    stacked[tuple(id(w) for w in batch)] = (genomes, fitness, lab)
             records = [recs[id(w)] for w in active]
             if on_generation is not None:
                 on_generation(gen, records)
             gen += 1
         return [w.snapshot(until, self.layout.size) for w in work]
 
-    def _breed(self, batch: list[_Live], gen: int, labels: _Labels
+    def _breed(self, batch: list[_Live], gen: int, labels: _Labels, genomes: np.ndarray,
+               fitness: np.ndarray, lab: np.ndarray, buffers: dict[tuple[int, ...], np.ndarray]
                ) -> tuple[np.ndarray, np.ndarray]:
-        """Generation `gen`'s offspring of populations of one shape: (genomes (m, N, P),
-        labels (m, N)); generation 0's are the populations as they are."""
+        """Generation `gen`'s offspring of populations of one shape, from their genomes
+        (m, N, P), fitness (m, N) and labels (m, N) stacked: (genomes, labels) of the
+        offspring; generation 0's are the populations as they are."""
         if gen <= 0:
-            return (np.stack([w.genomes for w in batch]),
-                    np.stack([w.labels for w in batch]))   # type: ignore[misc]
+            return genomes, lab
         tb = self.toolbox
-        m, (n, p) = len(batch), batch[0].genomes.shape
+        m, n, p = genomes.shape
         rngs = [w.rng for w in batch]
-        win = tb.select_many(np.stack([w.fitness for w in batch]), rngs)
-        parents = np.concatenate([w.genomes for w in batch])[win].reshape(m, -1, p)
-        out, _ = tb.mutate_many(parents, rngs)
-        # bitwise: a mutation may give back its parent (clamped at a bound), and 0.0 is
-        # not -0.0
-        changed = (out.view(np.uint64) != parents.view(np.uint64)).any(axis=2).reshape(-1)
-        lab = np.concatenate([w.labels for w in batch])[win]   # type: ignore[misc]
-        new = np.flatnonzero(changed)
+        win = tb.select_many(fitness, rngs)
+        out = genomes.reshape(m * n, p)[win].reshape(m, -1, p)   # the parents, then mutated
+        k = out.shape[1]
+        buf = buffers.get(out.shape)
+        if buf is None:
+            buf = buffers[out.shape] = np.empty((m, k + 2 * k * p))
+        d = tb.mutation_draws(out, rngs, buffer=buf)
+        out[d.pop, d.row] = d.after
+        lab = lab.reshape(-1)[win]
+        # a drawn individual keeps its parent's label if no bit changed (a mutation may give
+        # back its parent, clamped at a bound; and 0.0 is not -0.0)
+        changed = (d.after.view(np.uint64) != d.before.view(np.uint64)).any(axis=1)
+        new = (d.pop * k + d.row)[changed]
         lab[new] = labels.fresh(new.size)
-        return out, lab.reshape(m, -1)
+        return out, lab.reshape(m, k)
 
     def _evaluate_labelled(self, bred: list[tuple[np.ndarray, np.ndarray]], gen: int
                            ) -> list[np.ndarray]:

@@ -69,6 +69,8 @@ class _Job:
     search: Any = None               # cmaes: the evolve.cmaes.Restarts
     iteration: int = 0               # cmaes: iterations done
     search_log: list[dict[str, Any]] = field(default_factory=list)   # cmaes: logbook
+    # the logbooks' text of its last checkpoint, for the next one (checkpoint.save)
+    logbook_text: checkpoint.LogbookText = field(default_factory=checkpoint.LogbookText)
 
     @property
     def generation(self) -> int:
@@ -228,7 +230,8 @@ def _evolve(job: _Job, executor: Any, progress: str, every: int = 10) -> None:
                 job.states = [r[0] for r in res]
                 bar.update(target, [s.logbook[-1] for s in job.states])
             if job.out_dir is not None and job.config.checkpoint_every > 0:
-                checkpoint.save(job.out_dir, target, job.settings, job.states)
+                checkpoint.save(job.out_dir, target, job.settings, job.states,
+                                job.logbook_text)
                 bar.checkpoint(target)
     finally:
         bar.close()

@@ -21,7 +21,7 @@ more than the whole batched evaluation). The operators keep DEAP's semantics exa
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -77,35 +77,56 @@ def select_tournaments(fitness: np.ndarray, rngs: list[np.random.Generator], k: 
     return aspirants[np.arange(m * k), best]
 
 
-def mutate_populations(genomes: np.ndarray, rngs: list[np.random.Generator], low: np.ndarray,
-                       high: np.ndarray, half_width: np.ndarray, p_individual: float,
-                       p_gene: float) -> tuple[np.ndarray, np.ndarray]:
-    """`mutate_uniform(genomes[i], rngs[i], ...)` for every population i of `genomes[m, n, P]`:
-    the mutated copies (m, n, P) and the masks of the mutated individuals (m, n).
+class Drawn(NamedTuple):
+    """The individuals a mutation drew (`pop[r]`, `row[r]`) and their genomes before and
+    after (r, P); `genes` (r, P) marks the genes drawn."""
 
-    Each generator fills its own row of one buffer with its N + 2 N P doubles (the numbers
-    `rng.random(N + 2 N P)` gives, in that order); then the comparisons, the arithmetic and
-    the clamp run once for all m populations and only on the individuals drawn for
-    mutation (the others are copies): the same operations on the same doubles as
-    `mutate_uniform`, hence the same bits, in far fewer numpy calls and elements."""
+    pop: np.ndarray
+    row: np.ndarray
+    genes: np.ndarray
+    before: np.ndarray
+    after: np.ndarray
+
+
+def mutation_draws(genomes: np.ndarray, rngs: list[np.random.Generator], low: np.ndarray,
+                   high: np.ndarray, half_width: np.ndarray, p_individual: float,
+                   p_gene: float, buffer: np.ndarray | None = None) -> Drawn:
+    """What `mutate_uniform(genomes[i], rngs[i], ...)` does to every population i of
+    `genomes[m, n, P]`, for the individuals it draws for mutation (the others it copies).
+
+    Each generator fills its own row of one buffer (`buffer`, (m, N + 2 N P) float64, or a
+    new one) with its N + 2 N P doubles, the numbers `rng.random(N + 2 N P)` gives, in that
+    order; then the comparisons, the arithmetic and the clamp run once for all m
+    populations and only on the drawn individuals: the same operations on the same doubles
+    as `mutate_uniform`, hence the same bits, in far fewer numpy calls and elements."""
     m, n, p = genomes.shape
-    u = np.empty((m, n + 2 * n * p))
+    u = np.empty((m, n + 2 * n * p)) if buffer is None else buffer
     for i, rng in enumerate(rngs):
         rng.random(out=u[i])
     pop, row = np.nonzero(u[:, :n] < p_individual)
-    gene = u[:, n:n + n * p].reshape(m, n, p)[pop, row] < p_gene
+    genes = u[:, n:n + n * p].reshape(m, n, p)[pop, row] < p_gene
     d = u[:, n + n * p:].reshape(m, n, p)[pop, row]   # their deltas: -1 + 2 u, times m
     d *= 2.0
     d += -1.0
     d *= half_width
-    g = genomes[pop, row]
-    d += g
+    before = genomes[pop, row]
+    d += before
     np.maximum(d, low, out=d)
     np.minimum(d, high, out=d)
+    return Drawn(pop, row, genes, before, np.where(genes, d, before))
+
+
+def mutate_populations(genomes: np.ndarray, rngs: list[np.random.Generator], low: np.ndarray,
+                       high: np.ndarray, half_width: np.ndarray, p_individual: float,
+                       p_gene: float) -> tuple[np.ndarray, np.ndarray]:
+    """`mutate_uniform(genomes[i], rngs[i], ...)` for every population i of `genomes[m, n, P]`:
+    the mutated copies (m, n, P) and the masks of the mutated individuals (m, n), from
+    `mutation_draws`."""
+    d = mutation_draws(genomes, rngs, low, high, half_width, p_individual, p_gene)
     out = genomes.copy()
-    out[pop, row] = np.where(gene, d, g)
-    mutated = np.zeros((m, n), dtype=bool)
-    mutated[pop, row] = gene.any(axis=1)
+    out[d.pop, d.row] = d.after
+    mutated = np.zeros(genomes.shape[:2], dtype=bool)
+    mutated[d.pop, d.row] = d.genes.any(axis=1)
     return out, mutated
 
 
@@ -125,6 +146,8 @@ def build_toolbox(config: Any, layout: Any) -> Any:
     tb.register("select_many", select_tournaments, k=config.population,
                 tournsize=config.tournament)
     tb.register("mutate_many", mutate_populations, low=low, high=high, half_width=half,
+                p_individual=config.p_individual, p_gene=config.p_gene)
+    tb.register("mutation_draws", mutation_draws, low=low, high=high, half_width=half,
                 p_individual=config.p_individual, p_gene=config.p_gene)
     tb.register("hall_of_fame", HallOfFame, config.hof_size)
     tb.register("statistics", statistics)
