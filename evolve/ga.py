@@ -329,7 +329,7 @@ class Evolver:
         (what `evaluate_many` does by hashing every row, without the hashing: an offspring
         that is not its parent's copy is almost surely new, and at worst scored twice,
         to the same fitness, by a deterministic evaluator)."""
-        from evolve.toolbox import hof_update
+        from evolve.toolbox import hof_update_many
 
         tb = self.toolbox
         work = [_Live.resume(st, tb) for st in states]
@@ -355,10 +355,10 @@ class Evolver:
             recs: dict[int, dict[str, Any]] = {}
             with np.errstate(invalid="ignore", over="ignore"):    # +inf (diverged) scores
                 for batch, (genomes, lab), fitness in zip(batches, bred, scores):
+                    hof_update_many([w.hof for w in batch], genomes, fitness)
                     stats = tb.statistics_many(fitness)
                     diverged = np.count_nonzero(np.isinf(fitness), axis=1).tolist()
                     for i, w in enumerate(batch):
-                        hof_update(w.hof, genomes[i], fitness[i])
                         rec = {"gen": gen, "pop": w.state.index,
                                "nevals": int(fitness.shape[1]), **stats[i],
                                "hof": w.hof.fitness[0], "diverged": diverged[i]}

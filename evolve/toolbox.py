@@ -199,6 +199,7 @@ class HallOfFame:
         self.genomes: list[np.ndarray] = []      # best first (DEAP's items)
         self.fitness: list[float] = []
         self._stack: np.ndarray | None = None    # the genomes as rows, for `holds`
+        self._bytes: dict[bytes, int] = {}       # the members' bytes (a multiset: NaN)
 
     def holds(self, genome: np.ndarray) -> bool:
         """Whether a member is `numpy.array_equal` to `genome` (one comparison of all)."""
@@ -212,30 +213,50 @@ class HallOfFame:
         return len(self.genomes)
 
     def insert(self, genome: np.ndarray, fitness: float) -> None:
+        self._insert(np.array(genome, dtype=np.float64), fitness)
+
+    def _insert(self, genome: np.ndarray, fitness: float) -> None:
+        """`insert` of a genome array the hall may keep as it is."""
         from bisect import bisect_right
 
         w = -float(fitness)
         i = bisect_right(self.keys, w)
         at = len(self.genomes) - i
-        self.genomes.insert(at, np.array(genome, dtype=np.float64))
+        self.genomes.insert(at, genome)
         self.fitness.insert(at, float(fitness))
         self.keys.insert(i, w)
+        key = genome.tobytes()
+        self._bytes[key] = self._bytes.get(key, 0) + 1
+        self._stack = None
+
+    def _drop_worst(self) -> None:
+        del self.keys[0]
+        del self.fitness[-1]
+        key = self.genomes.pop().tobytes()
+        if self._bytes[key] > 1:
+            self._bytes[key] -= 1
+        else:
+            del self._bytes[key]
         self._stack = None
 
     def update(self, genomes: np.ndarray, fitness: np.ndarray) -> None:
-        """DEAP's `update(population)` over the rows of `genomes` in order."""
-        for g, f in zip(genomes, fitness.tolist()):
+        """DEAP's `update(population)` over the rows of `genomes` in order.
+
+        A candidate without 0.0 and NaN genes is `array_equal` to a member exactly when its
+        bytes are a member's (equal values are then equal bits: only zero has two encodings
+        and NaN equals nothing), one look-up; any other is compared by `holds`."""
+        rows = np.array(genomes, dtype=np.float64)          # members are rows of this copy
+        plain = ((rows != 0) & (rows == rows)).all(axis=1).tolist()
+        for g, f, simple in zip(rows, fitness.tolist(), plain):
             if not self.genomes and self.maxsize != 0:
-                self.insert(g, f)
+                self._insert(g, f)
                 continue
             if len(self.genomes) < self.maxsize or not (-f <= self.keys[0]):
-                if self.holds(g):
+                if g.tobytes() in self._bytes if simple else self.holds(g):
                     continue
                 if len(self.genomes) >= self.maxsize:
-                    del self.keys[0]
-                    del self.genomes[-1]
-                    del self.fitness[-1]
-                self.insert(g, f)
+                    self._drop_worst()
+                self._insert(g, f)
 
 
 def hof_update(hof: HallOfFame, genomes: np.ndarray, fitness: np.ndarray) -> None:
@@ -247,6 +268,20 @@ def hof_update(hof: HallOfFame, genomes: np.ndarray, fitness: np.ndarray) -> Non
         idx = np.arange(fitness.shape[0])
     if idx.size:
         hof.update(genomes[idx], fitness[idx])
+
+
+def hof_update_many(hofs: list[HallOfFame], genomes: np.ndarray, fitness: np.ndarray) -> None:
+    """`hof_update(hofs[i], genomes[i], fitness[i])` for every population i of
+    `genomes[m, N, P]`, `fitness[m, N]`: for full halls the test of who can enter is one
+    comparison for all, and only the halls with a candidate are updated."""
+    if not all(len(h) >= h.maxsize and len(h) for h in hofs):
+        for h, g, f in zip(hofs, genomes, fitness):
+            hof_update(h, g, f)
+        return
+    can = ~(-fitness <= np.array([h.keys[0] for h in hofs])[:, None])
+    for i in np.flatnonzero(can.any(axis=1)).tolist():
+        idx = np.flatnonzero(can[i])
+        hofs[i].update(genomes[i][idx], fitness[i][idx])
 
 
 def hof_from_arrays(tb: Any, genomes: np.ndarray, fitness: np.ndarray) -> HallOfFame:
