@@ -199,7 +199,8 @@ class HallOfFame:
         self.genomes: list[np.ndarray] = []      # best first (DEAP's items)
         self.fitness: list[float] = []
         self._stack: np.ndarray | None = None    # the genomes as rows, for `holds`
-        self._bytes: dict[bytes, int] = {}       # the members' bytes (a multiset: NaN)
+        self._keys: list[bytes] = []             # the genomes' `_key`s, in their order
+        self._count: dict[bytes, int] = {}       # how many members have each key (NaN)
 
     def holds(self, genome: np.ndarray) -> bool:
         """Whether a member is `numpy.array_equal` to `genome` (one comparison of all)."""
@@ -213,10 +214,11 @@ class HallOfFame:
         return len(self.genomes)
 
     def insert(self, genome: np.ndarray, fitness: float) -> None:
-        self._insert(np.array(genome, dtype=np.float64), fitness)
+        g = np.array(genome, dtype=np.float64)
+        self._insert(g, fitness, _key(g))
 
-    def _insert(self, genome: np.ndarray, fitness: float) -> None:
-        """`insert` of a genome array the hall may keep as it is."""
+    def _insert(self, genome: np.ndarray, fitness: float, key: bytes) -> None:
+        """`insert` of a genome array the hall may keep as it is, and its `_key`."""
         from bisect import bisect_right
 
         w = -float(fitness)
@@ -225,38 +227,51 @@ class HallOfFame:
         self.genomes.insert(at, genome)
         self.fitness.insert(at, float(fitness))
         self.keys.insert(i, w)
-        key = genome.tobytes()
-        self._bytes[key] = self._bytes.get(key, 0) + 1
+        self._keys.insert(at, key)
+        self._count[key] = self._count.get(key, 0) + 1
         self._stack = None
 
     def _drop_worst(self) -> None:
         del self.keys[0]
         del self.fitness[-1]
-        key = self.genomes.pop().tobytes()
-        if self._bytes[key] > 1:
-            self._bytes[key] -= 1
+        del self.genomes[-1]
+        key = self._keys.pop()
+        if self._count[key] > 1:
+            self._count[key] -= 1
         else:
-            del self._bytes[key]
+            del self._count[key]
         self._stack = None
 
     def update(self, genomes: np.ndarray, fitness: np.ndarray) -> None:
         """DEAP's `update(population)` over the rows of `genomes` in order.
 
-        A candidate without 0.0 and NaN genes is `array_equal` to a member exactly when its
-        bytes are a member's (equal values are then equal bits: only zero has two encodings
-        and NaN equals nothing), one look-up; any other is compared by `holds`."""
+        A candidate without NaN is `array_equal` to a member exactly when their `_key`s are
+        equal (one look-up); one with NaN is compared by `holds`."""
         rows = np.array(genomes, dtype=np.float64)          # members are rows of this copy
-        plain = ((rows != 0) & (rows == rows)).all(axis=1).tolist()
-        for g, f, simple in zip(rows, fitness.tolist(), plain):
+        keys = _keys(rows)
+        plain = (rows == rows).all(axis=1).tolist()
+        for g, key, f, simple in zip(rows, keys, fitness.tolist(), plain):
             if not self.genomes and self.maxsize != 0:
-                self._insert(g, f)
+                self._insert(g, f, key)
                 continue
             if len(self.genomes) < self.maxsize or not (-f <= self.keys[0]):
-                if g.tobytes() in self._bytes if simple else self.holds(g):
+                if key in self._count if simple else self.holds(g):
                     continue
                 if len(self.genomes) >= self.maxsize:
                     self._drop_worst()
-                self._insert(g, f)
+                self._insert(g, f, key)
+
+
+def _keys(rows: np.ndarray) -> list[bytes]:
+    """The bytes of each row of `rows[r, P]` with -0.0 made 0.0 (adding 0.0 changes no other
+    value): rows without NaN are `array_equal` exactly when their keys are equal (zero is
+    the only value with two encodings; NaN equals nothing)."""
+    norm = rows + 0.0
+    return [norm[i].tobytes() for i in range(norm.shape[0])]
+
+
+def _key(genome: np.ndarray) -> bytes:
+    return (genome + 0.0).tobytes()
 
 
 def hof_update(hof: HallOfFame, genomes: np.ndarray, fitness: np.ndarray) -> None:
