@@ -24,7 +24,7 @@ same fitness whatever the batch and thread count (the Rust and numpy engines do)
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 import numpy as np
 
@@ -87,6 +87,42 @@ def distinct_labels(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return first[order], rank[inverse.reshape(-1)]
 
 
+def distinct_labelled(a: np.ndarray, labels: np.ndarray, hashes: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`distinct_rows(a)` for rows that carry labels and hashes, and the labels made equal
+    for all bitwise-equal rows: (first, inverse, labels). `labels[N]` are equal only for
+    bitwise-equal rows of `a[N, P]` (equal rows may have different ones), `hashes[N]` are
+    the rows' `row_hash`.
+
+    The rows are grouped by hash. A group of one label is one distinct row (equal labels
+    are equal rows), the usual case, and no row is compared; in a group of several labels
+    (equal rows labelled apart, or a hash collision) the rows are compared by their bytes
+    and the equal ones get one label. Exact, as `distinct_rows`."""
+    if labels.shape[0] == 0:
+        return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp), labels
+    _, first, inverse = np.unique(hashes, return_index=True, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    odd = np.flatnonzero(labels != labels[first[inverse]])
+    if odd.size:
+        bits = np.ascontiguousarray(a, dtype=np.float64).view(np.uint64)
+        seen: dict[bytes, int] = {}
+        merge: dict[int, int] = {}
+        for i in np.flatnonzero(np.isin(inverse, inverse[odd])).tolist():
+            label = int(labels[i])
+            to = seen.setdefault(bits[i].tobytes(), label)
+            if to != label:
+                merge[label] = to
+        labels = labels.copy()
+        for label, to in merge.items():
+            labels[labels == label] = to
+        first, inverse = distinct_labels(labels)
+        return first, inverse, labels
+    order = np.argsort(first)
+    rank = np.empty(order.size, dtype=np.intp)
+    rank[order] = np.arange(order.size)
+    return first[order], rank[inverse], labels
+
+
 @dataclass
 class PopState:
     """Everything about one population between two generations (plain arrays and dicts)."""
@@ -112,7 +148,8 @@ class _Live:
     log: list[dict[str, Any]]
     genomes: np.ndarray
     fitness: np.ndarray
-    labels: np.ndarray | None = None    # equal where genomes are bitwise equal (`advance`)
+    labels: np.ndarray | None = None    # equal only for bitwise-equal genomes (`advance`)
+    hashes: np.ndarray | None = None    # their `row_hash`
 
     @classmethod
     def resume(cls, st: PopState, tb: Any) -> _Live:
@@ -133,19 +170,33 @@ class _Live:
                         list(self.log))     # records are never changed once written
 
 
+class Bred(NamedTuple):
+    """Populations of one shape stacked: genomes (m, N, P), labels and hashes (m, N) (see
+    `Evolver.advance`), fitness (m, N) (None before they are scored)."""
+
+    genomes: np.ndarray
+    labels: np.ndarray
+    hashes: np.ndarray
+    fitness: np.ndarray | None
+
+
 class _Labels:
-    """Labels of the genomes of an `advance`: equal only for bitwise-equal genomes."""
+    """Labels of the genomes of an `advance` (equal only for bitwise-equal genomes) and
+    their hashes: exact ones at the start, `fresh` ones for new genomes."""
 
     def __init__(self, work: list[_Live]) -> None:
+        self.next = 0
         if not work:
-            self.next = 0
             return
-        _, inverse = distinct_rows(np.ascontiguousarray(
-            np.concatenate([w.genomes for w in work]), dtype=np.float64))
+        stacked = np.ascontiguousarray(np.concatenate([w.genomes for w in work]),
+                                       dtype=np.float64)
+        _, inverse = distinct_rows(stacked)
+        hashes = row_hash(stacked.view(np.uint64))
         i = 0
         for w in work:
-            w.labels = inverse[i:i + w.genomes.shape[0]]
-            i += w.genomes.shape[0]
+            n = w.genomes.shape[0]
+            w.labels, w.hashes = inverse[i:i + n], hashes[i:i + n]
+            i += n
         self.next = int(inverse.max(initial=-1)) + 1
 
     def fresh(self, k: int) -> np.ndarray:
@@ -319,16 +370,15 @@ class Evolver:
 
         `on_generation(gen, records)` gets the logbook records of each generation.
 
-        The populations of the same shape breed together: each draws from its own generator
-        (tournaments, then mutation), and the numpy work of selection, mutation and
-        statistics runs once for all of them (`toolbox.select_tournaments`,
-        `mutate_populations`, `statistics_rows`: the operators of one population, the same
-        bits). Every genome carries a label, equal for bitwise-equal genomes: exact labels at
-        the start (`distinct_rows`), then an offspring equal to its parent keeps the
-        parent's label and any other gets a new one; the evaluator scores each label once
-        (what `evaluate_many` does by hashing every row, without the hashing: an offspring
-        that is not its parent's copy is almost surely new, and at worst scored twice,
-        to the same fitness, by a deterministic evaluator)."""
+        The populations of one shape breed together: each draws from its own generator
+        (tournaments, then mutation) and the numpy work of selection, mutation, hall of
+        fame and statistics runs once for all of them (`toolbox.select_tournaments`,
+        `mutation_draws`, `hof_update_many`, `statistics_rows`: one population's operators,
+        the same bits). The evaluator scores each distinct genome once, as `evaluate_many`
+        does, without hashing and comparing every genome every generation: each genome
+        carries a label (equal only for bitwise-equal genomes) and its `row_hash`; an
+        offspring that is its parent's copy keeps both, any other gets a new label and its
+        hash, and `distinct_labelled` merges the labels of equal genomes."""
         from evolve.toolbox import hof_update_many
 
         tb = self.toolbox
@@ -336,7 +386,7 @@ class Evolver:
         labels = _Labels(work)
         # each batch's populations stacked as the last generation left them (its offspring
         # arrays, whose rows the populations' genomes are), and its mutation's buffer
-        stacked: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        stacked: dict[tuple[int, ...], Bred] = {}
         buffers: dict[tuple[int, ...], np.ndarray] = {}
         gen = min(st.generation for st in states) + 1
         while gen <= until:
@@ -346,79 +396,89 @@ class Evolver:
             for batch in batches:
                 key = tuple(id(w) for w in batch)
                 if key not in stacked:
-                    stacked[key] = (np.stack([w.genomes for w in batch]),
-                                    np.stack([w.fitness for w in batch]),
-                                    np.stack([w.labels for w in batch]))  # type: ignore[misc]
-                bred.append(self._breed(batch, gen, labels, *stacked[key], buffers))
-            scores = self._evaluate_labelled(bred, gen)
+                    stacked[key] = Bred(*(np.stack([getattr(w, f) for w in batch]) for f in
+                                          ("genomes", "labels", "hashes", "fitness")))
+                bred.append(self._breed(batch, gen, labels, stacked[key], buffers))
+            where = {id(w): pos for pos, w in enumerate(active)}
+            bred = self._score(bred, [[where[id(w)] for w in b] for b in batches], gen)
             stacked = {}
             recs: dict[int, dict[str, Any]] = {}
             with np.errstate(invalid="ignore", over="ignore"):    # +inf (diverged) scores
-                for batch, (genomes, lab), fitness in zip(batches, bred, scores):
-                    hof_update_many([w.hof for w in batch], genomes, fitness)
-                    stats = tb.statistics_many(fitness)
-                    diverged = np.count_nonzero(np.isinf(fitness), axis=1).tolist()
+                for batch, b in zip(batches, bred):
+                    hof_update_many([w.hof for w in batch], b.genomes, b.fitness)
+                    stats = tb.statistics_many(b.fitness)
+                    diverged = np.count_nonzero(np.isinf(b.fitness), axis=1).tolist()
                     for i, w in enumerate(batch):
                         rec = {"gen": gen, "pop": w.state.index,
-                               "nevals": int(fitness.shape[1]), **stats[i],
+                               "nevals": int(b.fitness.shape[1]), **stats[i],
                                "hof": w.hof.fitness[0], "diverged": diverged[i]}
                         w.log.append(rec)
-                        w.genomes, w.fitness, w.labels = genomes[i], fitness[i], lab[i]
+                        w.genomes, w.labels, w.hashes, w.fitness = (
+                            b.genomes[i], b.labels[i], b.hashes[i], b.fitness[i])
                         recs[id(w)] = rec
-                    stacked[tuple(id(w) for w in batch)] = (genomes, fitness, lab)
+                    stacked[tuple(id(w) for w in batch)] = b
             records = [recs[id(w)] for w in active]
             if on_generation is not None:
                 on_generation(gen, records)
             gen += 1
         return [w.snapshot(until, self.layout.size) for w in work]
 
-    def _breed(self, batch: list[_Live], gen: int, labels: _Labels, genomes: np.ndarray,
-               fitness: np.ndarray, lab: np.ndarray, buffers: dict[tuple[int, ...], np.ndarray]
-               ) -> tuple[np.ndarray, np.ndarray]:
-        """Generation `gen`'s offspring of populations of one shape, from their genomes
-        (m, N, P), fitness (m, N) and labels (m, N) stacked: (genomes, labels) of the
-        offspring; generation 0's are the populations as they are."""
+    def _breed(self, batch: list[_Live], gen: int, labels: _Labels, pops: Bred,
+               buffers: dict[tuple[int, ...], np.ndarray]) -> Bred:
+        """Generation `gen`'s offspring (m, N, P) of populations of one shape, stacked in
+        `pops`, with their labels and hashes (no fitness yet); generation 0's are the
+        populations as they are."""
         if gen <= 0:
-            return genomes, lab
+            return pops._replace(fitness=None)
         tb = self.toolbox
-        m, n, p = genomes.shape
+        m, n, p = pops.genomes.shape
         rngs = [w.rng for w in batch]
-        win = tb.select_many(fitness, rngs)
-        out = genomes.reshape(m * n, p)[win].reshape(m, -1, p)   # the parents, then mutated
+        win = tb.select_many(pops.fitness, rngs)
+        out = pops.genomes.reshape(m * n, p)[win].reshape(m, -1, p)   # parents, then mutated
         k = out.shape[1]
         buf = buffers.get(out.shape)
         if buf is None:
             buf = buffers[out.shape] = np.empty((m, k + 2 * k * p))
         d = tb.mutation_draws(out, rngs, buffer=buf)
         out[d.pop, d.row] = d.after
-        lab = lab.reshape(-1)[win]
+        lab, hsh = pops.labels.reshape(-1)[win], pops.hashes.reshape(-1)[win]
         # a drawn individual keeps its parent's label if no bit changed (a mutation may give
         # back its parent, clamped at a bound; and 0.0 is not -0.0)
         changed = (d.after.view(np.uint64) != d.before.view(np.uint64)).any(axis=1)
         new = (d.pop * k + d.row)[changed]
         lab[new] = labels.fresh(new.size)
-        return out, lab.reshape(m, k)
+        hsh[new] = row_hash(d.after[changed].view(np.uint64))
+        return Bred(out, lab.reshape(m, k), hsh.reshape(m, k), None)
 
-    def _evaluate_labelled(self, bred: list[tuple[np.ndarray, np.ndarray]], gen: int
-                           ) -> list[np.ndarray]:
-        """Fitness (m, N) of every batch's offspring on generation `gen`'s episode: one
-        evaluator call over the first genome of each label."""
+    def _score(self, bred: list[Bred], at: list[list[int]], gen: int) -> list[Bred]:
+        """Every batch's offspring with its fitness (m, N) on generation `gen`'s episode
+        (and the labels of equal genomes merged): one evaluator call over the distinct
+        genomes (`distinct_labelled`), each scored once, in the populations' order
+        (`at[j][i]`: where population i of batch j is among them)."""
         if not bred:
             return []
         if len(bred) == 1:
-            g, lab = bred[0]
-            stacked, flat = g.reshape(-1, g.shape[-1]), lab.reshape(-1)
-        else:
-            stacked = np.concatenate([g.reshape(-1, g.shape[-1]) for g, _ in bred])
-            flat = np.concatenate([lab.reshape(-1) for _, lab in bred])
-        first, inverse = distinct_labels(flat)
-        f = self.evaluate(np.ascontiguousarray(stacked[first], dtype=np.float64), gen)[inverse]
-        out, i = [], 0
-        for g, _ in bred:
-            size = g.shape[0] * g.shape[1]
-            out.append(f[i:i + size].reshape(g.shape[0], g.shape[1]))
-            i += size
-        return out
+            b = bred[0]
+            m, n, p = b.genomes.shape
+            first, inverse, labels = distinct_labelled(b.genomes.reshape(m * n, p),
+                                                       b.labels.reshape(-1),
+                                                       b.hashes.reshape(-1))
+            f = self.evaluate(b.genomes.reshape(m * n, p)[first], gen)[inverse]
+            return [b._replace(labels=labels.reshape(m, n), fitness=f.reshape(m, n))]
+        pops = sorted((pos, j, i) for j, where in enumerate(at) for i, pos in enumerate(where))
+        stacked, labels, hashes = (np.concatenate([getattr(bred[j], f)[i] for _, j, i in pops])
+                                   for f in ("genomes", "labels", "hashes"))
+        first, inverse, labels = distinct_labelled(stacked, labels, hashes)
+        f = self.evaluate(stacked[first], gen)[inverse]
+        parts: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+        start = 0
+        for _, j, i in pops:
+            n = bred[j].labels.shape[1]
+            parts[j, i] = (labels[start:start + n], f[start:start + n])
+            start += n
+        return [b._replace(labels=np.stack([parts[j, i][0] for i in range(len(at[j]))]),
+                           fitness=np.stack([parts[j, i][1] for i in range(len(at[j]))]))
+                for j, b in enumerate(bred)]
 
     # ------------------------------------------------------------------ final
 
