@@ -191,20 +191,28 @@ def test_logbook_json_is_the_encoded_json(records):
 
 
 def test_each_checkpoint_holds_the_whole_logbook(tmp_path, make_config):
-    """Checkpoints encode only the records added since the previous one: each still holds
-    every record, as the generic encoding writes them, also after the cached prefix changed."""
-    from evolve.checkpoint import _enc
+    """With the run's kept text (`LogbookText`) checkpoints encode only the records added
+    since the previous one: each holds every record as the generic encoding writes them, the
+    same file as a checkpoint written without it, also after a kept record was replaced."""
+    from evolve.checkpoint import LogbookText, _enc
     from evolve.ga import evolver_for
 
     cfg = make_config(generations=6)
     ev = evolver_for(cfg, "numpy")
     states = [ev.init_state(p) for p in range(cfg.populations)]
     settings = cfg.settings(engine="numpy")
+    kept = LogbookText()
     for until in (0, 2, 3, 6):
         states = ev.advance(states, until)
-        log = states[0].logbook                      # a record replaced by a new object
-        log[len(log) // 2] = dict(log[len(log) // 2], min=float("inf"))
-        checkpoint.save(tmp_path, until, settings, states)
-        doc = json.loads(checkpoint.path_of(tmp_path).read_text())
-        assert [p["logbook"] for p in doc["populations"]] == [_enc(s.logbook) for s in states]
-        assert checkpoint.load(tmp_path)[2][1].logbook == states[1].logbook
+        if until == 3:
+            log = states[0].logbook                  # a record replaced by a new object
+            log[len(log) // 2] = dict(log[len(log) // 2], min=float("inf"))
+        checkpoint.save(tmp_path / "kept", until, settings, states, kept)
+        checkpoint.save(tmp_path / "whole", until, settings, states)
+        kept_doc = json.loads(checkpoint.path_of(tmp_path / "kept").read_text())
+        assert [p["logbook"] for p in kept_doc["populations"]] == [_enc(s.logbook)
+                                                                   for s in states]
+        kept_text, whole_text = (checkpoint.path_of(tmp_path / d).read_text()
+                                 for d in ("kept", "whole"))
+        assert kept_text.split('"provenance"')[0] == whole_text.split('"provenance"')[0]
+        assert checkpoint.load(tmp_path / "kept")[2][1].logbook == states[1].logbook
