@@ -17,6 +17,13 @@ more than the whole batched evaluation). The operators keep DEAP's semantics exa
   over the fitness vector, computed by the same numpy functions on the same array (hence the
   same floats) without DEAP's tuple of N values; the logbook is a list of plain dicts, the
   records DEAP's `tools.Logbook.record` would hold.
+
+The generation loop (`evolve.ga.Evolver.advance`) runs the same operators over all its
+populations at once, each population drawing from its own generator in the same order:
+`select_tournaments`, `mutation_draws` / `mutate_populations`, `statistics_rows` and
+`hof_update_many` give the bits of `select_tournament`, `mutate_uniform`, `statistics` and
+`hof_update` applied to one population after the other (tested to the bit), in a few numpy
+calls per generation instead of a few per population.
 """
 
 from __future__ import annotations
