@@ -3,22 +3,24 @@
 //! timed alone, in this build and on this thread:
 //!
 //! - the whole episode (`episode::evaluate_population`, paper SNN, N random domain genomes x
-//!   750 steps, one thread), in IEEE arithmetic and again with the CPU's flush-to-zero and
-//!   denormals-are-zero bits set on this thread (not the reference's arithmetic: it prints
-//!   whether the scores changed), which removes the cost of subnormal operands and results
-//!   (what `episode::grid512`'s careful step leaves of it);
+//!   750 steps, one thread) with the careful step (`episode::grid512`: no subnormal
+//!   operations), with the plain step everywhere (`episode::CAREFUL_STEP` off: the path
+//!   before it, the same scores, asserted), and with the plain step and the CPU's
+//!   flush-to-zero and denormals-are-zero bits set on this thread (not the reference's
+//!   arithmetic), which removes every subnormal cost: interleaved, best of 15 rounds;
 //! - the encoder alone (9 compares and 45 masked moves per register, as `episode::snn512`);
 //! - one multiply and add per register on normal values and on subnormal ones.
 //!
-//! `cargo run --release --example parts512 [genomes]`; every figure is the best of 7.
+//! `cargo run --release --example parts512 [genomes]`; the parts' figures are the best of 7.
 //! On a CPU without AVX-512F it says so and stops.
 
 #[cfg(target_arch = "x86_64")]
 mod x86 {
-    use neuroblimp_kernel::episode::{evaluate_population, Episodes, Plant};
+    use neuroblimp_kernel::episode::{evaluate_population, Episodes, Plant, CAREFUL_STEP};
     use neuroblimp_kernel::genome::{paper_snn, paper_snn_genomes};
     use std::arch::x86_64::*;
     use std::hint::black_box;
+    use std::sync::atomic::Ordering;
     use std::time::Instant;
 
     const R: usize = 4; // registers per 32-lane group
@@ -121,31 +123,45 @@ mod x86 {
         let ieee = run();
         let groups = n.div_ceil(32) as f64;
         let group_steps = groups * 750.0;
-        let t_ieee = best_of(|| {
-            black_box(run());
-        });
-        ftz(true);
-        let flushed = run();
-        let t_ftz = best_of(|| {
-            black_box(run());
-        });
-        ftz(false);
+        // Interleaved, so that the load of a shared machine hits the variants alike: the
+        // careful step (the default), the plain step everywhere (the path before it), and
+        // the plain step with flush-to-zero (no subnormal costs at all).
+        let mut best = [f64::INFINITY; 3];
+        let mut same = true;
+        for _ in 0..15 {
+            for (k, b) in best.iter_mut().enumerate() {
+                CAREFUL_STEP.store(k == 0, Ordering::Relaxed);
+                ftz(k == 2);
+                let t = Instant::now();
+                for _ in 0..3 {
+                    let got = black_box(run());
+                    same &= k == 2 || got == ieee;
+                }
+                *b = b.min(t.elapsed().as_secs_f64() / 3.0);
+                ftz(false);
+            }
+        }
+        CAREFUL_STEP.store(true, Ordering::Relaxed);
+        assert!(
+            same,
+            "the plain step's scores differ from the careful step's"
+        );
         let per = |t: f64, k: f64| t / k * 1e9;
-        let whole = per(t_ieee, group_steps);
+        let whole = per(best[0], group_steps);
         println!(
             "episode, one thread: {:.0} ns per group step (32 lanes; {:.1} M network steps/s)",
             whole,
-            (n * 750) as f64 / t_ieee / 1e6
+            (n * 750) as f64 / best[0] / 1e6
         );
         println!(
-            "  with flush-to-zero: {:.0} ns ({:.2}x; scores {})",
-            per(t_ftz, group_steps),
-            t_ieee / t_ftz,
-            if flushed == ieee {
-                "the same"
-            } else {
-                "changed"
-            }
+            "  the plain step everywhere: {:.0} ns (the careful step x{:.2} faster, the same scores)",
+            per(best[1], group_steps),
+            best[1] / best[0]
+        );
+        println!(
+            "  the plain step with flush-to-zero: {:.0} ns (x{:.2} the careful step)",
+            per(best[2], group_steps),
+            best[0] / best[2]
         );
         let steps = 200_000;
         let z = unsafe { _mm512_set1_pd(0.01) };

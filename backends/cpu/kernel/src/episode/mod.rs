@@ -35,6 +35,7 @@ use rayon::prelude::*;
 use std::sync::atomic::{AtomicU32, Ordering};
 
 pub use lanes::LANES;
+pub use snn512::CAREFUL_STEP;
 
 /// `h_{k+1} = -d1 h_k - d2 h_{k-1} + n1 u_k + n2 u_{k-1}` (`snnir.episode.LinearPlant`).
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -68,9 +68,14 @@ pub(super) fn plain<F: super::lanes::Lane, const L: usize>(
     }
 }
 
+/// Whether groups take the careful step (on, the default). Off, every register takes the
+/// plain step: the path before it, the same bits, kept so that `examples/parts512` can time
+/// the two side by side in one process.
+pub static CAREFUL_STEP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
+
 #[cfg(target_arch = "x86_64")]
 pub(super) mod x86 {
-    use super::{SnnLanes, R, WIDE};
+    use super::{SnnLanes, CAREFUL_STEP, R, WIDE};
     use crate::episode::grid512::x86::{from_scaled, grid_mul, low, low_bound, to_scaled};
     use crate::episode::{rmsae, Plant};
     use crate::tanh::{CLAMP, LN2_HI, LN2_LO, LOG2E, MAGIC, Q};
@@ -200,10 +205,12 @@ pub(super) mod x86 {
                 u_max: _mm512_set1_pd(c.u_max),
                 alpha_scaled,
                 low_bound: low_bounds,
-                careful: careful_bounds(c),
+                careful: CAREFUL_STEP.load(Ordering::Relaxed) && careful_bounds(c),
             }
         }
     }
+
+    use std::sync::atomic::Ordering;
 
     /// 2^K, `grid512`'s scale.
     const SCALE: f64 = 4.149_515_568_880_993e180; // 2^600
