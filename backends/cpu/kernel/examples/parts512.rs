@@ -7,7 +7,7 @@
 //!   operations), with the plain step everywhere (`episode::CAREFUL_STEP` off: the path
 //!   before it, the same scores, asserted), and with the plain step and the CPU's
 //!   flush-to-zero and denormals-are-zero bits set on this thread (not the reference's
-//!   arithmetic), which removes every subnormal cost: interleaved, best of 15 rounds;
+//!   arithmetic), which removes every subnormal cost: interleaved, medians of 21 rounds;
 //! - the encoder alone (9 compares and 45 masked moves per register, as `episode::snn512`);
 //! - one multiply and add per register on normal values and on subnormal ones.
 //!
@@ -125,20 +125,21 @@ mod x86 {
         let group_steps = groups * 750.0;
         // Interleaved, so that the load of a shared machine hits the variants alike: the
         // careful step (the default), the plain step everywhere (the path before it), and
-        // the plain step with flush-to-zero (no subnormal costs at all).
-        let mut best = [f64::INFINITY; 3];
+        // the plain step with flush-to-zero (no subnormal costs at all). Each round times
+        // the three back to back; the figures are the medians over the rounds (of the
+        // times, and of each round's ratios).
+        let rounds = 21;
+        let mut times = vec![[0.0f64; 3]; rounds];
         let mut same = true;
-        for _ in 0..15 {
-            for (k, b) in best.iter_mut().enumerate() {
+        for round in times.iter_mut() {
+            for (k, t) in round.iter_mut().enumerate() {
                 CAREFUL_STEP.store(k == 0, Ordering::Relaxed);
                 ftz(k == 2);
-                let t = Instant::now();
-                for _ in 0..3 {
-                    let got = black_box(run());
-                    same &= k == 2 || got == ieee;
-                }
-                *b = b.min(t.elapsed().as_secs_f64() / 3.0);
+                let start = Instant::now();
+                let got = black_box(run());
+                *t = start.elapsed().as_secs_f64();
                 ftz(false);
+                same &= k == 2 || got == ieee;
             }
         }
         CAREFUL_STEP.store(true, Ordering::Relaxed);
@@ -146,22 +147,28 @@ mod x86 {
             same,
             "the plain step's scores differ from the careful step's"
         );
+        let median = |f: &dyn Fn(&[f64; 3]) -> f64| {
+            let mut v: Vec<f64> = times.iter().map(f).collect();
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
         let per = |t: f64, k: f64| t / k * 1e9;
-        let whole = per(best[0], group_steps);
+        let careful = median(&|t| t[0]);
+        let whole = per(careful, group_steps);
         println!(
             "episode, one thread: {:.0} ns per group step (32 lanes; {:.1} M network steps/s)",
             whole,
-            (n * 750) as f64 / best[0] / 1e6
+            (n * 750) as f64 / careful / 1e6
         );
         println!(
             "  the plain step everywhere: {:.0} ns (the careful step x{:.2} faster, the same scores)",
-            per(best[1], group_steps),
-            best[1] / best[0]
+            per(median(&|t| t[1]), group_steps),
+            median(&|t| t[1] / t[0])
         );
         println!(
             "  the plain step with flush-to-zero: {:.0} ns (x{:.2} the careful step)",
-            per(best[2], group_steps),
-            best[0] / best[2]
+            per(median(&|t| t[2]), group_steps),
+            median(&|t| t[0] / t[2])
         );
         let steps = 200_000;
         let z = unsafe { _mm512_set1_pd(0.01) };
