@@ -21,9 +21,9 @@
 //! operations' time here: `examples/parts512`). A register with such a trace, or one a step
 //! away (`grid512::low`, from each lane's decay and readout weight), takes the careful step:
 //! those traces and the register's readout sum scaled by 2^600 (`grid512`), the same float64
-//! results with no subnormal operation. Measured with `examples/parts512` (flush-to-zero on
-//! this thread against IEEE arithmetic: 1.2-1.3x before, 1.04-1.06x after) and BENCHMARKS.md
-//! (issue 19, "Sixth stop").
+//! results with no subnormal operation: 1.11-1.19x faster than the plain step side by side
+//! (`examples/parts512`; flush-to-zero, not the reference's arithmetic, ran the plain step
+//! 1.22-1.30x faster; BENCHMARKS.md, issue 19, "Sixth stop").
 
 use super::control::SnnLanes;
 use super::lanes::WIDE;
