@@ -209,12 +209,11 @@ mod x86 {
 
 #[cfg(all(test, target_arch = "x86_64"))]
 mod tests {
-    use super::super::control::Controller;
-    use super::super::snn512::R;
-    use super::super::testkit::{assert_plain_is_portable, assert_tanh512, paper_ann};
+    use super::super::testkit::{
+        assert_plain_is_portable, assert_step512_is_portable, assert_tanh512, paper_ann,
+    };
     use super::*;
     use crate::genome::{contiguous, Genes, GenomeLayout};
-    use std::arch::x86_64::*;
 
     /// A group of the paper's ANN, genes uniform on [-5, 5) (the search domain) from `seed`;
     /// every fourth lane with huge weights (its tanh saturated, its u clipped).
@@ -276,35 +275,15 @@ mod tests {
         }
         for seed in 0..4 {
             let c = group(seed);
-            let mut st = c.state();
-            // SAFETY: AVX-512F checked above; c is 1-3-2-1.
+            // SAFETY (both): AVX-512F checked above; c is 1-3-2-1.
             let p = unsafe { x86::Packed::new(&c) };
             let mut rng = seed;
-            for k in 0..400 {
-                let e = errors(&mut rng);
-                let want = c.step(&mut st, &e);
-                // SAFETY: AVX-512F checked above.
-                let mut er = [unsafe { _mm512_setzero_pd() }; R];
-                for (r, v) in er.iter_mut().enumerate() {
-                    // SAFETY: AVX-512F checked; lanes 8r..8r+8 of a WIDE array.
-                    *v = unsafe { _mm512_loadu_pd(e[8 * r..].as_ptr()) };
-                }
-                // SAFETY: AVX-512F checked above.
-                let u = unsafe { x86::step(&p, &er) };
-                let mut got = [0.0; WIDE];
-                for r in 0..R {
-                    // SAFETY: AVX-512F checked; lanes 8r..8r+8 of a WIDE array.
-                    unsafe { _mm512_storeu_pd(got[8 * r..].as_mut_ptr(), u[r]) };
-                }
-                for l in 0..WIDE {
-                    assert_eq!(
-                        got[l].to_bits(),
-                        want[l].to_bits(),
-                        "seed {seed} step {k} lane {l}: e = {:e}",
-                        e[l]
-                    );
-                }
-            }
+            assert_step512_is_portable(
+                &c,
+                400,
+                || errors(&mut rng),
+                |e| unsafe { x86::step(&p, e) },
+            );
         }
     }
 

@@ -311,6 +311,44 @@ pub(crate) mod testkit {
         }
     }
 
+    #[cfg(target_arch = "x86_64")]
+    use super::snn512::R;
+
+    /// `step512` (a group's step on 8-lane registers, AVX-512F) equals `c.step` bit for bit
+    /// for `steps` steps of the errors `errors` draws: the commands and, through them, the
+    /// state. The callers check AVX-512F.
+    #[cfg(target_arch = "x86_64")]
+    pub fn assert_step512_is_portable<C: Controller<WIDE>>(
+        c: &C,
+        steps: usize,
+        mut errors: impl FnMut() -> [f64; WIDE],
+        mut step512: impl FnMut(&[std::arch::x86_64::__m512d; R]) -> [std::arch::x86_64::__m512d; R],
+    ) {
+        use std::arch::x86_64::*;
+        let mut st = c.state();
+        for k in 0..steps {
+            let e = errors();
+            let want = c.step(&mut st, &e);
+            // SAFETY: AVX-512F checked by the callers; lanes 8r..8r+8 of WIDE arrays.
+            let er: [__m512d; R] =
+                std::array::from_fn(|r| unsafe { _mm512_loadu_pd(e[8 * r..].as_ptr()) });
+            let u = step512(&er);
+            let mut got = [0.0; WIDE];
+            for (r, ur) in u.iter().enumerate() {
+                // SAFETY: as above.
+                unsafe { _mm512_storeu_pd(got[8 * r..].as_mut_ptr(), *ur) };
+            }
+            for l in 0..WIDE {
+                assert_eq!(
+                    got[l].to_bits(),
+                    want[l].to_bits(),
+                    "step {k} lane {l}: e = {:e}",
+                    e[l]
+                );
+            }
+        }
+    }
+
     /// A specialised plain episode (`Controller::plain_episode`'s builds).
     pub type Plain<C> = fn(&C, &[f64], &[f64], Plant) -> Option<([f64; WIDE], [f64; WIDE])>;
 

@@ -430,13 +430,12 @@ pub(super) mod x86 {
 
 #[cfg(all(test, target_arch = "x86_64"))]
 mod tests {
-    use super::super::control::Controller;
     use super::super::testkit::{
-        assert_plain_is_portable, assert_tanh512, genomes, paper_snn, EDGES,
+        assert_plain_is_portable, assert_step512_is_portable, assert_tanh512, genomes, paper_snn,
+        EDGES,
     };
     use super::*;
     use crate::genome::Genes;
-    use std::arch::x86_64::*;
 
     /// Register-steps that took the careful (scaled) branch.
     pub(super) static CAREFUL: std::sync::atomic::AtomicUsize =
@@ -521,34 +520,18 @@ mod tests {
         assert_tanh512(x86::tanh, crate::tanh::tanh, &[crate::tanh::CLAMP]);
     }
 
-    /// `x86::step` equals `SnnLanes::step` bit for bit for `steps` steps of `errors` (the
-    /// commands and, through them, the state).
+    /// `x86::step` equals `SnnLanes::step` bit for bit for `steps` steps of `errors`.
     fn assert_step_is_portable(c: &SnnLanes<f64, WIDE>, seed: u64, steps: usize) {
-        let mut st = c.state();
-        // SAFETY (both): the callers check AVX-512F; c.h == H (the paper layout).
+        // SAFETY (all): the callers check AVX-512F; c.h == H (the paper layout).
         let p = unsafe { x86::Packed::<H>::new(c) };
         let mut s = unsafe { x86::state::<H>() };
         let mut rng = seed;
-        for k in 0..steps {
-            let e = errors(&mut rng);
-            let want = c.step(&mut st, &e);
-            // SAFETY: AVX-512F checked by the callers; lanes 8r..8r+8 of WIDE arrays.
-            let er: [__m512d; R] =
-                std::array::from_fn(|r| unsafe { _mm512_loadu_pd(e[8 * r..].as_ptr()) });
-            let u = unsafe { x86::step::<H>(&p, &mut s, &er) };
-            let mut got = [0.0; WIDE];
-            for r in 0..R {
-                // SAFETY: as above.
-                unsafe { _mm512_storeu_pd(got[8 * r..].as_mut_ptr(), u[r]) };
-            }
-            for l in 0..WIDE {
-                assert_eq!(
-                    got[l].to_bits(),
-                    want[l].to_bits(),
-                    "seed {seed} step {k} lane {l}"
-                );
-            }
-        }
+        assert_step512_is_portable(
+            c,
+            steps,
+            || errors(&mut rng),
+            |e| unsafe { x86::step::<H>(&p, &mut s, e) },
+        );
     }
 
     #[test]
