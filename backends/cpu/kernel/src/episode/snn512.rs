@@ -80,6 +80,7 @@ pub(super) mod x86 {
     use crate::episode::{rmsae, Plant};
     use crate::tanh::{CLAMP, LN2_HI, LN2_LO, LOG2E, MAGIC, Q};
     use std::arch::x86_64::*;
+    use std::sync::atomic::Ordering;
 
     /// One neuron's parameters, per register.
     #[derive(Clone, Copy)]
@@ -210,8 +211,6 @@ pub(super) mod x86 {
         }
     }
 
-    use std::sync::atomic::Ordering;
-
     /// 2^K, `grid512`'s scale.
     const SCALE: f64 = 4.149_515_568_880_993e180; // 2^600
 
@@ -240,6 +239,18 @@ pub(super) mod x86 {
         let z = _mm512_cmp_pd_mask::<_CMP_GE_OQ>(vv, nr.theta[r]);
         *v = _mm512_mask_mov_pd(vv, z, _mm512_setzero_pd());
         z
+    }
+
+    /// A neuron's trace on register `r` after the spikes `z` (SPEC section 2):
+    /// `tau_t x + alpha_t z`, with `alpha_t * 0 = +0.0`.
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512F.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    unsafe fn trace(nr: &Neuron, r: usize, x: __m512d, z: __mmask8) -> __m512d {
+        let spike = _mm512_maskz_mov_pd(z, nr.alpha_t[r]);
+        _mm512_add_pd(_mm512_mul_pd(nr.tau_t[r], x), spike)
     }
 
     /// `crate::tanh::tanh` on 8 lanes: its operations, in its order.
@@ -300,8 +311,12 @@ pub(super) mod x86 {
             }
             // -0.0 + p = p: the readout's sum starts from its first term.
             let mut acc = _mm512_set1_pd(-0.0);
-            let lows: [__mmask8; H] = std::array::from_fn(|i| low(x[i][r], p.low_bound[i][r]));
-            if p.careful && lows.iter().any(|&m| m != 0) {
+            let lows: [__mmask8; H] = if p.careful {
+                std::array::from_fn(|i| low(x[i][r], p.low_bound[i][r]))
+            } else {
+                [0; H]
+            };
+            if lows.iter().any(|&m| m != 0) {
                 // A trace near the subnormals: that trace, and the readout's sum, scaled by
                 // 2^K (`grid512`): the same float64 results without a subnormal operation.
                 let scale = _mm512_set1_pd(SCALE);
@@ -315,8 +330,7 @@ pub(super) mod x86 {
                         grid_mul(nr.w_out[r], xs)
                     } else {
                         // No low lane: its product is normal, and scales exactly.
-                        let spike = _mm512_maskz_mov_pd(z, nr.alpha_t[r]);
-                        x[i][r] = _mm512_add_pd(_mm512_mul_pd(nr.tau_t[r], x[i][r]), spike);
+                        x[i][r] = trace(nr, r, x[i][r], z);
                         _mm512_mul_pd(_mm512_mul_pd(nr.w_out[r], x[i][r]), scale)
                     };
                     acc = _mm512_add_pd(acc, term);
@@ -329,9 +343,7 @@ pub(super) mod x86 {
             for i in 0..H {
                 let nr = &p.neurons[i];
                 let z = membrane(nr, r, &mut v[i][r], inp[i]);
-                // tau_t * X + alpha_t * z, with alpha_t * 0 = +0.0.
-                let spike = _mm512_maskz_mov_pd(z, nr.alpha_t[r]);
-                x[i][r] = _mm512_add_pd(_mm512_mul_pd(nr.tau_t[r], x[i][r]), spike);
+                x[i][r] = trace(nr, r, x[i][r], z);
                 acc = _mm512_add_pd(acc, _mm512_mul_pd(nr.w_out[r], x[i][r]));
             }
             u[r] = acc;
@@ -430,6 +442,7 @@ pub(super) mod x86 {
 
 #[cfg(all(test, target_arch = "x86_64"))]
 mod tests {
+    use super::super::testkit::has_avx512;
     use super::super::testkit::{
         assert_plain_is_portable, assert_step512_is_portable, assert_tanh512, genomes, paper_snn,
         EDGES,
@@ -513,8 +526,7 @@ mod tests {
 
     #[test]
     fn the_avx512_tanh_is_crate_tanh_bit_for_bit() {
-        if !std::is_x86_feature_detected!("avx512f") {
-            eprintln!("no AVX-512F here: nothing to compare");
+        if !has_avx512() {
             return;
         }
         assert_tanh512(x86::tanh, crate::tanh::tanh, &[crate::tanh::CLAMP]);
@@ -536,8 +548,7 @@ mod tests {
 
     #[test]
     fn the_avx512_step_is_the_portable_step_bit_for_bit() {
-        if !std::is_x86_feature_detected!("avx512f") {
-            eprintln!("no AVX-512F here: nothing to compare");
+        if !has_avx512() {
             return;
         }
         for seed in 0..4 {
@@ -547,8 +558,7 @@ mod tests {
 
     #[test]
     fn the_avx512_episode_is_the_portable_episode_bit_for_bit() {
-        if !std::is_x86_feature_detected!("avx512f") {
-            eprintln!("no AVX-512F here: nothing to compare");
+        if !has_avx512() {
             return;
         }
         let groups: Vec<_> = (0..3).map(|seed| group(seed + 10)).collect();
@@ -557,8 +567,7 @@ mod tests {
 
     #[test]
     fn traces_through_the_subnormals_are_the_portable_ones_bit_for_bit() {
-        if !std::is_x86_feature_detected!("avx512f") {
-            eprintln!("no AVX-512F here: nothing to compare");
+        if !has_avx512() {
             return;
         }
         use std::sync::atomic::Ordering::Relaxed;
@@ -578,8 +587,7 @@ mod tests {
 
     #[test]
     fn the_careful_step_is_the_portable_step_bit_for_bit() {
-        if !std::is_x86_feature_detected!("avx512f") {
-            eprintln!("no AVX-512F here: nothing to compare");
+        if !has_avx512() {
             return;
         }
         use std::sync::atomic::Ordering::Relaxed;
