@@ -209,6 +209,7 @@ mod x86 {
 
 #[cfg(all(test, target_arch = "x86_64"))]
 mod tests {
+    use super::super::testkit::has_avx512;
     use super::super::testkit::{
         assert_plain_is_portable, assert_step512_is_portable, assert_tanh512, paper_ann,
     };
@@ -259,8 +260,7 @@ mod tests {
 
     #[test]
     fn the_avx512_tanh_is_vmath_tanh_bit_for_bit() {
-        if !std::is_x86_feature_detected!("avx512f") {
-            eprintln!("no AVX-512F here: nothing to compare");
+        if !has_avx512() {
             return;
         }
         let near = [crate::tanh::CLAMP, crate::vmath::TINY];
@@ -269,8 +269,7 @@ mod tests {
 
     #[test]
     fn the_avx512_step_is_the_portable_step_bit_for_bit() {
-        if !std::is_x86_feature_detected!("avx512f") {
-            eprintln!("no AVX-512F here: nothing to compare");
+        if !has_avx512() {
             return;
         }
         for seed in 0..4 {
@@ -289,8 +288,7 @@ mod tests {
 
     #[test]
     fn the_avx512_episode_is_the_portable_episode_bit_for_bit() {
-        if !std::is_x86_feature_detected!("avx512f") {
-            eprintln!("no AVX-512F here: nothing to compare");
+        if !has_avx512() {
             return;
         }
         let groups: Vec<_> = (0..3).map(|seed| group(seed + 10)).collect();

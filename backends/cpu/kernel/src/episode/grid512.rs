@@ -130,6 +130,7 @@ pub(super) mod x86 {
 
 #[cfg(all(test, target_arch = "x86_64"))]
 mod tests {
+    use super::super::testkit::has_avx512;
     use super::x86::*;
     use std::arch::x86_64::*;
 
@@ -170,8 +171,7 @@ mod tests {
 
     #[test]
     fn scaled_products_and_sums_are_float64_bit_for_bit() {
-        if !std::is_x86_feature_detected!("avx512f") {
-            eprintln!("no AVX-512F here: nothing to compare");
+        if !has_avx512() {
             return;
         }
         let mut s = 7u64;
@@ -216,8 +216,7 @@ mod tests {
 
     #[test]
     fn low_is_nonzero_below_the_bound() {
-        if !std::is_x86_feature_detected!("avx512f") {
-            eprintln!("no AVX-512F here: nothing to compare");
+        if !has_avx512() {
             return;
         }
         let b = f64::MIN_POSITIVE * 2.0 / 0.25; // tau 0.5, w 0.5

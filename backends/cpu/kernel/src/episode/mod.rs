@@ -314,6 +314,17 @@ pub(crate) mod testkit {
     #[cfg(target_arch = "x86_64")]
     use super::snn512::R;
 
+    /// Whether this CPU has AVX-512F; when not, says so (the AVX-512 tests then have nothing
+    /// to compare, and pass).
+    pub fn has_avx512() -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx512f") {
+            return true;
+        }
+        eprintln!("no AVX-512F here: nothing to compare");
+        false
+    }
+
     /// `step512` (a group's step on 8-lane registers, AVX-512F) equals `c.step` bit for bit
     /// for `steps` steps of the errors `errors` draws: the commands and, through them, the
     /// state. The callers check AVX-512F.
