@@ -21,7 +21,7 @@
 //! operations' time here: `examples/parts512`). A register with such a trace, or one a step
 //! away (`grid512::low`, from each lane's decay and readout weight), takes the careful step:
 //! those traces and the register's readout sum scaled by 2^600 (`grid512`), the same float64
-//! results with no subnormal operation: 1.11-1.19x faster than the plain step side by side
+//! results with no subnormal operation: 1.07-1.09x faster than the plain step side by side
 //! (`examples/parts512`; flush-to-zero, not the reference's arithmetic, ran the plain step
 //! 1.22-1.30x faster; BENCHMARKS.md, issue 19, "Sixth stop").
 
