@@ -85,16 +85,22 @@ pub const PAPER_EDGES: [f64; 9] = [-0.4, -0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3, 0
 /// The paper's SNN (10-5-1), as `snnir.genome.layout("snn").native()` gives it: the network
 /// of the examples and the tests.
 pub fn paper_snn() -> GenomeLayout<'static> {
-    let f = contiguous(&[
-        ("w_in", 50),
-        ("theta", 5),
-        ("tau_v", 5),
-        ("alpha_v", 5),
-        ("tau_t", 5),
-        ("alpha_t", 5),
-        ("w_out", 5),
-    ]);
+    let f = snn_fields(PAPER_EDGES.len() + 1, 5);
     GenomeLayout::new("snn", 80, &f, &PAPER_EDGES, &[5], 3.3, 0.2).expect("the paper's SNN")
+}
+
+/// The fields of an SNN genome with `n` input columns and `h` hidden neurons, laid end to
+/// end in `snnir.genome`'s order (`h n + 6 h` genes).
+pub fn snn_fields(n: usize, h: usize) -> Vec<(&'static str, Span)> {
+    contiguous(&[
+        ("w_in", h * n),
+        ("theta", h),
+        ("tau_v", h),
+        ("alpha_v", h),
+        ("tau_t", h),
+        ("alpha_t", h),
+        ("w_out", h),
+    ])
 }
 
 /// `n` genomes of [`paper_snn`] drawn uniformly in the SPEC domains from `seed` (the

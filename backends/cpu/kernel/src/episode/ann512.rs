@@ -7,8 +7,8 @@
 //! of `snn512::x86::episode`). Every lane does the portable path's float64 operations in its
 //! order: the affine sums as separate multiplies and adds left to right, then the bias
 //! (`control::affine`); the hidden layers' tanh is `crate::vmath::tanh`'s operations on whole
-//! registers, fused where it fuses (`mul_add` is one `vfmadd`); the output `np.clip` as max
-//! then min. So the scores are the same bits (tested below against `spec::plain_portable`
+//! registers, fused where it fuses (`mul_add` is one `vfmadd`), each layer's neurons and
+//! registers in lockstep (`tanh_regs`); the output `np.clip` as max then min. So the scores are the same bits (tested below against `spec::plain_portable`
 //! and `AnnLanes::step`, NaN, infinities and huge errors included). Other CPUs, other shapes
 //! and float32 groups take the portable path.
 //!
@@ -97,40 +97,59 @@ mod x86 {
         }
     }
 
-    /// `crate::vmath::tanh` on 8 lanes: its operations, in its order, `mul_add` as FMA.
+    /// `crate::vmath::tanh` on 8 lanes (the tests' entry to [`tanh_regs`]).
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512F.
+    #[cfg(test)]
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn tanh(x: __m512d) -> __m512d {
+        tanh_regs([x])[0]
+    }
+
+    /// `crate::vmath::tanh` on the 8 lanes of each of `N` registers: its operations, in its
+    /// order, `mul_add` as FMA, each on all the registers in turn (as `snn512::x86::tanh_regs`): a layer's neurons and registers in
+    /// lockstep, 3 R then 2 R chains (BENCHMARKS.md, issue 19, "Seventh stop").
     ///
     /// # Safety
     /// The CPU must have AVX-512F.
     #[target_feature(enable = "avx512f")]
     #[inline]
-    pub(super) unsafe fn tanh(x: __m512d) -> __m512d {
-        let (ax, y) = doubled(x);
+    pub(super) unsafe fn tanh_regs<const N: usize>(x: [__m512d; N]) -> [__m512d; N] {
+        let d = x.map(|v| doubled(v));
         let magic = _mm512_set1_pd(MAGIC);
-        let t = _mm512_fmadd_pd(y, _mm512_set1_pd(LOG2E), magic);
-        let n = _mm512_sub_pd(t, magic);
+        let log2e = _mm512_set1_pd(LOG2E);
+        let t: [__m512d; N] = std::array::from_fn(|k| _mm512_fmadd_pd(d[k].1, log2e, magic));
+        let (hi, lo) = (_mm512_set1_pd(LN2_HI), _mm512_set1_pd(LN2_LO));
         // (-n).mul_add(c, z) = -(n c) + z in one rounding: vfnmadd.
-        let r = _mm512_fnmadd_pd(
-            n,
-            _mm512_set1_pd(LN2_LO),
-            _mm512_fnmadd_pd(n, _mm512_set1_pd(LN2_HI), y),
-        );
+        let r: [__m512d; N] = std::array::from_fn(|k| {
+            let n = _mm512_sub_pd(t[k], magic);
+            _mm512_fnmadd_pd(n, lo, _mm512_fnmadd_pd(n, hi, d[k].1))
+        });
         // Estrin's scheme, as there.
-        let c = |k: usize| _mm512_set1_pd(TANH_C[k]);
-        let r2 = _mm512_mul_pd(r, r);
-        let r4 = _mm512_mul_pd(r2, r2);
-        let e: [__m512d; 6] = std::array::from_fn(|k| _mm512_fmadd_pd(c(2 * k + 1), r, c(2 * k)));
-        let f0 = _mm512_fmadd_pd(e[1], r2, e[0]);
-        let f1 = _mm512_fmadd_pd(e[3], r2, e[2]);
-        let f2 = _mm512_fmadd_pd(e[5], r2, e[4]);
-        let g0 = _mm512_fmadd_pd(f1, r4, f0);
-        let p = _mm512_fmadd_pd(f2, _mm512_mul_pd(r4, r4), g0);
-        let q = _mm512_fmadd_pd(p, r2, r);
-        let scale = pow2(t);
-        let m = _mm512_fmadd_pd(q, scale, _mm512_sub_pd(scale, _mm512_set1_pd(1.0)));
-        let th = _mm512_div_pd(m, _mm512_add_pd(m, _mm512_set1_pd(2.0)));
-        let tiny = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(ax, _mm512_set1_pd(TINY));
-        let th = _mm512_mask_mov_pd(th, tiny, ax);
-        copysign(th, x)
+        let c: [__m512d; 12] = std::array::from_fn(|k| _mm512_set1_pd(TANH_C[k]));
+        let r2 = r.map(|v| _mm512_mul_pd(v, v));
+        let r4 = r2.map(|v| _mm512_mul_pd(v, v));
+        let (one, two, tiny) = (
+            _mm512_set1_pd(1.0),
+            _mm512_set1_pd(2.0),
+            _mm512_set1_pd(TINY),
+        );
+        std::array::from_fn(|k| {
+            let e: [__m512d; 6] =
+                std::array::from_fn(|j| _mm512_fmadd_pd(c[2 * j + 1], r[k], c[2 * j]));
+            let f0 = _mm512_fmadd_pd(e[1], r2[k], e[0]);
+            let f1 = _mm512_fmadd_pd(e[3], r2[k], e[2]);
+            let f2 = _mm512_fmadd_pd(e[5], r2[k], e[4]);
+            let g0 = _mm512_fmadd_pd(f1, r4[k], f0);
+            let p = _mm512_fmadd_pd(f2, _mm512_mul_pd(r4[k], r4[k]), g0);
+            let q = _mm512_fmadd_pd(p, r2[k], r[k]);
+            let scale = pow2(t[k]);
+            let m = _mm512_fmadd_pd(q, scale, _mm512_sub_pd(scale, one));
+            let th = _mm512_div_pd(m, _mm512_add_pd(m, two));
+            let small = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(d[k].0, tiny);
+            copysign(_mm512_mask_mov_pd(th, small, d[k].0), x[k])
+        })
     }
 
     /// `control::affine`: `(sum_j w[j] x[j]) + b`, left to right, unfused.
@@ -168,20 +187,15 @@ mod x86 {
     pub(super) unsafe fn step(p: &Packed, e: &[__m512d; R]) -> [__m512d; R] {
         let w = &p.w;
         let x0 = [*e];
-        let mut x1 = [[_mm512_setzero_pd(); R]; 3];
-        for (i, xi) in x1.iter_mut().enumerate() {
-            *xi = affine::<1>(&w[i..i + 1], &w[3 + i], &x0);
-            for v in xi.iter_mut() {
-                *v = tanh(*v);
-            }
-        }
-        let mut x2 = [[_mm512_setzero_pd(); R]; 2];
-        for (i, xi) in x2.iter_mut().enumerate() {
-            *xi = affine::<3>(&w[6 + 3 * i..9 + 3 * i], &w[12 + i], &x1);
-            for v in xi.iter_mut() {
-                *v = tanh(*v);
-            }
-        }
+        // Each layer's tanh on all its registers at once (3 R, then 2 R chains).
+        let a1: [[__m512d; R]; 3] =
+            std::array::from_fn(|i| affine::<1>(&w[i..i + 1], &w[3 + i], &x0));
+        let t1 = tanh_regs::<{ 3 * R }>(std::array::from_fn(|k| a1[k / R][k % R]));
+        let x1: [[__m512d; R]; 3] = std::array::from_fn(|i| std::array::from_fn(|r| t1[i * R + r]));
+        let a2: [[__m512d; R]; 2] =
+            std::array::from_fn(|i| affine::<3>(&w[6 + 3 * i..9 + 3 * i], &w[12 + i], &x1));
+        let t2 = tanh_regs::<{ 2 * R }>(std::array::from_fn(|k| a2[k / R][k % R]));
+        let x2: [[__m512d; R]; 2] = std::array::from_fn(|i| std::array::from_fn(|r| t2[i * R + r]));
         let mut u = affine::<2>(&w[14..16], &w[16], &x2);
         for v in u.iter_mut() {
             // np.clip: lo > y ? lo : y, then u_max < . ? u_max : . (NaN passes through).
@@ -211,7 +225,8 @@ mod x86 {
 mod tests {
     use super::super::testkit::has_avx512;
     use super::super::testkit::{
-        assert_plain_is_portable, assert_step512_is_portable, assert_tanh512, paper_ann,
+        assert_plain_is_portable, assert_regs_are, assert_step512_is_portable, assert_tanh512,
+        paper_ann,
     };
     use super::*;
     use crate::genome::{contiguous, Genes, GenomeLayout};
@@ -265,6 +280,24 @@ mod tests {
         }
         let near = [crate::tanh::CLAMP, crate::vmath::TINY];
         assert_tanh512(x86::tanh, crate::vmath::tanh, &near);
+        // in lockstep (a layer's 3 R registers), every register its own values
+        use crate::episode::snn512::R;
+        use std::arch::x86_64::*;
+        let mut s = 11u64;
+        for _ in 0..1000 {
+            let x: [f64; 3 * WIDE] = std::array::from_fn(|_| {
+                s = crate::noise::mix64(s);
+                let u = (s >> 11) as f64 / 9_007_199_254_740_992.0 - 0.5;
+                u * [1e-9, 0.3, 4.0, 40.0][(s & 3) as usize]
+            });
+            // SAFETY: AVX-512F checked above; lanes 8k..8k+8 of x.
+            let got = unsafe {
+                x86::tanh_regs::<{ 3 * R }>(std::array::from_fn(|k| {
+                    _mm512_loadu_pd(x[8 * k..].as_ptr())
+                }))
+            };
+            assert_regs_are(&got, &x, crate::vmath::tanh);
+        }
     }
 
     #[test]

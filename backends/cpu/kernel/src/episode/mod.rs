@@ -271,6 +271,25 @@ pub(crate) mod testkit {
     use super::lanes::WIDE;
     use super::Plant;
 
+    /// Registers `got` (AVX-512F), lane l of register r for `x[8 r + l]`, equal `want` of
+    /// those values bit for bit: a lockstep function's registers each kept its own lanes.
+    #[cfg(target_arch = "x86_64")]
+    pub fn assert_regs_are(got: &[std::arch::x86_64::__m512d], x: &[f64], want: fn(f64) -> f64) {
+        for (r, g) in got.iter().enumerate() {
+            let mut out = [0.0f64; 8];
+            // SAFETY: the callers checked AVX-512F (they computed `got` with it).
+            unsafe { std::arch::x86_64::_mm512_storeu_pd(out.as_mut_ptr(), *g) };
+            for (l, o) in out.iter().enumerate() {
+                let w = want(x[8 * r + l]);
+                assert!(
+                    o.to_bits() == w.to_bits(),
+                    "f({}) = {o}, not {w}",
+                    x[8 * r + l]
+                );
+            }
+        }
+    }
+
     /// `f` (8 lanes, AVX-512F) equals `want` bit for bit over the whole range, the special
     /// values, 4 steps either side of each of `near`, and densely on [-23, 23].
     #[cfg(target_arch = "x86_64")]

@@ -7,7 +7,8 @@
 //! masks `b_m <= e` are computed once per step and register, edge-major (one `__mmask8` live),
 //! each neuron's column picked by a masked move; spikes are compare masks, the reset and the
 //! trace's `alpha_t * z` masked moves; the readout's tanh is `crate::tanh`'s operations on whole
-//! registers. Every lane does the portable path's float64 operations in its order (separate
+//! registers, the group's R registers in lockstep (`tanh_regs`); the paper's 9 edges have an
+//! unrolled encoder (`step::<H, 9>`), other counts its loop. Every lane does the portable path's float64 operations in its order (separate
 //! multiplies and adds, no FMA), so the scores are the same bits (tested below against
 //! `spec::plain_portable` and `SnnLanes::step`, NaN, infinities and edge-equal errors
 //! included). Other CPUs, other hidden widths and float32 groups take the portable path.
@@ -211,6 +212,9 @@ pub(super) mod x86 {
         }
     }
 
+    /// The encoder's edge count with an unrolled build: the paper's (`genome::PAPER_EDGES`).
+    const PAPER_E: usize = crate::genome::PAPER_EDGES.len();
+
     /// 2^K, `grid512`'s scale.
     const SCALE: f64 = 4.149_515_568_880_993e180; // 2^600
 
@@ -253,42 +257,70 @@ pub(super) mod x86 {
         _mm512_add_pd(_mm512_mul_pd(nr.tau_t[r], x), spike)
     }
 
-    /// `crate::tanh::tanh` on 8 lanes: its operations, in its order.
+    /// `crate::tanh::tanh` on 8 lanes (the tests' entry to [`tanh_regs`]).
     ///
     /// # Safety
     /// The CPU must have AVX-512F.
+    #[cfg(test)]
     #[target_feature(enable = "avx512f")]
-    #[inline]
     pub(super) unsafe fn tanh(x: __m512d) -> __m512d {
-        let (_, y) = doubled(x);
-        let magic = _mm512_set1_pd(MAGIC);
-        let t = _mm512_add_pd(_mm512_mul_pd(y, _mm512_set1_pd(LOG2E)), magic);
-        let n = _mm512_sub_pd(t, magic);
-        let r = _mm512_sub_pd(
-            _mm512_sub_pd(y, _mm512_mul_pd(n, _mm512_set1_pd(LN2_HI))),
-            _mm512_mul_pd(n, _mm512_set1_pd(LN2_LO)),
-        );
-        let mut p = _mm512_set1_pd(Q[0]);
-        for &c in &Q[1..] {
-            p = _mm512_add_pd(_mm512_mul_pd(p, r), _mm512_set1_pd(c));
-        }
-        let q = _mm512_add_pd(_mm512_mul_pd(_mm512_mul_pd(p, r), r), r);
-        let scale = pow2(t);
-        let m = _mm512_add_pd(
-            _mm512_mul_pd(q, scale),
-            _mm512_sub_pd(scale, _mm512_set1_pd(1.0)),
-        );
-        let th = _mm512_div_pd(m, _mm512_add_pd(m, _mm512_set1_pd(2.0)));
-        copysign(th, x)
+        tanh_regs([x])[0]
     }
 
-    /// `SnnLanes::step` on the errors `e` (per register): the commands u.
+    /// `crate::tanh::tanh` on the 8 lanes of each of `N` registers: its operations, in its
+    /// order, each on all the registers in turn. One broadcast per constant, and `N`
+    /// independent chains side by side where the out-of-order window saw one register's
+    /// chain at a time: the whole step 1.16-1.21x (`examples/throughput 1 500`, against the
+    /// baseline in the same process; BENCHMARKS.md, issue 19, "Seventh stop").
     ///
     /// # Safety
     /// The CPU must have AVX-512F.
     #[target_feature(enable = "avx512f")]
     #[inline]
-    pub(super) unsafe fn step<const H: usize>(
+    pub(super) unsafe fn tanh_regs<const N: usize>(x: [__m512d; N]) -> [__m512d; N] {
+        let y = x.map(|v| doubled(v).1);
+        let magic = _mm512_set1_pd(MAGIC);
+        let (log2e, hi, lo) = (
+            _mm512_set1_pd(LOG2E),
+            _mm512_set1_pd(LN2_HI),
+            _mm512_set1_pd(LN2_LO),
+        );
+        let t: [__m512d; N] =
+            std::array::from_fn(|k| _mm512_add_pd(_mm512_mul_pd(y[k], log2e), magic));
+        let r: [__m512d; N] = std::array::from_fn(|k| {
+            let n = _mm512_sub_pd(t[k], magic);
+            _mm512_sub_pd(
+                _mm512_sub_pd(y[k], _mm512_mul_pd(n, hi)),
+                _mm512_mul_pd(n, lo),
+            )
+        });
+        let mut p = [_mm512_set1_pd(Q[0]); N];
+        for &c in &Q[1..] {
+            let c = _mm512_set1_pd(c);
+            for k in 0..N {
+                p[k] = _mm512_add_pd(_mm512_mul_pd(p[k], r[k]), c);
+            }
+        }
+        let (one, two) = (_mm512_set1_pd(1.0), _mm512_set1_pd(2.0));
+        std::array::from_fn(|k| {
+            let q = _mm512_add_pd(_mm512_mul_pd(_mm512_mul_pd(p[k], r[k]), r[k]), r[k]);
+            let scale = pow2(t[k]);
+            let m = _mm512_add_pd(_mm512_mul_pd(q, scale), _mm512_sub_pd(scale, one));
+            copysign(_mm512_div_pd(m, _mm512_add_pd(m, two)), x[k])
+        })
+    }
+
+    /// `SnnLanes::step` on the errors `e` (per register): the commands u. `E` is the
+    /// encoder's edge count, or 0 for any count (`p.edges.len()`, a loop): a constant count
+    /// unrolls the encoder, 1.05-1.09x the whole step (`examples/parts512` on a temporary
+    /// build with both steps, side by side in one process; BENCHMARKS.md, issue 19, "Seventh
+    /// stop"); the encoder over slices instead ran 0.80x.
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512F; `E` is 0 or `p.edges.len()`.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    pub(super) unsafe fn step<const H: usize, const E: usize>(
         p: &Packed<H>,
         s: &mut State<H>,
         e: &[__m512d; R],
@@ -296,6 +328,9 @@ pub(super) mod x86 {
         let (v, x) = s;
         let zero = _mm512_setzero_pd();
         let mut u = [zero; R];
+        // Empty for E = 0. Arrays, not slices: LLVM unrolls their loops.
+        let edges: &[f64; E] = p.edges[..E].try_into().expect("E edges");
+        let cols: &[[[__m512d; R]; H]; E] = p.cols[1..=E].try_into().expect("E + 1 columns");
         for r in 0..R {
             // The encoder (SPEC section 1), edge-major: one mask per edge and register,
             // applied to every neuron's column (the last edge b_m <= e picks column m + 1).
@@ -303,10 +338,18 @@ pub(super) mod x86 {
             for i in 0..H {
                 inp[i] = p.cols[0][i][r];
             }
-            for (&b, col) in p.edges.iter().zip(&p.cols[1..]) {
-                let k = _mm512_cmp_pd_mask::<_CMP_LE_OQ>(_mm512_set1_pd(b), e[r]);
+            if E == 0 {
+                for (&b, col) in p.edges.iter().zip(&p.cols[1..]) {
+                    let k = _mm512_cmp_pd_mask::<_CMP_LE_OQ>(_mm512_set1_pd(b), e[r]);
+                    for i in 0..H {
+                        inp[i] = _mm512_mask_mov_pd(inp[i], k, col[i][r]);
+                    }
+                }
+            }
+            for j in 0..E {
+                let k = _mm512_cmp_pd_mask::<_CMP_LE_OQ>(_mm512_set1_pd(edges[j]), e[r]);
                 for i in 0..H {
-                    inp[i] = _mm512_mask_mov_pd(inp[i], k, col[i][r]);
+                    inp[i] = _mm512_mask_mov_pd(inp[i], k, cols[j][i][r]);
                 }
             }
             // -0.0 + p = p: the readout's sum starts from its first term.
@@ -348,10 +391,7 @@ pub(super) mod x86 {
             }
             u[r] = acc;
         }
-        for ur in u.iter_mut() {
-            *ur = _mm512_mul_pd(p.u_max, tanh(*ur));
-        }
-        u
+        tanh_regs(u).map(|t| _mm512_mul_pd(p.u_max, t))
     }
 
     /// The zero state.
@@ -377,8 +417,14 @@ pub(super) mod x86 {
     ) -> ([f64; WIDE], [f64; WIDE]) {
         let p = Packed::<H>::new(c);
         let mut s = state::<H>();
-        // SAFETY: AVX-512F (this function's requirement); the closure inherits the feature.
-        episode(refs, noise, pl, |e| unsafe { step::<H>(&p, &mut s, e) })
+        // SAFETY: AVX-512F (this function's requirement); the closures inherit the feature;
+        // `E` is 0 or the edge count.
+        match p.edges.len() {
+            PAPER_E => episode(refs, noise, pl, |e| unsafe {
+                step::<H, PAPER_E>(&p, &mut s, e)
+            }),
+            _ => episode(refs, noise, pl, |e| unsafe { step::<H, 0>(&p, &mut s, e) }),
+        }
     }
 
     /// `spec::plain_portable`'s loop around a controller's step on registers (this SNN's,
@@ -444,8 +490,8 @@ pub(super) mod x86 {
 mod tests {
     use super::super::testkit::has_avx512;
     use super::super::testkit::{
-        assert_plain_is_portable, assert_step512_is_portable, assert_tanh512, genomes, paper_snn,
-        EDGES,
+        assert_plain_is_portable, assert_regs_are, assert_step512_is_portable, assert_tanh512,
+        genomes, paper_snn, EDGES,
     };
     use super::*;
     use crate::genome::Genes;
@@ -530,11 +576,31 @@ mod tests {
             return;
         }
         assert_tanh512(x86::tanh, crate::tanh::tanh, &[crate::tanh::CLAMP]);
+        // in lockstep, every register its own values (none takes another's)
+        let mut rng = 7;
+        for _ in 0..2000 {
+            let e = errors(&mut rng).map(|v| v * 7.0);
+            // SAFETY: AVX-512F checked above; lanes 8r..8r+8 of a WIDE array.
+            let got = unsafe { x86::tanh_regs::<R>(std::array::from_fn(|r| x86::reg(&e, r))) };
+            assert_regs_are(&got, &e, crate::tanh::tanh);
+        }
     }
 
-    /// `x86::step` equals `SnnLanes::step` bit for bit for `steps` steps of `errors`.
+    /// `x86::step` equals `SnnLanes::step` bit for bit for `steps` steps of `errors`, with
+    /// the unrolled encoder of the paper's edges and with the encoder's loop (`E` = 0).
     fn assert_step_is_portable(c: &SnnLanes<f64, WIDE>, seed: u64, steps: usize) {
-        // SAFETY (all): the callers check AVX-512F; c.h == H (the paper layout).
+        if c.edges.len() == 9 {
+            assert_step_is_portable_with::<9>(c, seed, steps);
+        }
+        assert_step_is_portable_with::<0>(c, seed, steps);
+    }
+
+    fn assert_step_is_portable_with<const E: usize>(
+        c: &SnnLanes<f64, WIDE>,
+        seed: u64,
+        steps: usize,
+    ) {
+        // SAFETY (all): the callers check AVX-512F; c.h == H; E is 0 or the edge count.
         let p = unsafe { x86::Packed::<H>::new(c) };
         let mut s = unsafe { x86::state::<H>() };
         let mut rng = seed;
@@ -542,8 +608,37 @@ mod tests {
             c,
             steps,
             || errors(&mut rng),
-            |e| unsafe { x86::step::<H>(&p, &mut s, e) },
+            |e| unsafe { x86::step::<H, E>(&p, &mut s, e) },
         );
+    }
+
+    /// A group of 5 neurons behind 3 edges (not the paper's 9: the encoder's loop).
+    fn three_edge_group(seed: u64) -> SnnLanes<f64, WIDE> {
+        let f = crate::genome::snn_fields(4, 5);
+        let edges = [-0.1, 0.0, 0.2];
+        let layout =
+            crate::genome::GenomeLayout::new("snn", 50, &f, &edges, &[5], 3.3, 0.2).unwrap();
+        let Genes::Snn { edges, h, genes } = &layout.genes else {
+            panic!("an SNN layout")
+        };
+        // the paper domains' draws: 20 of the 50 input weights, the other 30 genes
+        let g: Vec<f64> = genomes(WIDE, seed)
+            .chunks(80)
+            .flat_map(|lane| lane[..20].iter().chain(&lane[50..]).copied())
+            .collect();
+        SnnLanes::new(edges, *h, genes, layout.size, &g, layout.u_max, 0).unwrap()
+    }
+
+    #[test]
+    fn other_encoder_sizes_are_the_portable_ones_bit_for_bit() {
+        if !has_avx512() {
+            return;
+        }
+        for seed in 0..3 {
+            assert_step_is_portable(&three_edge_group(seed), seed, 400);
+        }
+        let groups: Vec<_> = (0..3).map(|seed| three_edge_group(seed + 30)).collect();
+        assert_plain_is_portable(&groups, plain);
     }
 
     #[test]
