@@ -15,8 +15,12 @@
 //! On a CPU without AVX-512F it says so and stops.
 
 #[cfg(target_arch = "x86_64")]
+mod schedule;
+
+#[cfg(target_arch = "x86_64")]
 mod x86 {
-    use neuroblimp_kernel::episode::{evaluate_population, Episodes, Plant, CAREFUL_STEP};
+    use super::schedule;
+    use neuroblimp_kernel::episode::{evaluate_population, Plant, CAREFUL_STEP};
     use neuroblimp_kernel::genome::{paper_snn, paper_snn_genomes};
     use std::arch::x86_64::*;
     use std::hint::black_box;
@@ -109,14 +113,8 @@ mod x86 {
             .unwrap_or(500);
         // The population of `examples/throughput`.
         let g = paper_snn_genomes(n, 1);
-        let refs: Vec<f64> = (0..750).map(|k| ((k / 75) % 3) as f64).collect();
-        let ep = Episodes {
-            refs: &refs,
-            n_episodes: 1,
-            n_steps: 750,
-            noise_std: 0.05,
-            seed: 1,
-        };
+        let refs = schedule::refs(750);
+        let ep = schedule::episodes(&refs);
         let plant = Plant::PAPER;
         let pop = paper_snn();
         let run = || evaluate_population(&pop, &g, plant, &ep, false).unwrap();

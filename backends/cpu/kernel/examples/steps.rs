@@ -7,9 +7,11 @@
 //! difference of two N to remove the fixed cost.
 
 use neuroblimp_kernel::episode::flight::{self, Flight, FlightModel};
-use neuroblimp_kernel::episode::{baseline, evaluate_population, spec, Episodes, Plant, Precision};
+use neuroblimp_kernel::episode::{baseline, evaluate_population, spec, Plant, Precision};
 use neuroblimp_kernel::genome::{paper_ann, paper_snn, PAPER_EDGES};
 use neuroblimp_kernel::{Kernel, SnnParams};
+
+mod schedule;
 
 fn genome(seed: u64) -> Vec<f64> {
     let mut s = seed;
@@ -54,14 +56,8 @@ fn main() {
     } else {
         let count = if what == "flight" { 8 } else { 32 };
         let g: Vec<f64> = (0..count).flat_map(genome).collect();
-        let refs: Vec<f64> = (0..n).map(|k| ((k / 75) % 3) as f64).collect();
-        let ep = Episodes {
-            refs: &refs,
-            n_episodes: 1,
-            n_steps: n,
-            noise_std: 0.05,
-            seed: 1,
-        };
+        let refs = schedule::refs(n);
+        let ep = schedule::episodes(&refs);
         let plant = Plant {
             d1: -2.0,
             d2: 1.0,

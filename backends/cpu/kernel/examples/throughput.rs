@@ -5,10 +5,12 @@
 //! the SNN's), interleaved in one process; bench/kernel.py is the full benchmark.
 
 use neuroblimp_kernel::episode::lanes::{dispatch, Work};
-use neuroblimp_kernel::episode::{baseline, evaluate_population, Episodes, Plant};
-use neuroblimp_kernel::genome::{paper_ann, paper_snn};
+use neuroblimp_kernel::episode::{baseline, evaluate_population, Plant};
+use neuroblimp_kernel::genome::{paper_ann, paper_snn, paper_snn_genomes};
 use neuroblimp_kernel::noise::mix64;
 use std::time::Instant;
+
+mod schedule;
 
 /// The machine's ceiling for the step's arithmetic: `reps` rounds of `a = a * m + c` (a
 /// multiply and an add, unfused, as the SNN's) on 64 independent float64 lanes (8 AVX-512
@@ -56,28 +58,11 @@ fn main() {
         .nth(2)
         .and_then(|a| a.parse().ok())
         .unwrap_or(500);
-    let mut s = 1u64;
-    let mut g = Vec::new();
-    for _ in 0..n {
-        for k in 0..80 {
-            s = mix64(s);
-            let u = (s >> 11) as f64 / 9_007_199_254_740_992.0;
-            g.push(match k {
-                50..=54 => 0.001 + u,
-                55..=59 | 65..=69 => u,
-                60..=64 | 70..=74 => 2.0 * u,
-                _ => 10.0 * u - 5.0,
-            });
-        }
-    }
-    let refs: Vec<f64> = (0..750).map(|k| ((k / 75) % 3) as f64).collect();
-    let ep = Episodes {
-        refs: &refs,
-        n_episodes: 1,
-        n_steps: 750,
-        noise_std: 0.05,
-        seed: 1,
-    };
+    let g = paper_snn_genomes(n, 1);
+    // the ANN's draws continue that stream (one `mix64` per gene)
+    let mut s = (0..n * 80).fold(1u64, |s, _| mix64(s));
+    let refs = schedule::refs(750);
+    let ep = schedule::episodes(&refs);
     let plant = Plant::PAPER;
     let pop = paper_snn();
     // The paper's ANN, genes uniform on [-5, 5).

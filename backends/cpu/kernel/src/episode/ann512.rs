@@ -8,8 +8,9 @@
 //! order: the affine sums as separate multiplies and adds left to right, then the bias
 //! (`control::affine`); the hidden layers' tanh is `crate::vmath::tanh`'s operations on whole
 //! registers, fused where it fuses (`mul_add` is one `vfmadd`), each layer's neurons and
-//! registers in lockstep (`tanh_regs`); the output `np.clip` as max then min. So the scores are the same bits (tested below against `spec::plain_portable`
-//! and `AnnLanes::step`, NaN, infinities and huge errors included). Other CPUs, other shapes
+//! registers in lockstep (`tanh_regs`); the output `np.clip` as max then min. So the scores
+//! are the same bits (tested below against `spec::plain_portable` and `AnnLanes::step`, NaN,
+//! infinities and huge errors included). Other CPUs, other shapes
 //! and float32 groups take the portable path.
 //!
 //! The measured reason for its `unsafe` (the intrinsics need AVX-512F, checked at run time):
@@ -108,8 +109,8 @@ mod x86 {
     }
 
     /// `crate::vmath::tanh` on the 8 lanes of each of `N` registers: its operations, in its
-    /// order, `mul_add` as FMA, each on all the registers in turn (as `snn512::x86::tanh_regs`): a layer's neurons and registers in
-    /// lockstep, 3 R then 2 R chains (BENCHMARKS.md, issue 19, "Seventh stop").
+    /// order, `mul_add` as FMA, each on all the registers in turn (as
+    /// `snn512::x86::tanh_regs`; BENCHMARKS.md, issue 19, "Seventh stop").
     ///
     /// # Safety
     /// The CPU must have AVX-512F.
@@ -178,6 +179,21 @@ mod x86 {
         acc
     }
 
+    /// The tanh of a layer's `M` neurons on all their registers at once (`N` = `M R` chains
+    /// in lockstep): 0.94-1.12x the SNN per step where one neuron's 4 gave 0.87-0.92x.
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512F.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    unsafe fn layer_tanh<const M: usize, const N: usize>(
+        a: [[__m512d; R]; M],
+    ) -> [[__m512d; R]; M] {
+        const { assert!(N == M * R) };
+        let t = tanh_regs::<N>(std::array::from_fn(|k| a[k / R][k % R]));
+        std::array::from_fn(|i| std::array::from_fn(|r| t[i * R + r]))
+    }
+
     /// `AnnLanes::step` on the errors `e` (per register): the commands u.
     ///
     /// # Safety
@@ -187,15 +203,12 @@ mod x86 {
     pub(super) unsafe fn step(p: &Packed, e: &[__m512d; R]) -> [__m512d; R] {
         let w = &p.w;
         let x0 = [*e];
-        // Each layer's tanh on all its registers at once (3 R, then 2 R chains).
-        let a1: [[__m512d; R]; 3] =
-            std::array::from_fn(|i| affine::<1>(&w[i..i + 1], &w[3 + i], &x0));
-        let t1 = tanh_regs::<{ 3 * R }>(std::array::from_fn(|k| a1[k / R][k % R]));
-        let x1: [[__m512d; R]; 3] = std::array::from_fn(|i| std::array::from_fn(|r| t1[i * R + r]));
-        let a2: [[__m512d; R]; 2] =
-            std::array::from_fn(|i| affine::<3>(&w[6 + 3 * i..9 + 3 * i], &w[12 + i], &x1));
-        let t2 = tanh_regs::<{ 2 * R }>(std::array::from_fn(|k| a2[k / R][k % R]));
-        let x2: [[__m512d; R]; 2] = std::array::from_fn(|i| std::array::from_fn(|r| t2[i * R + r]));
+        let x1 = layer_tanh::<3, { 3 * R }>(std::array::from_fn(|i| {
+            affine::<1>(&w[i..i + 1], &w[3 + i], &x0)
+        }));
+        let x2 = layer_tanh::<2, { 2 * R }>(std::array::from_fn(|i| {
+            affine::<3>(&w[6 + 3 * i..9 + 3 * i], &w[12 + i], &x1)
+        }));
         let mut u = affine::<2>(&w[14..16], &w[16], &x2);
         for v in u.iter_mut() {
             // np.clip: lo > y ? lo : y, then u_max < . ? u_max : . (NaN passes through).

@@ -8,10 +8,10 @@
 //! each neuron's column picked by a masked move; spikes are compare masks, the reset and the
 //! trace's `alpha_t * z` masked moves; the readout's tanh is `crate::tanh`'s operations on whole
 //! registers, the group's R registers in lockstep (`tanh_regs`); the paper's 9 edges have an
-//! unrolled encoder (`step::<H, 9>`), other counts its loop. Every lane does the portable path's float64 operations in its order (separate
-//! multiplies and adds, no FMA), so the scores are the same bits (tested below against
-//! `spec::plain_portable` and `SnnLanes::step`, NaN, infinities and edge-equal errors
-//! included). Other CPUs, other hidden widths and float32 groups take the portable path.
+//! unrolled encoder (`step::<H, 9>`), other counts its loop. Every lane does the portable
+//! path's float64 operations in its order (separate multiplies and adds, no FMA), so the
+//! scores are the same bits (tested below against `spec::plain_portable` and
+//! `SnnLanes::step`, NaN, infinities and edge-equal errors included). Other CPUs, other hidden widths and float32 groups take the portable path.
 //!
 //! The measured reason for its `unsafe` (the intrinsics need AVX-512F, checked at run time):
 //! `target/release/examples/throughput 1|2 500` of this build against that of commit 0a51217,
@@ -213,7 +213,7 @@ pub(super) mod x86 {
     }
 
     /// The encoder's edge count with an unrolled build: the paper's (`genome::PAPER_EDGES`).
-    const PAPER_E: usize = crate::genome::PAPER_EDGES.len();
+    pub(super) const PAPER_E: usize = crate::genome::PAPER_EDGES.len();
 
     /// 2^K, `grid512`'s scale.
     const SCALE: f64 = 4.149_515_568_880_993e180; // 2^600
@@ -268,9 +268,9 @@ pub(super) mod x86 {
     }
 
     /// `crate::tanh::tanh` on the 8 lanes of each of `N` registers: its operations, in its
-    /// order, each on all the registers in turn. One broadcast per constant, and `N`
-    /// independent chains side by side where the out-of-order window saw one register's
-    /// chain at a time: the whole step 1.16-1.21x (`examples/throughput 1 500`, against the
+    /// order, each on all the registers in turn: one broadcast per constant, and `N`
+    /// independent chains side by side (the likely reasons; this VM has no counters to show
+    /// it) for the whole step 1.16-1.21x (`examples/throughput 1 500`, against the
     /// baseline in the same process; BENCHMARKS.md, issue 19, "Seventh stop").
     ///
     /// # Safety
@@ -589,8 +589,8 @@ mod tests {
     /// `x86::step` equals `SnnLanes::step` bit for bit for `steps` steps of `errors`, with
     /// the unrolled encoder of the paper's edges and with the encoder's loop (`E` = 0).
     fn assert_step_is_portable(c: &SnnLanes<f64, WIDE>, seed: u64, steps: usize) {
-        if c.edges.len() == 9 {
-            assert_step_is_portable_with::<9>(c, seed, steps);
+        if c.edges.len() == x86::PAPER_E {
+            assert_step_is_portable_with::<{ x86::PAPER_E }>(c, seed, steps);
         }
         assert_step_is_portable_with::<0>(c, seed, steps);
     }
